@@ -1,0 +1,7 @@
+//! `farm-coordinator`: the coordinator of the render farm, and the commands of the `farm` client.
+//!
+//! # Layout
+//! - [`trace_rays`]: `farm trace-rays`, the ray-query tool that answers the rays of `raykit.py` with the
+//!   octree, for comparison with Embree.
+
+pub mod trace_rays;

@@ -1,0 +1,19 @@
+//! `farm-core`: the tilefarm renderer, shared by `farm render`, the coordinator and the workers.
+//!
+//! A Whitted-style ray tracer over triangles: a scene file (TOML naming OBJ/MTL meshes) is loaded into a
+//! [`scene::Scene`], its triangles go into an [`octree::Octree`] that answers nearest-hit and any-hit queries,
+//! and every pixel's ray is shaded from there.
+//!
+//! # Layout
+//! - [`scene`]: the scene file format, the scene bundle (a scene file and every file it names, as bytes), OBJ/MTL
+//!   parsing with line-numbered errors, validation, materials, lights, camera.
+//! - [`geometry`]: rays, boxes, the two ray-triangle tests (the seed's Glassner/Badouel projection test and
+//!   the watertight Woop-Benthin-Wald test) and the exact triangle-box overlap test the octree builds with.
+//! - [`octree`]: the seed's octree: build, the robust front-to-back traversal, and the seed's stepping
+//!   traversal kept for comparison.
+//! - [`rays`]: the raw ray and hit files that `farm trace-rays` shares with `../shared/peers/raykit.py`.
+
+pub mod geometry;
+pub mod octree;
+pub mod rays;
+pub mod scene;

@@ -1,0 +1,106 @@
+//! The seed's traversal, as its design document describes it: find the voxel holding the ray's current
+//! point by descending from the root, test that voxel's triangles, and if none is hit inside the voxel, find
+//! where the ray leaves it, step a tiny bit further and descend again from the root.
+//!
+//! It is made as correct as the method allows: a hit counts only once the ray has reached it (a triangle in
+//! this voxel hit beyond the voxel's exit waits, in case a nearer one sits in the next voxel), triangles are
+//! tested once per ray, and the loop is bounded. What the method cannot fix is the step itself: a voxel thinner
+//! along the ray than the step, such as the corner a ray clips, is jumped over with its triangles. BENCHMARKS.md
+//! measures how often that loses the nearest hit.
+
+use glam::Vec3;
+
+use super::robust::{clip_to_box, LeafTest};
+use super::{Octree, RayScratch};
+use crate::geometry::glassner::GlassnerRay;
+use crate::geometry::watertight::WatertightRay;
+use crate::geometry::{Hit, Ray, TriangleTest};
+
+/// A bound on the steps of one ray, so a ray that cannot advance (its step lost in rounding) ends.
+const MAX_STEPS: u32 = 1 << 16;
+
+impl Octree {
+    /// The nearest hit with `0 < t < t_max` by the seed's stepping traversal.
+    pub fn nearest_seed(&self, ray: &Ray, t_max: f32, scratch: &mut RayScratch) -> Option<Hit> {
+        if !ray.is_traceable() {
+            return None;
+        }
+        match self.test {
+            TriangleTest::Watertight => self.step_through(ray, t_max, scratch, &WatertightRay::new(ray)),
+            TriangleTest::Glassner => self.step_through(ray, t_max, scratch, &GlassnerRay::new(ray)),
+        }
+    }
+
+    fn step_through<T: LeafTest>(&self, ray: &Ray, t_max: f32, scratch: &mut RayScratch, leaf_test: &T) -> Option<Hit> {
+        let inv_dir = ray.direction.recip();
+        let (t_enter, t_exit) = clip_to_box(ray, inv_dir, self.bounds.min, self.bounds.max, t_max)?;
+        scratch.mailbox.next_ray();
+        let step = self.seed_step / ray.direction.length();
+        let mut best: Option<Hit> = None;
+        let mut t = t_enter;
+        for _ in 0..MAX_STEPS {
+            if t > t_exit {
+                break;
+            }
+            let point = ray.at(t);
+            let (node, min, max) = self.locate(point);
+            scratch.stats.voxels_visited += 1;
+            let references = node.first as usize..node.first as usize + node.count as usize;
+            let triangles = self.triangle_of_ref.get(references.clone()).unwrap_or_default();
+            let leaf = T::primitives(self).get(references).unwrap_or_default();
+            for (&triangle, primitive) in triangles.iter().zip(leaf) {
+                if !scratch.mailbox.first_visit(triangle) {
+                    continue;
+                }
+                scratch.stats.triangle_tests += 1;
+                let limit = best.map_or(t_max, |b| b.t.next_up());
+                if let Some((hit_t, u, v)) = leaf_test.test(primitive, limit) {
+                    if best.is_none_or(|b| b.is_before(hit_t, triangle)) {
+                        best = Some(Hit { t: hit_t, triangle, u, v });
+                    }
+                }
+            }
+            let voxel_exit = exit_distance(ray, inv_dir, min, max);
+            if best.is_some_and(|b| b.t <= voxel_exit) {
+                break;
+            }
+            let next = voxel_exit.max(t) + step;
+            if next <= t {
+                break;
+            }
+            t = next;
+        }
+        best
+    }
+
+    /// The leaf holding `point`, with its box: descend from the root choosing the child by the point's side of
+    /// each mid plane. Points outside the root end in a boundary leaf.
+    fn locate(&self, point: Vec3) -> (super::Node, Vec3, Vec3) {
+        let (mut min, mut max) = (self.bounds.min, self.bounds.max);
+        let mut node = self.nodes[0];
+        while !node.is_leaf() {
+            let center = (min + max) * 0.5;
+            let upper = point.cmpge(center);
+            min = Vec3::select(upper, center, min);
+            max = Vec3::select(upper, max, center);
+            match self.nodes.get((node.first + upper.bitmask()) as usize) {
+                Some(&child) => node = child,
+                None => break,
+            }
+        }
+        (node, min, max)
+    }
+}
+
+/// Where the ray leaves the box: the nearest far wall.
+fn exit_distance(ray: &Ray, inv_dir: Vec3, min: Vec3, max: Vec3) -> f32 {
+    let mut exit = f32::INFINITY;
+    for axis in 0..3 {
+        let d = ray.direction[axis];
+        if d != 0.0 {
+            let wall = if d > 0.0 { max[axis] } else { min[axis] };
+            exit = exit.min((wall - ray.origin[axis]) * inv_dir[axis]);
+        }
+    }
+    exit
+}

@@ -1,0 +1,228 @@
+//! The scene file format and loading: from a TOML scene file naming OBJ/MTL meshes to a [`Scene`] of
+//! world-space triangles, materials, lights and a camera.
+//!
+//! # Loading in two steps
+//! 1. [`SceneBundle::from_scene_file`] reads the scene file and every file it references into memory, keyed
+//!    by names relative to the scene file's directory. This is the only step that opens files, and it runs
+//!    where the files are (the client).
+//! 2. [`Scene::load`] builds the scene from a bundle alone, so a coordinator can load what a client uploaded
+//!    without opening any path the client wrote. [`Scene::from_file`] does both steps.
+//!
+//! Loading is deterministic: the same bundle gives the same scene, bit for bit, on every machine (see
+//! [`transform`] for the arithmetic), which the render farm relies on to split an image between workers.
+//!
+//! # The scene file
+//! TOML with the tables `[camera]` ([`camera`]), `[render]` ([`render`]), `[[light]]` ([`light`]),
+//! `[[mesh]]` ([`transform`] for its placement) and `[material.NAME]` ([`material`]); [`file`](mod@file) has an
+//! example. Unknown keys are errors. Every error is one line naming the file, and the line or the key.
+//!
+//! # Meshes and triangles
+//! Each `[[mesh]]` names an OBJ file ([`obj`] says exactly what is read and why it is not `tobj`). Triangle
+//! `i` of a mesh is the `i`-th triangle of the OBJ after fan-splitting its polygons, and the scene's
+//! triangles are the meshes' in `[[mesh]]` order, so any triangle index can be traced back to a file line.
+//! Zero-area triangles stay in the list, flagged [`Triangle::degenerate`], so indices do not shift; the
+//! octree leaves them out. Problems that do not stop loading (skipped lines and points, zero-area
+//! triangles, missing material libraries, unknown material names) are collected in [`Scene::warnings`].
+
+mod builder;
+pub mod bundle;
+pub mod camera;
+pub mod error;
+pub mod file;
+pub mod light;
+pub mod material;
+pub mod obj;
+pub mod render;
+pub mod transform;
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+pub use bundle::SceneBundle;
+pub use camera::Camera;
+pub use error::SceneError;
+pub use file::SceneFile;
+pub use light::PointLight;
+pub use material::Material;
+pub use render::{CausticsMode, Falloff, RenderSettings};
+pub use transform::Transform;
+
+use builder::{degenerate_warning, is_degenerate, Builder};
+use bundle::resolve_reference;
+use obj::parse_obj;
+
+/// The most triangles a scene may have (2^26, about 67 million): several times the largest mesh we render,
+/// and few enough that the triangles and their octree fit in a worker's memory.
+pub const MAX_TRIANGLES: usize = 1 << 26;
+
+/// A loaded scene: everything a worker needs to render any pixel.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Scene {
+    /// Where the image is seen from.
+    pub camera: Camera,
+    /// Image size, sampling, recursion depth and global lighting.
+    pub render: RenderSettings,
+    /// The point lights, in scene-file order.
+    pub lights: Vec<PointLight>,
+    /// Every material some triangle uses, without duplicates; [`Triangle::material`] indexes it.
+    pub materials: Vec<Material>,
+    /// The triangles in world space: mesh after mesh, each in its file's order.
+    pub triangles: Vec<Triangle>,
+    /// Human-readable problems that did not stop loading, each naming its file, for the CLI to print.
+    pub warnings: Vec<String>,
+}
+
+/// One world-space triangle.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Triangle {
+    /// The corners, in the file's winding order.
+    pub positions: [Vec3; 3],
+    /// Unit normals per corner for smooth shading, if the OBJ gave all three and they were usable;
+    /// otherwise the shader uses the geometric normal.
+    pub normals: Option<[Vec3; 3]>,
+    /// Index into [`Scene::materials`].
+    pub material: u32,
+    /// Whether the triangle has zero area (its edges' cross product is exactly zero in `f32`): kept so that
+    /// triangle indices are the file's, but left out of the octree since no ray can hit it.
+    pub degenerate: bool,
+}
+
+/// The triangles of one OBJ file without a scene, as `farm trace-rays` needs them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MeshTriangles {
+    /// Every triangle's corners in file order, untransformed, zero-area ones included so indices match the
+    /// file and `../shared/peers/raykit.py`.
+    pub positions: Vec<[Vec3; 3]>,
+    /// Problems that did not stop loading.
+    pub warnings: Vec<String>,
+}
+
+impl Scene {
+    /// Builds a scene from a bundle; only the bundle is read, never the file system.
+    pub fn load(bundle: &SceneBundle) -> Result<Scene, SceneError> {
+        bundle.validate()?;
+        let file = bundle.scene_name.as_str();
+        let scene_file = main_file(bundle)?;
+        let camera = Camera::from_section(file, &scene_file.camera)?;
+        let render = RenderSettings::from_section(file, &scene_file.render)?;
+        let lights = scene_file
+            .lights
+            .iter()
+            .enumerate()
+            .map(|(index, light)| PointLight::from_section(file, index + 1, light))
+            .collect::<Result<Vec<_>, _>>()?;
+        let mut defined = BTreeMap::new();
+        for (name, section) in &scene_file.materials {
+            defined.insert(name.as_str(), Material::from_section(file, name, section)?);
+        }
+        if scene_file.meshes.is_empty() {
+            return Err(SceneError::invalid(file, "[[mesh]]", "the scene has no [[mesh]]; it needs at least one"));
+        }
+
+        let mut builder = Builder::new(bundle);
+        for (index, mesh) in scene_file.meshes.iter().enumerate() {
+            let number = index + 1;
+            let transform = Transform::from_section(file, number, mesh)?;
+            let assigned = match &mesh.material {
+                Some(name) => Some(defined_material(file, number, name, &defined)?),
+                None => None,
+            };
+            let obj_name = resolve_reference(file, &mesh.obj).map_err(|reason| SceneError::BadPath {
+                file: file.to_owned(),
+                what: format!("[[mesh]] #{number} obj"),
+                path: mesh.obj.clone(),
+                reason,
+            })?;
+            builder.add_mesh(number, &obj_name, &transform, assigned)?;
+        }
+
+        if builder.triangles.is_empty() {
+            return Err(SceneError::EmptyScene { file: file.to_owned(), meshes: scene_file.meshes.len() });
+        }
+        let used: BTreeSet<&str> = scene_file.meshes.iter().filter_map(|mesh| mesh.material.as_deref()).collect();
+        for name in defined.keys().filter(|name| !used.contains(*name)) {
+            builder.warnings.push(format!("{file}: [material.{name}] is defined but no mesh uses it"));
+        }
+        if lights.is_empty() {
+            builder.warnings.push(format!("{file}: no [[light]]: only the ambient light shows the scene"));
+        }
+        Ok(Scene {
+            camera,
+            render,
+            lights,
+            materials: builder.materials,
+            triangles: builder.triangles,
+            warnings: builder.warnings,
+        })
+    }
+
+    /// Reads the scene file at `path` and everything it references, then loads it.
+    pub fn from_file(path: &Path) -> Result<Scene, SceneError> {
+        Scene::load(&SceneBundle::from_scene_file(path)?)
+    }
+
+    /// Every triangle's corners, degenerate ones included, for code that needs only the geometry.
+    pub fn triangle_positions(&self) -> Vec<[Vec3; 3]> {
+        self.triangles.iter().map(|triangle| triangle.positions).collect()
+    }
+}
+
+impl MeshTriangles {
+    /// The triangles of the OBJ that is the main file of `bundle` (see [`SceneBundle::from_obj_file`]).
+    /// Material libraries are not read: only positions matter here.
+    pub fn from_bundle(bundle: &SceneBundle) -> Result<MeshTriangles, SceneError> {
+        bundle.validate()?;
+        let file = bundle.scene_name.as_str();
+        let bytes = bundle.get(file).unwrap_or_default();
+        let mesh = parse_obj(file, bytes, MAX_TRIANGLES)?;
+        let positions: Vec<[Vec3; 3]> = mesh.triangles.iter().map(|triangle| triangle.positions).collect();
+        let mut warnings = mesh.warnings;
+        let degenerate = positions.iter().filter(|corners| is_degenerate(corners)).count();
+        if degenerate > 0 {
+            warnings.push(degenerate_warning(file, degenerate));
+        }
+        Ok(MeshTriangles { positions, warnings })
+    }
+}
+
+/// For `farm trace-rays`: the triangles of one OBJ file, no scene file, no transform; positions in file order
+/// (degenerate ones included).
+pub fn load_obj_triangles(path: &Path) -> Result<MeshTriangles, SceneError> {
+    MeshTriangles::from_bundle(&SceneBundle::from_obj_file(path)?)
+}
+
+/// The `[material.NAME]` that the `number`-th `[[mesh]]` assigns, or an error listing the defined ones.
+fn defined_material<'a>(
+    file: &str,
+    number: usize,
+    name: &str,
+    defined: &'a BTreeMap<&str, Material>,
+) -> Result<&'a Material, SceneError> {
+    defined.get(name).ok_or_else(|| {
+        let known: Vec<&str> = defined.keys().copied().collect();
+        let known = if known.is_empty() { "none".to_owned() } else { known.join(", ") };
+        SceneError::invalid(
+            file,
+            format!("[[mesh]] #{number} material"),
+            format!("{name:?} is not defined by a [material.NAME] table (defined: {known})"),
+        )
+    })
+}
+
+/// Parses the bundle's main file, which must be a scene file.
+fn main_file(bundle: &SceneBundle) -> Result<SceneFile, SceneError> {
+    let file = bundle.scene_name.as_str();
+    let is_obj = Path::new(file).extension().is_some_and(|extension| extension.eq_ignore_ascii_case("obj"));
+    if is_obj {
+        return Err(SceneError::Parse {
+            file: file.to_owned(),
+            line: None,
+            column: None,
+            message: "this bundle holds an OBJ file, not a scene file".into(),
+        });
+    }
+    SceneFile::from_bytes(file, bundle.get(file).unwrap_or_default())
+}

@@ -1,0 +1,133 @@
+//! [`RenderSettings`]: the `[render]` table, i.e. how the image is made rather than what is in it.
+//!
+//! | key | default | accepted |
+//! |---|---|---|
+//! | `width`, `height` | 640, 480 | 1 ..= 65536 |
+//! | `spp` | 1 | 1 ..= 4096, a perfect square n*n (the samples form an n x n grid in each pixel) |
+//! | `max_depth` | 5 | 0 ..= 64 |
+//! | `ambient` | 0.1 gray | `[r, g, b]` or one number for gray, each >= 0 |
+//! | `background` | black | `[r, g, b]` or one number for gray, each >= 0 |
+//! | `falloff` | `"none"` | `"none"`, `"inverse_square"` |
+//! | `caustics` | `"auto"` | `"auto"`, `"off"` |
+
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+use super::error::SceneError;
+use super::file::{colour, RenderSection};
+
+/// How the image is rendered.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RenderSettings {
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// Samples per pixel; always a perfect square so the samples fill a regular grid, which keeps the image
+    /// identical however the pixels are split into tiles.
+    pub spp: u32,
+    /// How many reflection/refraction bounces a path may take before it is cut off.
+    pub max_depth: u32,
+    /// Ambient light, multiplied by each material's `ka`, so surfaces no light reaches are not black.
+    pub ambient: Vec3,
+    /// The colour of rays that leave the scene.
+    pub background: Vec3,
+    /// How point lights fade with distance.
+    pub falloff: Falloff,
+    /// Whether caustics are traced.
+    pub caustics: CausticsMode,
+}
+
+/// How a point light's contribution fades with distance.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Falloff {
+    /// Not at all: the classic Whitted look, and what scenes with unit intensities expect.
+    None,
+    /// As 1 / distance², physically right, which needs intensities on the scale of the squared distances.
+    InverseSquare,
+}
+
+/// Whether light focused through refractive or reflective surfaces is traced.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CausticsMode {
+    /// When the scene has materials that make caustics (reflection or refraction), and not otherwise.
+    Auto,
+    /// Never, e.g. for a quick preview.
+    Off,
+}
+
+impl RenderSettings {
+    /// The default image width.
+    pub const DEFAULT_WIDTH: u32 = 640;
+    /// The default image height.
+    pub const DEFAULT_HEIGHT: u32 = 480;
+    /// The largest width or height: a 65536 x 65536 image is already 16 GiB of RGBA floats.
+    pub const MAX_SIZE: u32 = 65536;
+    /// The most samples per pixel (64 x 64).
+    pub const MAX_SPP: u32 = 4096;
+    /// The default bounce limit.
+    pub const DEFAULT_MAX_DEPTH: u32 = 5;
+    /// The largest bounce limit; deeper recursion contributes nothing visible and only risks the stack.
+    pub const MAX_DEPTH: u32 = 64;
+    /// The default ambient light, a dim gray.
+    pub const DEFAULT_AMBIENT: Vec3 = Vec3::splat(0.1);
+
+    /// Applies the defaults to `[render]` and checks every value; `file` names the scene file in errors.
+    pub(crate) fn from_section(file: &str, section: &RenderSection) -> Result<RenderSettings, SceneError> {
+        let width = section.width.unwrap_or(Self::DEFAULT_WIDTH);
+        let height = section.height.unwrap_or(Self::DEFAULT_HEIGHT);
+        for (key, value) in [("width", width), ("height", height)] {
+            if !(1..=Self::MAX_SIZE).contains(&value) {
+                return Err(SceneError::invalid(
+                    file,
+                    format!("[render] {key}"),
+                    format!("{value} is not in 1..={}", Self::MAX_SIZE),
+                ));
+            }
+        }
+        let spp = section.spp.unwrap_or(1);
+        if !(1..=Self::MAX_SPP).contains(&spp) {
+            return Err(SceneError::invalid(file, "[render] spp", format!("{spp} is not in 1..={}", Self::MAX_SPP)));
+        }
+        if !is_perfect_square(spp) {
+            return Err(SceneError::invalid(
+                file,
+                "[render] spp",
+                format!("{spp} is not a perfect square (use 1, 4, 9, 16, 25, ...)"),
+            ));
+        }
+        let max_depth = section.max_depth.unwrap_or(Self::DEFAULT_MAX_DEPTH);
+        if max_depth > Self::MAX_DEPTH {
+            return Err(SceneError::invalid(
+                file,
+                "[render] max_depth",
+                format!("{max_depth} is more than {}", Self::MAX_DEPTH),
+            ));
+        }
+        let ambient = section.ambient.map_or(Self::DEFAULT_AMBIENT, |value| value.0);
+        let background = section.background.map_or(Vec3::ZERO, |value| value.0);
+        Ok(RenderSettings {
+            width,
+            height,
+            spp,
+            max_depth,
+            ambient: colour(file, "[render] ambient", ambient)?,
+            background: colour(file, "[render] background", background)?,
+            falloff: section.falloff.unwrap_or(Falloff::None),
+            caustics: section.caustics.unwrap_or(CausticsMode::Auto),
+        })
+    }
+
+    /// The side of the square grid of samples in each pixel: `sqrt(spp)`.
+    pub fn samples_per_side(&self) -> u32 {
+        self.spp.isqrt()
+    }
+}
+
+/// Whether `n` is `k * k` for some integer `k`.
+fn is_perfect_square(n: u32) -> bool {
+    let root = n.isqrt();
+    root.checked_mul(root) == Some(n)
+}

@@ -1,0 +1,144 @@
+//! [`Transform`]: how a `[[mesh]]` is placed in the world.
+//!
+//! | key | default | accepted |
+//! |---|---|---|
+//! | `scale` | 1 | one number or `[x, y, z]`, no component 0 (negative mirrors the mesh) |
+//! | `rotate` | `[0, 0, 0]` | `[x, y, z]`, degrees |
+//! | `translate` | `[0, 0, 0]` | `[x, y, z]` |
+//!
+//! A vertex is scaled first, then rotated about the x axis, then about y, then about z (right-handed:
+//! a positive angle turns y towards z about x, z towards x about y, x towards y about z), then translated.
+//! Normals go through the inverse transpose of the linear part, which for a rotation after a scale is the same
+//! rotation after dividing by the scale, and are renormalized.
+//!
+//! Sines and cosines come from `libm` and the arithmetic is done in `f64` then rounded once to `f32`, so a
+//! scene gives the same bytes on every machine: std's `sin`/`cos` call the platform's math library, whose
+//! last bits differ between systems. Angles that are multiples of 90 degrees use exact sines and cosines, so
+//! quarter turns move vertices without rounding noise.
+
+use glam::Vec3;
+
+use super::error::SceneError;
+use super::file::{finite, show, MeshSection};
+
+/// Scale, rotation and translation of one mesh, with the rotation's sines and cosines worked out once.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Transform {
+    /// The scale per axis, applied first.
+    scale: [f64; 3],
+    /// Sine and cosine of the rotation about x, y and z; `None` for no rotation, which is skipped rather
+    /// than multiplied by cos 0 = 1 and sin 0 = 0, so an unrotated mesh gets no rounding from it.
+    rotations: [Option<(f64, f64)>; 3],
+    /// The translation, applied last.
+    translate: [f64; 3],
+}
+
+impl Transform {
+    /// A transform that scales, then rotates about x, y and z by `rotate_degrees`, then translates.
+    pub fn new(scale: Vec3, rotate_degrees: Vec3, translate: Vec3) -> Transform {
+        Transform {
+            scale: scale.to_array().map(f64::from),
+            rotations: rotate_degrees.to_array().map(sin_cos_degrees),
+            translate: translate.to_array().map(f64::from),
+        }
+    }
+
+    /// The transform of the `number`-th (1-based) `[[mesh]]`, checked: finite, and no zero scale, which
+    /// would flatten the mesh and leave its normals undefined.
+    pub(crate) fn from_section(file: &str, number: usize, section: &MeshSection) -> Result<Transform, SceneError> {
+        let key = |name: &str| format!("[[mesh]] #{number} {name}");
+        let scale = finite(file, &key("scale"), section.scale.map_or(Vec3::ONE, |value| value.0))?;
+        if scale.to_array().contains(&0.0) {
+            return Err(SceneError::invalid(file, key("scale"), format!("{} has a zero component", show(scale))));
+        }
+        let rotate = finite(file, &key("rotate"), section.rotate.map_or(Vec3::ZERO, Vec3::from_array))?;
+        let translate = finite(file, &key("translate"), section.translate.map_or(Vec3::ZERO, Vec3::from_array))?;
+        Ok(Transform::new(scale, rotate, translate))
+    }
+
+    /// Places a vertex. The result can be infinite if the scale or translation is huge; the caller checks.
+    pub fn point(&self, point: Vec3) -> Vec3 {
+        let [sx, sy, sz] = self.scale;
+        let scaled = [f64::from(point.x) * sx, f64::from(point.y) * sy, f64::from(point.z) * sz];
+        let [x, y, z] = self.rotate(scaled);
+        let [tx, ty, tz] = self.translate;
+        Vec3::new((x + tx) as f32, (y + ty) as f32, (z + tz) as f32)
+    }
+
+    /// Transforms and normalizes a normal; `None` when it is zero or not finite, before or after, so the
+    /// shader falls back to the geometric normal.
+    pub fn normal(&self, normal: Vec3) -> Option<Vec3> {
+        let [sx, sy, sz] = self.scale;
+        let unscaled = [f64::from(normal.x) / sx, f64::from(normal.y) / sy, f64::from(normal.z) / sz];
+        let [x, y, z] = self.rotate(unscaled);
+        let length = (x * x + y * y + z * z).sqrt();
+        if !(length.is_finite() && length > 0.0) {
+            return None;
+        }
+        let unit = Vec3::new((x / length) as f32, (y / length) as f32, (z / length) as f32);
+        (unit.is_finite() && unit != Vec3::ZERO).then_some(unit)
+    }
+
+    /// Rotates about x, then y, then z.
+    fn rotate(&self, [mut x, mut y, mut z]: [f64; 3]) -> [f64; 3] {
+        let [about_x, about_y, about_z] = self.rotations;
+        if let Some((sin, cos)) = about_x {
+            (y, z) = (cos * y - sin * z, sin * y + cos * z);
+        }
+        if let Some((sin, cos)) = about_y {
+            (z, x) = (cos * z - sin * x, sin * z + cos * x);
+        }
+        if let Some((sin, cos)) = about_z {
+            (x, y) = (cos * x - sin * y, sin * x + cos * y);
+        }
+        [x, y, z]
+    }
+}
+
+/// `(sin, cos)` of an angle in degrees, `None` for no rotation; exact for multiples of 90 degrees.
+fn sin_cos_degrees(degrees: f32) -> Option<(f64, f64)> {
+    if degrees == 0.0 {
+        return None;
+    }
+    let degrees = f64::from(degrees);
+    let quarter_turns = degrees / 90.0;
+    if quarter_turns.fract() == 0.0 {
+        let exact = match quarter_turns.rem_euclid(4.0) as u8 {
+            0 => (0.0, 1.0),
+            1 => (1.0, 0.0),
+            2 => (0.0, -1.0),
+            _ => (-1.0, 0.0),
+        };
+        return Some(exact);
+    }
+    let radians = degrees.to_radians();
+    Some((libm::sin(radians), libm::cos(radians)))
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::Vec3;
+
+    use super::Transform;
+
+    #[test]
+    fn quarter_turns_are_exact_and_follow_the_right_hand_rule() {
+        let about_x = Transform::new(Vec3::ONE, Vec3::new(90.0, 0.0, 0.0), Vec3::ZERO);
+        assert_eq!(about_x.point(Vec3::Y), Vec3::Z);
+        let about_y = Transform::new(Vec3::ONE, Vec3::new(0.0, 90.0, 0.0), Vec3::ZERO);
+        assert_eq!(about_y.point(Vec3::Z), Vec3::X);
+        let about_z = Transform::new(Vec3::ONE, Vec3::new(0.0, 0.0, -270.0), Vec3::ZERO);
+        assert_eq!(about_z.point(Vec3::X), Vec3::Y);
+    }
+
+    #[test]
+    fn normals_use_the_inverse_transpose() {
+        // A plane x + y = 0 squashed along x: its normal tilts towards x, not towards y as the points do.
+        let squash = Transform::new(Vec3::new(0.5, 1.0, 1.0), Vec3::ZERO, Vec3::ZERO);
+        let normal = squash.normal(Vec3::new(1.0, 1.0, 0.0)).unwrap_or(Vec3::ZERO);
+        let expected = Vec3::new(2.0, 1.0, 0.0).normalize();
+        assert!((normal - expected).length() < 1e-6, "{normal}");
+        assert_eq!(squash.normal(Vec3::ZERO), None);
+        assert_eq!(squash.normal(Vec3::new(f32::NAN, 0.0, 1.0)), None);
+    }
+}
