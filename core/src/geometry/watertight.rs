@@ -70,7 +70,8 @@ impl WatertightRay {
         let mut u = cx * by - cy * bx;
         let mut v = ax * cy - ay * cx;
         let mut w = bx * ay - by * ax;
-        if u == 0.0 || v == 0.0 || w == 0.0 {
+        // Non-short-circuit `|`: one well-predicted branch instead of three.
+        if (u == 0.0) | (v == 0.0) | (w == 0.0) {
             // An f32 product of two f32 values is exact in f64, so the difference below is correctly rounded
             // and its sign is the true sign of the edge function for the sheared points.
             let (ax, ay, bx, by, cx, cy) = (ax as f64, ay as f64, bx as f64, by as f64, cx as f64, cy as f64);
@@ -78,7 +79,9 @@ impl WatertightRay {
             v = (ax * cy - ay * cx) as f32;
             w = (bx * ay - by * ax) as f32;
         }
-        if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
+        let any_negative = (u < 0.0) | (v < 0.0) | (w < 0.0);
+        let any_positive = (u > 0.0) | (v > 0.0) | (w > 0.0);
+        if any_negative & any_positive {
             return None;
         }
         let det = u + v + w;

@@ -9,7 +9,7 @@ use std::time::Instant;
 use glam::{DVec3, Vec3};
 use serde::{Deserialize, Serialize};
 
-use super::{Node, Octree};
+use super::{LeafTriangle, Node, Octree};
 use crate::geometry::glassner::ProjectedTriangle;
 use crate::geometry::overlap::triangle_overlaps_box;
 use crate::geometry::{is_degenerate, Aabb, TriangleTest};
@@ -115,18 +115,27 @@ impl Octree {
         };
         builder.subdivide(0, root.min.as_dvec3(), root.max.as_dvec3(), kept, 0);
 
+        mark_shared_references(&mut builder.triangle_of_ref, triangles.len());
+        let triangle_of = |reference: u32| triangles[(reference & REFERENCE_TRIANGLE) as usize];
         let (corners, projected) = match params.test {
-            TriangleTest::Watertight => {
-                (builder.triangle_of_ref.iter().map(|&t| triangles[t as usize]).collect(), Vec::new())
-            }
+            TriangleTest::Watertight => (
+                builder
+                    .triangle_of_ref
+                    .iter()
+                    .map(|&reference| LeafTriangle { shape: triangle_of(reference), reference })
+                    .collect(),
+                Vec::new(),
+            ),
             TriangleTest::Glassner => (
                 Vec::new(),
                 builder
                     .triangle_of_ref
                     .iter()
-                    .map(|&t| ProjectedTriangle::new(&triangles[t as usize]))
-                    // Only triangles with area are stored, and those always have a plane.
-                    .map(|p| p.unwrap_or(ProjectedTriangle::MISS))
+                    .map(|&reference| LeafTriangle {
+                        // Only triangles with area are stored, and those always have a plane.
+                        shape: ProjectedTriangle::new(&triangle_of(reference)).unwrap_or(ProjectedTriangle::MISS),
+                        reference,
+                    })
                     .collect(),
             ),
         };
@@ -138,14 +147,13 @@ impl Octree {
             degenerate_triangles: degenerate_triangles as u64,
             depth: builder.depth,
             memory_bytes: (builder.nodes.len() * std::mem::size_of::<Node>()
-                + builder.triangle_of_ref.len() * 4
-                + corners.len() * std::mem::size_of::<[Vec3; 3]>()
-                + projected.len() * std::mem::size_of::<ProjectedTriangle>()) as u64,
+                + corners.len() * std::mem::size_of::<LeafTriangle<[Vec3; 3]>>()
+                + projected.len() * std::mem::size_of::<LeafTriangle<ProjectedTriangle>>())
+                as u64,
         };
         let mut octree = Octree {
             bounds: root,
             nodes: builder.nodes,
-            triangle_of_ref: builder.triangle_of_ref,
             corners,
             projected,
             test: params.test,
@@ -156,6 +164,27 @@ impl Octree {
         };
         octree.stats.build_seconds = started.elapsed().as_secs_f64();
         octree
+    }
+}
+
+/// In a reference: the triangle's index in the scene.
+pub(super) const REFERENCE_TRIANGLE: u32 = (1 << 31) - 1;
+/// In a reference: set when the triangle sits in more than one leaf, so only those go through the mailbox.
+pub(super) const REFERENCE_SHARED: u32 = 1 << 31;
+
+/// Flags the references of triangles that sit in several leaves: a triangle in one leaf cannot be met twice by
+/// one ray, so its test needs no mailbox look-up.
+fn mark_shared_references(references: &mut [u32], triangle_count: usize) {
+    let mut leaves = vec![0u8; triangle_count];
+    for &triangle in references.iter() {
+        if let Some(count) = leaves.get_mut(triangle as usize) {
+            *count = count.saturating_add(1);
+        }
+    }
+    for reference in references.iter_mut() {
+        if leaves.get(*reference as usize).is_some_and(|&count| count > 1) {
+            *reference |= REFERENCE_SHARED;
+        }
     }
 }
 

@@ -86,12 +86,10 @@ pub struct Octree {
     bounds: Aabb,
     /// Every node; the root is node 0.
     nodes: Vec<Node>,
-    /// Per triangle reference (leaf order): the triangle's index in the scene, for the hit and the mailbox.
-    triangle_of_ref: Vec<u32>,
-    /// Per reference, the corners, when the octree answers with the watertight test.
-    corners: Vec<[Vec3; 3]>,
+    /// Per triangle reference (leaf order), the corners, when the octree answers with the watertight test.
+    corners: Vec<LeafTriangle<[Vec3; 3]>>,
     /// Per reference, the precomputed plane and edges, when it answers with the seed's projection test.
-    projected: Vec<ProjectedTriangle>,
+    projected: Vec<LeafTriangle<ProjectedTriangle>>,
     /// The test this octree's leaves are prepared for.
     test: TriangleTest,
     /// How many triangles the scene has (including degenerate ones), the size of a query's mailbox.
@@ -102,6 +100,16 @@ pub struct Octree {
     seed_step: f32,
     /// How the build went, for reports.
     stats: BuildStats,
+}
+
+/// A triangle as a leaf stores it: the test's data and the triangle's reference side by side, so a leaf's
+/// triangles are read in one pass over consecutive memory.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LeafTriangle<T> {
+    /// What the triangle test reads.
+    shape: T,
+    /// The triangle's index in the scene (the low 31 bits), and whether it sits in other leaves too.
+    reference: u32,
 }
 
 /// Per-thread state of the queries: reused from ray to ray, so tracing allocates nothing once it is warm.

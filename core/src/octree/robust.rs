@@ -9,7 +9,8 @@
 
 use glam::{BVec3A, Vec3, Vec3A};
 
-use super::{Octree, RayScratch};
+use super::build::{REFERENCE_SHARED, REFERENCE_TRIANGLE};
+use super::{LeafTriangle, Octree, RayScratch};
 use crate::geometry::glassner::{GlassnerRay, ProjectedTriangle};
 use crate::geometry::watertight::WatertightRay;
 use crate::geometry::{Hit, Ray, TriangleTest};
@@ -38,14 +39,14 @@ pub(super) trait LeafTest {
     /// A triangle as this test stores it in the leaves.
     type Primitive;
     /// The leaves' primitives, in reference order.
-    fn primitives(octree: &Octree) -> &[Self::Primitive];
+    fn primitives(octree: &Octree) -> &[LeafTriangle<Self::Primitive>];
     fn test(&self, primitive: &Self::Primitive, t_max: f32) -> Option<(f32, f32, f32)>;
 }
 
 impl LeafTest for WatertightRay {
     type Primitive = [Vec3; 3];
     #[inline(always)]
-    fn primitives(octree: &Octree) -> &[[Vec3; 3]] {
+    fn primitives(octree: &Octree) -> &[LeafTriangle<[Vec3; 3]>] {
         &octree.corners
     }
     #[inline(always)]
@@ -57,7 +58,7 @@ impl LeafTest for WatertightRay {
 impl LeafTest for GlassnerRay {
     type Primitive = ProjectedTriangle;
     #[inline(always)]
-    fn primitives(octree: &Octree) -> &[ProjectedTriangle] {
+    fn primitives(octree: &Octree) -> &[LeafTriangle<ProjectedTriangle>] {
         &octree.projected
     }
     #[inline(always)]
@@ -161,17 +162,14 @@ impl Octree {
             let Some(&node) = self.nodes.get(voxel.node as usize) else { continue };
             if node.is_leaf() {
                 let references = node.first as usize..node.first as usize + node.count as usize;
-                let (Some(triangles), Some(leaf)) =
-                    (self.triangle_of_ref.get(references.clone()), primitives.get(references))
-                else {
-                    continue;
-                };
-                for (&triangle, primitive) in triangles.iter().zip(leaf) {
-                    if !scratch.mailbox.first_visit(triangle) {
+                let Some(leaf) = primitives.get(references) else { continue };
+                for &LeafTriangle { ref shape, reference } in leaf {
+                    let triangle = reference & REFERENCE_TRIANGLE;
+                    if reference & REFERENCE_SHARED != 0 && !scratch.mailbox.first_visit(triangle) {
                         continue;
                     }
                     scratch.stats.triangle_tests += 1;
-                    if let Some((t, u, v)) = leaf_test.test(primitive, limit) {
+                    if let Some((t, u, v)) = leaf_test.test(shape, limit) {
                         if !found || best.is_before(t, triangle) {
                             best = Hit { t, triangle, u, v };
                             found = true;
@@ -191,15 +189,10 @@ impl Octree {
             let above_when_still = origin.cmpge(voxel.center);
             let first = ((zero & above_when_still) | (!zero & !(past ^ positive))).bitmask();
             let inside = !zero & plane_t.cmpgt(Vec3A::splat(voxel.t_enter)) & plane_t.cmplt(Vec3A::splat(voxel.t_exit));
-            let inside = inside.bitmask();
-            let mut crossings = [(f32::INFINITY, 0u32); 3];
-            let mut count = 0;
-            for axis in 0..3 {
-                if inside & (1 << axis) != 0 {
-                    crossings[count] = (plane_t[axis], 1 << axis);
-                    count += 1;
-                }
-            }
+            // Crossings outside the voxel move to infinity and sort last; `count` says how many are real.
+            let crossing_t = Vec3A::select(inside, plane_t, Vec3A::INFINITY);
+            let count = inside.bitmask().count_ones() as usize;
+            let mut crossings = [(crossing_t.x, 1u32), (crossing_t.y, 2), (crossing_t.z, 4)];
             sort3(&mut crossings);
 
             // The children in the order the ray meets them: the first, then one more per crossing. The later
@@ -241,16 +234,18 @@ impl Octree {
     }
 }
 
-/// Sorts three crossings by `t` (missing ones are at infinity and stay last).
+/// Sorts three crossings by `t` (missing ones are at infinity and stay last) with a sorting network of
+/// conditional moves: the order is different for every ray and voxel, so branches would mispredict.
 #[inline(always)]
 fn sort3(c: &mut [(f32, u32); 3]) {
-    if c[1].0 < c[0].0 {
-        c.swap(0, 1);
+    #[inline(always)]
+    fn order(c: &mut [(f32, u32); 3], i: usize, j: usize) {
+        let (a, b) = (c[i], c[j]);
+        let swap = b.0 < a.0;
+        c[i] = if swap { b } else { a };
+        c[j] = if swap { a } else { b };
     }
-    if c[2].0 < c[1].0 {
-        c.swap(1, 2);
-    }
-    if c[1].0 < c[0].0 {
-        c.swap(0, 1);
-    }
+    order(c, 0, 1);
+    order(c, 1, 2);
+    order(c, 0, 1);
 }

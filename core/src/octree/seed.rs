@@ -10,8 +10,9 @@
 
 use glam::Vec3;
 
+use super::build::{REFERENCE_SHARED, REFERENCE_TRIANGLE};
 use super::robust::{clip_to_box, LeafTest};
-use super::{Octree, RayScratch};
+use super::{LeafTriangle, Octree, RayScratch};
 use crate::geometry::glassner::GlassnerRay;
 use crate::geometry::watertight::WatertightRay;
 use crate::geometry::{Hit, Ray, TriangleTest};
@@ -46,15 +47,15 @@ impl Octree {
             let (node, min, max) = self.locate(point);
             scratch.stats.voxels_visited += 1;
             let references = node.first as usize..node.first as usize + node.count as usize;
-            let triangles = self.triangle_of_ref.get(references.clone()).unwrap_or_default();
             let leaf = T::primitives(self).get(references).unwrap_or_default();
-            for (&triangle, primitive) in triangles.iter().zip(leaf) {
-                if !scratch.mailbox.first_visit(triangle) {
+            for &LeafTriangle { ref shape, reference } in leaf {
+                let triangle = reference & REFERENCE_TRIANGLE;
+                if reference & REFERENCE_SHARED != 0 && !scratch.mailbox.first_visit(triangle) {
                     continue;
                 }
                 scratch.stats.triangle_tests += 1;
                 let limit = best.map_or(t_max, |b| b.t.next_up());
-                if let Some((hit_t, u, v)) = leaf_test.test(primitive, limit) {
+                if let Some((hit_t, u, v)) = leaf_test.test(shape, limit) {
                     if best.is_none_or(|b| b.is_before(hit_t, triangle)) {
                         best = Some(Hit { t: hit_t, triangle, u, v });
                     }
