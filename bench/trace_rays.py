@@ -48,8 +48,32 @@ def compare(model, ray_file, a, b):
 def main():
     p = argparse.ArgumentParser()
     p.add_argument("--out", default=os.path.join(ROOT, "bench-out"))
+    p.add_argument("--only", choices=["speed", "params"], help="run one part")
     a = p.parse_args()
     os.makedirs(a.out, exist_ok=True)
+    if a.only != "params":
+        speed_and_cracks(a)
+    if a.only != "speed":
+        octree_parameters(a)
+
+
+def octree_parameters(a):
+    print("\n### Octree parameters (stanford-bunny, one thread, robust traversal, watertight test)\n")
+    print("| leaf threshold | max depth | build s | nodes | references | memory MB | primary Mrays/s | random Mrays/s |")
+    print("|---|---|---|---|---|---|---|---|")
+    model = "stanford-bunny"
+    primary, random = rays(a.out, model, "primary"), rays(a.out, model, "random")
+    for threshold in [4, 8, 16, 32]:
+        for depth in [8, 10, 12]:
+            flags = ["--leaf-threshold", str(threshold), "--max-depth", str(depth)]
+            p, _ = farm(a.out, model, primary, "params", *flags)
+            r, _ = farm(a.out, model, random, "params", *flags)
+            print(f"| {threshold} | {depth} | {p['build_s']:.3f} | {p['octree_nodes']} | {p['octree_references']} | "
+                  f"{p['octree_memory_bytes'] / 1e6:.1f} | {p['mrays_per_s']:.2f} | {r['mrays_per_s']:.2f} |")
+            sys.stdout.flush()
+
+
+def speed_and_cracks(a):
 
     print("### Speed, one thread, against Embree 4 on the same rays\n")
     print("| model | rays | tilefarm Mrays/s (robust, watertight) | Embree fast Mrays/s | ratio | seed traversal Mrays/s | Glassner test Mrays/s | agreement with Embree |")
