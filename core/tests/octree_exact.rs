@@ -105,3 +105,30 @@ fn the_culled_reference_equals_testing_every_triangle() {
         assert_eq!(culled, every, "{ray:?}");
     }
 }
+
+/// The benchmark form: `FARM_EXACT_RAYS=1000000 cargo test --release -p farm-core --test octree_exact --
+/// --ignored --nocapture` prints, per model, how many of that many random rays the robust and the seed
+/// traversal answer differently from brute force (BENCHMARKS.md).
+#[test]
+#[ignore]
+fn exactness_table() {
+    let n = std::env::var("FARM_EXACT_RAYS").ok().and_then(|v| v.parse().ok()).unwrap_or(1_000_000);
+    let models = std::env::var("FARM_EXACT_MODELS").unwrap_or_else(|_| "suzanne,teapot,spot,cow,fandisk".into());
+    println!("| model | rays | robust: differs from brute force | seed: wrong or missed nearest hit |");
+    println!("|---|---|---|---|");
+    for name in models.split(',') {
+        let triangles = load_model(name);
+        let octree = Octree::build(&triangles, OctreeParams::default());
+        let brute = BruteForce::new(&triangles, TriangleTest::Watertight);
+        let mut scratch = RayScratch::new(&octree);
+        let (mut robust_wrong, mut seed_wrong) = (0, 0);
+        for ray in random_rays(&triangles, n, 1) {
+            let expected = brute.nearest(&ray, f32::INFINITY).map(|h| (h.triangle, h.t.to_bits()));
+            let robust = octree.nearest(&ray, f32::INFINITY, Traversal::Robust, &mut scratch);
+            let seed = octree.nearest(&ray, f32::INFINITY, Traversal::Seed, &mut scratch);
+            robust_wrong += (robust.map(|h| (h.triangle, h.t.to_bits())) != expected) as usize;
+            seed_wrong += (seed.map(|h| (h.triangle, h.t.to_bits())) != expected) as usize;
+        }
+        println!("| {name} | {n} | {robust_wrong} | {seed_wrong} |");
+    }
+}
