@@ -48,13 +48,29 @@ def compare(model, ray_file, a, b):
 def main():
     p = argparse.ArgumentParser()
     p.add_argument("--out", default=os.path.join(ROOT, "bench-out"))
-    p.add_argument("--only", choices=["speed", "params"], help="run one part")
+    p.add_argument("--only", choices=["speed", "params", "agreement"], help="run one part")
     a = p.parse_args()
     os.makedirs(a.out, exist_ok=True)
-    if a.only != "params":
+    if a.only in (None, "speed"):
         speed_and_cracks(a)
-    if a.only != "speed":
+    if a.only in (None, "params"):
         octree_parameters(a)
+    if a.only in (None, "agreement"):
+        agreement(a)
+
+
+def agreement(a):
+    print("\n### Agreement with Embree 4 (fast mode) on every shared model, tilefarm's defaults\n")
+    print("| model | kind | rays | agree_frac | tilefarm miss, Embree hit | tilefarm hit, Embree miss |")
+    print("|---|---|---|---|---|---|")
+    for model in ["stanford-bunny", "nefertiti", "fandisk", "teapot", "spot", "cow", "suzanne"]:
+        for kind in ["primary", "random"]:
+            r = rays(a.out, model, kind)
+            _, ours = farm(a.out, model, r, "robust")
+            _, fast = embree(a.out, model, r, False)
+            c = compare(model, r, ours, fast)
+            print(f"| {model} | {kind} | {c['rays']} | {c['agree_frac']:.6f} | {c['a_miss_b_hit']} | {c['a_hit_b_miss']} |")
+            sys.stdout.flush()
 
 
 def octree_parameters(a):
