@@ -11,9 +11,15 @@
 //!   the watertight Woop-Benthin-Wald test) and the exact triangle-box overlap test the octree builds with.
 //! - [`octree`]: the seed's octree: build, the robust front-to-back traversal, and the seed's stepping
 //!   traversal kept for comparison.
+//! - [`shading`]: the Whitted shading model: normals, reflection and refraction directions, Fresnel, ray
+//!   offsets, and the recursive shader.
+//! - [`render`]: the prepared scene, the camera, tiles, the image and its PNG/EXR files, local rendering on
+//!   all cores, and the built-in default scene.
 //! - [`rays`]: the raw ray and hit files that `farm trace-rays` shares with `../shared/peers/raykit.py`.
 
 pub mod geometry;
 pub mod octree;
 pub mod rays;
+pub mod render;
 pub mod scene;
+pub mod shading;

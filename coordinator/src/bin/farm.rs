@@ -3,9 +3,11 @@
 use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
+use farm_coordinator::render_cmd::{self, RenderArgs};
 use farm_coordinator::trace_rays::{self, TraceRaysArgs};
 use farm_core::geometry::TriangleTest;
 use farm_core::octree::{OctreeParams, Traversal};
+use farm_core::render::{LocalOptions, RenderOverrides};
 
 #[derive(Parser)]
 #[command(name = "farm", version, about = "tilefarm: a distributed Whitted-style tile-render farm")]
@@ -16,6 +18,39 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Renders a scene on this machine's cores and writes a PNG (sRGB) or EXR (linear); prints one summary line.
+    Render {
+        /// The scene file (TOML); without one, the built-in Cornell box with a mirror and a glass ball.
+        scene: Option<PathBuf>,
+        /// The image to write: .png (8-bit sRGB, or 16-bit with --png16) or .exr (linear float).
+        #[arg(short, long, default_value = "render.png")]
+        output: PathBuf,
+        /// Image width in pixels (default: the width in the scene file).
+        #[arg(long)]
+        width: Option<u32>,
+        /// Image height in pixels (default: the scene's).
+        #[arg(long)]
+        height: Option<u32>,
+        /// Samples per pixel, a perfect square: n*n samples on a grid (default: the scene's).
+        #[arg(long)]
+        spp: Option<u32>,
+        /// Reflection/refraction bounce limit (default: the scene's).
+        #[arg(long)]
+        max_depth: Option<u32>,
+        /// Rendering threads (default: all cores).
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+        threads: Option<u32>,
+        /// Tile side in pixels; changes the speed, never the image.
+        #[arg(long, default_value_t = LocalOptions::DEFAULT_TILE_SIZE)]
+        #[arg(value_parser = clap::value_parser!(u32).range(1..))]
+        tile: u32,
+        /// Write a 16-bit PNG instead of an 8-bit one.
+        #[arg(long)]
+        png16: bool,
+        /// Also write the summary as JSON to this file.
+        #[arg(long)]
+        stats_json: Option<PathBuf>,
+    },
     /// Nearest hits for a file of rays (the raw formats of shared/peers/raykit.py); prints one JSON line last.
     TraceRays {
         /// The mesh (OBJ); triangle i is the i-th triangle of the file after fan-splitting polygons.
@@ -44,13 +79,46 @@ enum Command {
 
 fn main() {
     if let Err(error) = run(Cli::parse()) {
-        eprintln!("farm: {error:#}");
+        eprintln!("farm: {}", one_line(&error));
         std::process::exit(1);
     }
 }
 
+/// The error and its causes on one line, like `{:#}`, but leaving out a cause whose text the line already
+/// holds: the core's errors put their source's text in their own message, and it should show once.
+fn one_line(error: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for cause in error.chain() {
+        let text = cause.to_string();
+        if line.contains(&text) {
+            continue;
+        }
+        if !line.is_empty() {
+            line.push_str(": ");
+        }
+        line.push_str(&text);
+    }
+    line.replace('\n', "; ")
+}
+
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Render { scene, output, width, height, spp, max_depth, threads, tile, png16, stats_json } => {
+            let threads = match threads {
+                Some(threads) => threads as usize,
+                None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+            };
+            let args = RenderArgs {
+                scene,
+                output,
+                overrides: RenderOverrides { width, height, spp, max_depth },
+                threads,
+                tile_size: tile,
+                png16,
+                stats_json,
+            };
+            println!("{}", render_cmd::run(&args)?.summary_line());
+        }
         Command::TraceRays { mesh, rays, hits, threads, test, traversal, leaf_threshold, max_depth } => {
             let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
             let args = TraceRaysArgs {

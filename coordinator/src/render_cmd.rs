@@ -1,0 +1,168 @@
+//! `farm render`: renders a scene (or the built-in Cornell box) on this machine's cores and writes a PNG or EXR.
+//!
+//! It runs the same load, prepare and tile steps a farm job runs ([`farm_core::render`]), so a local render and
+//! a farm render of the same scene and settings are the same bytes. A progress bar (tiles done, ETA) goes to
+//! stderr when it is a terminal; the caller prints [`RenderReport::summary_line`] at the end.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{bail, Context};
+use farm_core::render::{
+    default_scene, render_image, write_image, ImageFormat, LocalOptions, PreparedScene, RayCounts, RenderOverrides,
+    Tile,
+};
+use farm_core::scene::Scene;
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::Serialize;
+
+/// What to render and how, from the command line.
+#[derive(Debug, Clone)]
+pub struct RenderArgs {
+    /// The scene file; `None` renders the built-in default scene.
+    pub scene: Option<PathBuf>,
+    /// The image file; its extension (`.png` or `.exr`) picks the format.
+    pub output: PathBuf,
+    /// Image size, samples and depth that replace the scene file's.
+    pub overrides: RenderOverrides,
+    /// Rendering threads.
+    pub threads: usize,
+    /// The tile side in pixels.
+    pub tile_size: u32,
+    /// Whether a PNG gets 16 bits per channel instead of 8.
+    pub png16: bool,
+    /// Where to write the report as JSON, if anywhere.
+    pub stats_json: Option<PathBuf>,
+}
+
+/// What a render did and cost: the summary line, and the `--stats-json` file.
+#[derive(Debug, Clone, Serialize)]
+pub struct RenderReport {
+    /// The scene file, or the default scene's bundle name.
+    pub scene: String,
+    /// The image file written.
+    pub output: String,
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// Samples per pixel.
+    pub spp: u32,
+    /// The bounce limit.
+    pub max_depth: u32,
+    /// Rendering threads.
+    pub threads: usize,
+    /// Tile side in pixels.
+    pub tile_size: u32,
+    /// Triangles in the scene, degenerate ones included.
+    pub triangles: u64,
+    /// Octree nodes, inner and leaves.
+    pub octree_nodes: u64,
+    /// Octree build time, seconds.
+    pub octree_build_s: f64,
+    /// Rays traced, by kind.
+    pub rays: RayCounts,
+    /// All rays traced.
+    pub rays_total: u64,
+    /// Time spent rendering tiles (not loading, building or writing), seconds.
+    pub render_s: f64,
+    /// Millions of rays of all kinds per second of `render_s`.
+    pub mrays_per_s: f64,
+    /// The whole command, from start to the image on disk, seconds.
+    pub wall_s: f64,
+}
+
+impl RenderReport {
+    /// The one line `farm render` ends with.
+    pub fn summary_line(&self) -> String {
+        let rays = &self.rays;
+        format!(
+            "{}: {} triangles, octree {} nodes built in {:.3} s; {}x{} at {} spp: rays {} primary, {} shadow, \
+             {} reflected, {} refracted ({} total) in {:.3} s on {} threads = {:.2} Mrays/s; wall {:.3} s; \
+             wrote {}",
+            self.scene,
+            self.triangles,
+            self.octree_nodes,
+            self.octree_build_s,
+            self.width,
+            self.height,
+            self.spp,
+            rays.primary,
+            rays.shadow,
+            rays.reflected,
+            rays.refracted,
+            self.rays_total,
+            self.render_s,
+            self.threads,
+            self.mrays_per_s,
+            self.wall_s,
+            self.output,
+        )
+    }
+}
+
+/// Renders the image and writes it (and the JSON report if asked for).
+pub fn run(args: &RenderArgs) -> anyhow::Result<RenderReport> {
+    let started = Instant::now();
+    // Checked before any work, so a mistyped name fails at once rather than after the render.
+    let format = match (ImageFormat::from_path(&args.output)?, args.png16) {
+        (ImageFormat::Png8, true) => ImageFormat::Png16,
+        (ImageFormat::Exr, true) => {
+            bail!("--png16 applies to PNG output only; an EXR always holds 32-bit floats")
+        }
+        (format, _) => format,
+    };
+    let (scene, scene_name) = match &args.scene {
+        Some(path) => (Scene::from_file(path)?, path.display().to_string()),
+        None => (
+            default_scene().context("loading the built-in default scene")?,
+            farm_core::render::default_scene::DEFAULT_SCENE_NAME.to_owned(),
+        ),
+    };
+    for warning in &scene.warnings {
+        eprintln!("farm: warning: {warning}");
+    }
+    let settings = args.overrides.apply(&scene.render)?;
+    let triangles = scene.triangles.len() as u64;
+    let prepared = PreparedScene::prepare(scene);
+    let build = *prepared.octree().stats();
+
+    let options = LocalOptions { threads: args.threads, tile_size: args.tile_size };
+    let tiles = Tile::grid(settings.width, settings.height, args.tile_size.max(1)).count();
+    let progress = ProgressBar::new(tiles as u64);
+    progress.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} tiles, {elapsed} elapsed, ETA {eta}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let rendering = Instant::now();
+    let rendered = render_image(&prepared, &settings, options, &|_| progress.inc(1));
+    let render_s = rendering.elapsed().as_secs_f64();
+    progress.finish_and_clear();
+    let rendered = rendered?;
+
+    write_image(&rendered.image, format, &args.output)?;
+    let rays_total = rendered.rays.total();
+    let report = RenderReport {
+        scene: scene_name,
+        output: args.output.display().to_string(),
+        width: settings.width,
+        height: settings.height,
+        spp: settings.spp,
+        max_depth: settings.max_depth,
+        threads: args.threads,
+        tile_size: args.tile_size,
+        triangles,
+        octree_nodes: build.nodes,
+        octree_build_s: build.build_seconds,
+        rays: rendered.rays,
+        rays_total,
+        render_s,
+        mrays_per_s: rays_total as f64 / render_s.max(1e-9) / 1e6,
+        wall_s: started.elapsed().as_secs_f64(),
+    };
+    if let Some(path) = &args.stats_json {
+        let json = serde_json::to_string_pretty(&report)?;
+        std::fs::write(path, json + "\n").with_context(|| format!("writing the statistics to {}", path.display()))?;
+    }
+    Ok(report)
+}

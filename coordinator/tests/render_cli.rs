@@ -1,0 +1,148 @@
+//! `farm render` as a user runs it: the built binary, the built-in scene, a temporary directory.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// A fresh directory for one test, removed when dropped.
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new(name: &str) -> TempDir {
+        let path = std::env::temp_dir().join(format!("farm-render-cli-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&path);
+        if let Err(error) = std::fs::create_dir_all(&path) {
+            panic!("creating {}: {error}", path.display());
+        }
+        TempDir(path)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn farm(args: &[&str]) -> Output {
+    match Command::new(env!("CARGO_BIN_EXE_farm")).args(args).output() {
+        Ok(output) => output,
+        Err(error) => panic!("running farm: {error}"),
+    }
+}
+
+fn text(bytes: &[u8]) -> String {
+    String::from_utf8_lossy(bytes).into_owned()
+}
+
+/// The width and height in a PNG's IHDR chunk, which always comes first.
+fn png_size(path: &Path) -> (u32, u32) {
+    let bytes = match std::fs::read(path) {
+        Ok(bytes) => bytes,
+        Err(error) => panic!("reading {}: {error}", path.display()),
+    };
+    assert!(bytes.len() > 24, "{} is too short for a PNG", path.display());
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "not a PNG signature");
+    assert_eq!(&bytes[12..16], b"IHDR");
+    let word = |at: usize| u32::from_be_bytes([bytes[at], bytes[at + 1], bytes[at + 2], bytes[at + 3]]);
+    (word(16), word(20))
+}
+
+/// A failed run: non-zero exit, one line on stderr starting `farm: `, and no panic.
+fn assert_one_clear_error(output: &Output, mentions: &str) {
+    let stderr = text(&output.stderr);
+    assert!(!output.status.success(), "exit status {:?}", output.status);
+    assert_eq!(stderr.lines().count(), 1, "stderr: {stderr:?}");
+    assert!(stderr.starts_with("farm: "), "stderr: {stderr:?}");
+    assert!(stderr.contains(mentions), "stderr: {stderr:?}");
+    assert!(!stderr.contains("panicked"), "stderr: {stderr:?}");
+}
+
+#[test]
+fn renders_the_default_scene_at_a_small_size() {
+    let dir = TempDir::new("default");
+    let image = dir.0.join("small.png");
+    let stats = dir.0.join("stats.json");
+    let image_arg = image.display().to_string();
+    let stats_arg = stats.display().to_string();
+    let output = farm(&[
+        "render",
+        "-o",
+        &image_arg,
+        "--width",
+        "64",
+        "--height",
+        "48",
+        "--spp",
+        "1",
+        "--threads",
+        "2",
+        "--tile",
+        "7",
+        "--stats-json",
+        &stats_arg,
+    ]);
+    assert!(output.status.success(), "stderr: {}", text(&output.stderr));
+    assert_eq!(png_size(&image), (64, 48));
+    let stdout = text(&output.stdout);
+    assert_eq!(stdout.lines().count(), 1, "stdout: {stdout:?}");
+    for word in ["triangles", "primary", "shadow", "reflected", "refracted", "Mrays/s"] {
+        assert!(stdout.contains(word), "{word} missing from {stdout:?}");
+    }
+    let json: serde_json::Value = match std::fs::read_to_string(&stats) {
+        Ok(json) => match serde_json::from_str(&json) {
+            Ok(value) => value,
+            Err(error) => panic!("stats JSON: {error}"),
+        },
+        Err(error) => panic!("reading the stats: {error}"),
+    };
+    assert_eq!(json["width"], 64);
+    assert_eq!(json["rays"]["primary"], 64 * 48);
+    assert!(json["rays"]["shadow"].as_u64().is_some_and(|n| n > 0));
+}
+
+#[test]
+fn a_16_bit_png_and_an_exr_can_be_written() {
+    let dir = TempDir::new("formats");
+    let png = dir.0.join("deep.png").display().to_string();
+    let output = farm(&["render", "-o", &png, "--width", "16", "--height", "12", "--png16"]);
+    assert!(output.status.success(), "{}", text(&output.stderr));
+    let bytes = std::fs::read(&png).unwrap_or_default();
+    assert_eq!(bytes.get(24), Some(&16), "bit depth");
+    let exr = dir.0.join("linear.exr").display().to_string();
+    let output = farm(&["render", "-o", &exr, "--width", "16", "--height", "12"]);
+    assert!(output.status.success(), "{}", text(&output.stderr));
+    let bytes = std::fs::read(&exr).unwrap_or_default();
+    assert_eq!(bytes.get(..4), Some(&[0x76, 0x2f, 0x31, 0x01][..]), "EXR magic");
+}
+
+#[test]
+fn a_missing_scene_file_is_one_clear_error() {
+    let dir = TempDir::new("missing");
+    let scene = dir.0.join("nowhere.toml").display().to_string();
+    let out = dir.0.join("out.png").display().to_string();
+    let output = farm(&["render", &scene, "-o", &out]);
+    assert_one_clear_error(&output, "nowhere.toml");
+    assert!(!Path::new(&out).exists());
+}
+
+#[test]
+fn a_malformed_scene_file_is_one_clear_error() {
+    let dir = TempDir::new("malformed");
+    let scene = dir.0.join("broken.toml");
+    if let Err(error) = std::fs::write(&scene, "[camera]\neye = [0, 0\nfov_y = 40\n") {
+        panic!("writing the scene: {error}");
+    }
+    let out = dir.0.join("out.png").display().to_string();
+    let output = farm(&["render", &scene.display().to_string(), "-o", &out]);
+    assert_one_clear_error(&output, "broken.toml");
+    assert!(!Path::new(&out).exists());
+}
+
+#[test]
+fn bad_settings_are_one_clear_error() {
+    let dir = TempDir::new("settings");
+    let out = dir.0.join("out.png").display().to_string();
+    assert_one_clear_error(&farm(&["render", "-o", &out, "--spp", "3"]), "perfect square");
+    let jpeg = dir.0.join("out.jpg").display().to_string();
+    assert_one_clear_error(&farm(&["render", "-o", &jpeg]), "out.jpg");
+}

@@ -1,0 +1,40 @@
+//! Rendering: from a loaded scene to image files, the same way on one machine and on the farm.
+//!
+//! ```text
+//! Scene ── PreparedScene::prepare ──> PreparedScene        octree built, immutable from here on
+//!        └─ render_tile(&prepared, &settings, tile) ──> TilePixels   linear f32 RGB, a pure function
+//!           └─ Image::insert, for every tile ──> Image ──> encode / write_image: PNG (sRGB) or EXR (linear)
+//! ```
+//! - [`prepared`]: [`PreparedScene`], what a farm ships to its workers.
+//! - [`settings`]: the per-job settings (size, samples, depth) and their checks.
+//! - [`camera`]: the pinhole camera's primary rays.
+//! - [`tile`]: [`Tile`] and [`render_tile`], the sampling of each pixel.
+//! - [`image`](mod@image): [`Image`], the assembled linear image.
+//! - [`encode`](mod@encode): PNG and EXR files.
+//! - [`local`]: [`render_image`], every tile on this machine's cores.
+//! - [`default_scene`](mod@default_scene): the built-in Cornell box.
+//! - [`error`](mod@error): [`RenderError`].
+//!
+//! Shading itself is [`crate::shading`].
+
+pub mod camera;
+pub mod default_scene;
+pub mod encode;
+pub mod error;
+pub mod image;
+pub mod local;
+pub mod prepared;
+pub mod settings;
+pub mod tile;
+
+pub use camera::PrimaryRays;
+pub use default_scene::{default_scene, default_scene_bundle};
+pub use encode::{encode, linear_to_srgb, write_image, ImageFormat};
+pub use error::RenderError;
+pub use image::Image;
+pub use local::{render_image, LocalOptions, RenderedImage};
+pub use prepared::PreparedScene;
+pub use settings::{check_settings, RenderOverrides};
+pub use tile::{render_tile, render_tile_with, Tile, TilePixels};
+
+pub use crate::shading::RayCounts;

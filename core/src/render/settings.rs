@@ -1,0 +1,62 @@
+//! The per-job render settings: the scene file's `[render]` table with the image size, samples and bounce limit
+//! optionally overridden (by `farm render --width ...`, or by a job), and checked again, since a job need not
+//! come from a validated scene file.
+
+use crate::scene::RenderSettings;
+
+use super::error::RenderError;
+
+/// Values that replace the scene file's; `None` keeps the file's.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RenderOverrides {
+    /// Image width in pixels.
+    pub width: Option<u32>,
+    /// Image height in pixels.
+    pub height: Option<u32>,
+    /// Samples per pixel, a perfect square.
+    pub spp: Option<u32>,
+    /// The bounce limit.
+    pub max_depth: Option<u32>,
+}
+
+impl RenderOverrides {
+    /// `base` with these values put in, checked with [`check_settings`].
+    pub fn apply(&self, base: &RenderSettings) -> Result<RenderSettings, RenderError> {
+        let settings = RenderSettings {
+            width: self.width.unwrap_or(base.width),
+            height: self.height.unwrap_or(base.height),
+            spp: self.spp.unwrap_or(base.spp),
+            max_depth: self.max_depth.unwrap_or(base.max_depth),
+            ..*base
+        };
+        check_settings(&settings)?;
+        Ok(settings)
+    }
+}
+
+/// Checks the settings that rendering relies on, with the scene file's limits: the size and samples that
+/// bound the memory and the work, a perfect square of samples for the sample grid, and the bounce limit that
+/// bounds the recursion.
+pub fn check_settings(settings: &RenderSettings) -> Result<(), RenderError> {
+    let max_size = RenderSettings::MAX_SIZE;
+    for (setting, value) in [("width", settings.width), ("height", settings.height)] {
+        if !(1..=max_size).contains(&value) {
+            return Err(RenderError::invalid(setting, format!("{value} is not in 1..={max_size}")));
+        }
+    }
+    let spp = settings.spp;
+    if !(1..=RenderSettings::MAX_SPP).contains(&spp) {
+        return Err(RenderError::invalid("spp", format!("{spp} is not in 1..={}", RenderSettings::MAX_SPP)));
+    }
+    let side = settings.samples_per_side();
+    if side * side != spp {
+        return Err(RenderError::invalid("spp", format!("{spp} is not a perfect square (use 1, 4, 9, 16, 25, ...)")));
+    }
+    if settings.max_depth > RenderSettings::MAX_DEPTH {
+        return Err(RenderError::invalid(
+            "max_depth",
+            format!("{} is more than {}", settings.max_depth, RenderSettings::MAX_DEPTH),
+        ));
+    }
+    Ok(())
+}

@@ -1,0 +1,115 @@
+//! Tiles: the unit of work. [`render_tile`] computes a rectangle of pixels from the prepared scene, the
+//! settings and the rectangle alone, so any machine, thread or tiling gives the same pixels.
+//!
+//! # A pixel
+//! With `spp = n * n`, pixel `(x, y)` is the mean (a box filter) of `n * n` primary rays through the image
+//! positions `(x + (i + 0.5) / n, y + (j + 0.5) / n)`, `i, j = 0 .. n`: a regular grid, not random jitter, so
+//! nothing depends on where a random sequence starts. Samples are summed in a fixed order, and no value is
+//! shared between pixels, which is why the bytes do not depend on the tile size or the thread count.
+
+use serde::{Deserialize, Serialize};
+
+use crate::octree::RayScratch;
+use crate::scene::RenderSettings;
+use crate::shading::{RayCounts, Whitted};
+
+use super::camera::PrimaryRays;
+use super::error::RenderError;
+use super::prepared::PreparedScene;
+use super::settings::check_settings;
+
+/// A rectangle of pixels: columns `x .. x + width`, rows `y .. y + height`, row 0 at the top.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct Tile {
+    /// The leftmost column.
+    pub x: u32,
+    /// The top row.
+    pub y: u32,
+    /// Columns in the tile.
+    pub width: u32,
+    /// Rows in the tile.
+    pub height: u32,
+}
+
+/// The pixels of one tile, linear RGB, and what it cost.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TilePixels {
+    /// Which pixels these are.
+    pub tile: Tile,
+    /// Linear RGB per pixel, row by row from the tile's top-left, unclamped (so an EXR keeps highlights
+    /// above 1).
+    pub pixels: Vec<[f32; 3]>,
+    /// The rays traced for this tile, by kind.
+    pub rays: RayCounts,
+}
+
+impl Tile {
+    /// The tiles covering a `width` x `height` image, `size` x `size` pixels each (smaller at the right and
+    /// bottom edges), row by row from the top-left. A `size` of 0 is taken as 1.
+    pub fn grid(width: u32, height: u32, size: u32) -> impl Iterator<Item = Tile> {
+        let size = size.max(1);
+        (0..height.div_ceil(size)).flat_map(move |row| {
+            (0..width.div_ceil(size)).map(move |column| {
+                let (x, y) = (column * size, row * size);
+                Tile { x, y, width: size.min(width - x), height: size.min(height - y) }
+            })
+        })
+    }
+
+    /// The number of pixels in the tile.
+    pub fn pixel_count(&self) -> usize {
+        self.width as usize * self.height as usize
+    }
+
+    /// Whether the tile is not empty and lies inside a `width` x `height` image.
+    pub fn fits(&self, width: u32, height: u32) -> bool {
+        let inside = |start: u32, length: u32, limit: u32| {
+            length > 0 && start.checked_add(length).is_some_and(|end| end <= limit)
+        };
+        inside(self.x, self.width, width) && inside(self.y, self.height, height)
+    }
+}
+
+/// Renders one tile of the image that `settings` describes, with a fresh [`RayScratch`]. A render of many
+/// tiles on one thread should keep one scratch and call [`render_tile_with`] instead.
+pub fn render_tile(prepared: &PreparedScene, settings: &RenderSettings, tile: Tile) -> Result<TilePixels, RenderError> {
+    let mut scratch = RayScratch::new(prepared.octree());
+    render_tile_with(prepared, settings, tile, &mut scratch)
+}
+
+/// Renders one tile, reusing the calling thread's `scratch` (made for this prepared scene's octree), so the
+/// rays allocate nothing; only the tile's pixel buffer is allocated.
+pub fn render_tile_with(
+    prepared: &PreparedScene,
+    settings: &RenderSettings,
+    tile: Tile,
+    scratch: &mut RayScratch,
+) -> Result<TilePixels, RenderError> {
+    check_settings(settings)?;
+    if !tile.fits(settings.width, settings.height) {
+        return Err(RenderError::TileOutside { tile, width: settings.width, height: settings.height });
+    }
+    let scene = prepared.scene();
+    let camera = PrimaryRays::new(&scene.camera, settings.width, settings.height);
+    let shader = Whitted::new(scene, prepared.octree(), settings);
+    let side = settings.samples_per_side();
+    let (n, spp) = (side as f32, settings.spp as f32);
+    let mut rays = RayCounts::default();
+    let mut pixels = Vec::with_capacity(tile.pixel_count());
+    for y in tile.y..tile.y + tile.height {
+        for x in tile.x..tile.x + tile.width {
+            let mut sum = glam::Vec3::ZERO;
+            for j in 0..side {
+                let py = y as f32 + (j as f32 + 0.5) / n;
+                for i in 0..side {
+                    let px = x as f32 + (i as f32 + 0.5) / n;
+                    let ray = camera.ray(px, py);
+                    rays.primary += 1;
+                    sum += shader.radiance(&ray, 0, scratch, &mut rays);
+                }
+            }
+            pixels.push((sum / spp).to_array());
+        }
+    }
+    Ok(TilePixels { tile, pixels, rays })
+}

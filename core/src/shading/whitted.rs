@@ -1,0 +1,220 @@
+//! [`Whitted`]: the recursive evaluation of the shading formula of [`crate::shading`] along one ray.
+//!
+//! # At each hit
+//! 1. The point is rebuilt from the hit's barycentrics (more accurate than `origin + t d`, and what
+//!    [`offset`](super::offset) expects), and its normals are found ([`SurfaceNormals`]).
+//! 2. Ambient: `ka * [render] ambient`.
+//! 3. Each light on the viewer's side of the surface (seen against the geometric normal) whose unshadowed
+//!    contribution is not zero gets a shadow ray. Light arriving at a surface is `color * intensity`, divided
+//!    by the squared distance with `[render] falloff = "inverse_square"`; `R` is the light direction mirrored
+//!    about the shading normal and `V` points back along the ray. Every triangle blocks shadow rays, glass
+//!    included: light that passes through transparent objects reaches surfaces only through the caustics
+//!    pass, not through shadow rays, so a glass ball casts a full shadow here.
+//! 4. Below `max_depth` bounces: a reflected ray in the mirror direction about the shading normal, and a
+//!    refracted ray by Snell's law. Whether the ray enters (`eta = 1 / ior`) or leaves (`eta = ior`) is decided
+//!    by the geometric normal's winding, so closed meshes must be wound outwards. Without `fresnel` the weights
+//!    are `kr` and `kt`, and under total internal reflection the refracted ray is dropped and `kt` is added to
+//!    the reflection's weight. With `fresnel` they are `kr R` and `kt (1 - R)` with `R` the exact dielectric
+//!    reflectance ([`fresnel`]), which is 1 under total internal reflection.
+//!
+//! Only what contributes is traced: no shadow ray for a light behind the surface or one whose diffuse and
+//! specular terms are both zero, no reflected ray when its weight is zero, no refracted ray when `kt` is zero.
+//! A ray that hits nothing returns `[render] background`. Each hit costs one stack frame and no allocation.
+//! With both reflection and refraction, a ray can fan out into up to `2^max_depth` rays, which is why the
+//! default depth is small.
+
+use glam::Vec3;
+
+use super::counts::RayCounts;
+use super::directions::{reflect, refract};
+use super::fresnel;
+use super::normal::SurfaceNormals;
+use super::offset::{corner_magnitude, offset_origin};
+use crate::geometry::Ray;
+use crate::octree::{Octree, RayScratch};
+use crate::scene::{Falloff, Material, RenderSettings, Scene, Triangle};
+
+/// The shader: a scene, its octree and the settings that shading depends on, borrowed for a tile.
+#[derive(Debug, Clone, Copy)]
+pub struct Whitted<'a> {
+    /// The triangles, materials and lights the rays meet.
+    scene: &'a Scene,
+    /// Answers the nearest-hit and shadow queries over `scene`'s triangles.
+    octree: &'a Octree,
+    /// Ambient light, background, falloff and the bounce limit.
+    settings: &'a RenderSettings,
+}
+
+/// Where a ray hit, as the lighting and the secondary rays need it.
+struct Surface {
+    /// The hit point, from the barycentrics.
+    point: Vec3,
+    /// The normals there, turned to the viewer.
+    normals: SurfaceNormals,
+    /// The scale of the rounding errors on the triangle, for the offsets of the rays that leave it.
+    magnitude: f32,
+}
+
+/// A secondary ray to trace and what its colour is multiplied by.
+struct Branch {
+    /// Its unit direction.
+    direction: Vec3,
+    /// Its weight per channel.
+    weight: Vec3,
+}
+
+impl<'a> Whitted<'a> {
+    /// A shader for `scene`, whose triangles `octree` was built over.
+    pub fn new(scene: &'a Scene, octree: &'a Octree, settings: &'a RenderSettings) -> Whitted<'a> {
+        Whitted { scene, octree, settings }
+    }
+
+    /// The colour `ray` brings back; its direction must be a unit vector (shadow ray distances and the
+    /// shading dot products rely on it). `depth` is the number of bounces before this ray: 0 for a primary
+    /// ray. Counts the shadow and secondary rays it traces (not `ray` itself) into `rays`.
+    pub fn radiance(&self, ray: &Ray, depth: u32, scratch: &mut RayScratch, rays: &mut RayCounts) -> Vec3 {
+        let background = self.settings.background;
+        let Some(hit) = self.octree.nearest_robust(ray, f32::INFINITY, scratch) else {
+            return background;
+        };
+        // A prepared scene arrives over the network; indices that do not fit it are shown as a miss rather
+        // than trusted.
+        let Some(triangle) = self.scene.triangles.get(hit.triangle as usize) else {
+            return background;
+        };
+        let Some(material) = self.scene.materials.get(triangle.material as usize) else {
+            return background;
+        };
+        let surface = Surface {
+            point: barycentric_point(triangle, hit.u, hit.v),
+            normals: SurfaceNormals::at(triangle, hit.u, hit.v, ray.direction),
+            magnitude: corner_magnitude(&triangle.positions),
+        };
+        let view = -ray.direction;
+
+        let mut colour = material.ka * self.settings.ambient;
+        colour += self.direct(&surface, view, material, scratch, rays);
+        if depth >= self.settings.max_depth {
+            return colour;
+        }
+        let (reflected, refracted) = branches(ray.direction, &surface.normals, material);
+        if let Some(branch) = reflected {
+            rays.reflected += 1;
+            colour += self.follow(&surface, &branch, depth, scratch, rays);
+        }
+        if let Some(branch) = refracted {
+            rays.refracted += 1;
+            colour += self.follow(&surface, &branch, depth, scratch, rays);
+        }
+        colour
+    }
+
+    /// The weighted colour of a secondary ray, started just off the surface on the side it goes to.
+    fn follow(
+        &self,
+        surface: &Surface,
+        branch: &Branch,
+        depth: u32,
+        scratch: &mut RayScratch,
+        rays: &mut RayCounts,
+    ) -> Vec3 {
+        let geometric = surface.normals.geometric;
+        let side = if branch.direction.dot(geometric) >= 0.0 { geometric } else { -geometric };
+        let origin = offset_origin(surface.point, side, surface.magnitude);
+        let ray = Ray::new(origin, branch.direction);
+        branch.weight * self.radiance(&ray, depth + 1, scratch, rays)
+    }
+
+    /// The lights' diffuse and specular terms at the surface point, each only if its shadow ray reaches the light.
+    fn direct(
+        &self,
+        surface: &Surface,
+        view: Vec3,
+        material: &Material,
+        scratch: &mut RayScratch,
+        rays: &mut RayCounts,
+    ) -> Vec3 {
+        let mut colour = Vec3::ZERO;
+        let (point, normals) = (surface.point, &surface.normals);
+        let n = normals.shading;
+        for light in &self.scene.lights {
+            let to_light = light.position - point;
+            let distance = to_light.length();
+            // A light exactly on the surface has no direction.
+            if !(distance > 0.0 && distance.is_finite()) {
+                continue;
+            }
+            let l = to_light / distance;
+            // Behind the surface as the viewer sees it: no light can arrive, whatever the shading normal says.
+            if normals.geometric.dot(l) <= 0.0 {
+                continue;
+            }
+            let n_dot_l = n.dot(l);
+            let specular = if material.ks == Vec3::ZERO {
+                0.0
+            } else {
+                let r = n * (2.0 * n_dot_l) - l;
+                // Clamped above too: rounding can put R.V a hair over 1, which a huge ns would blow up.
+                libm::powf(r.dot(view).clamp(0.0, 1.0), material.ns)
+            };
+            let unshadowed = material.kd * n_dot_l.max(0.0) + material.ks * specular;
+            let mut arriving = light.color * light.intensity;
+            if self.settings.falloff == Falloff::InverseSquare {
+                arriving /= distance * distance;
+            }
+            let contribution = unshadowed * arriving;
+            // Nothing to add, or an overflow (only a light within about 1e-19 of the surface under
+            // inverse-square falloff), which is dropped rather than made an infinite or NaN pixel.
+            if contribution == Vec3::ZERO || !contribution.is_finite() {
+                continue;
+            }
+            let origin = offset_origin(point, normals.geometric, surface.magnitude);
+            let towards = light.position - origin;
+            let shadow_distance = towards.length();
+            let shadow = Ray::new(origin, towards / shadow_distance);
+            rays.shadow += 1;
+            if !self.octree.occluded(&shadow, shadow_distance, scratch) {
+                colour += contribution;
+            }
+        }
+        colour
+    }
+}
+
+/// The reflected and refracted rays a hit spawns, with their weights; `None` for one that is not traced.
+fn branches(direction: Vec3, normals: &SurfaceNormals, material: &Material) -> (Option<Branch>, Option<Branch>) {
+    let n = normals.shading;
+    let transparent = material.kt != Vec3::ZERO;
+    let mut reflect_weight = material.kr;
+    let mut refracted = None;
+    if transparent || material.fresnel {
+        let eta = if normals.front { 1.0 / material.ior } else { material.ior };
+        let cos_i = -direction.dot(n);
+        let transmitted = if transparent { refract(direction, n, eta) } else { None };
+        let r = if material.fresnel { fresnel::dielectric(cos_i, eta).unpolarized() } else { 0.0 };
+        match (transmitted, material.fresnel) {
+            (Some(t), true) => {
+                reflect_weight = material.kr * r;
+                refracted = Some(Branch { direction: t, weight: material.kt * (1.0 - r) });
+            }
+            (Some(t), false) => {
+                refracted = Some(Branch { direction: t, weight: material.kt });
+            }
+            // Fresnel without transparency, or total internal reflection with Fresnel (where r = 1): the
+            // reflection alone, weighted kr R.
+            (None, true) => reflect_weight = material.kr * r,
+            // Total internal reflection without Fresnel: the light that could not leave is reflected.
+            (None, false) => reflect_weight = material.kr + material.kt,
+        }
+    }
+    let reflected =
+        (reflect_weight != Vec3::ZERO).then(|| Branch { direction: reflect(direction, n), weight: reflect_weight });
+    let refracted = refracted.filter(|branch| branch.weight != Vec3::ZERO);
+    (reflected, refracted)
+}
+
+/// The hit point from the barycentrics `(u, v)` of the second and third corner.
+fn barycentric_point(triangle: &Triangle, u: f32, v: f32) -> Vec3 {
+    let [a, b, c] = triangle.positions;
+    a * (1.0 - u - v) + b * u + c * v
+}
