@@ -145,4 +145,7 @@ fn bad_settings_are_one_clear_error() {
     assert_one_clear_error(&farm(&["render", "-o", &out, "--spp", "3"]), "perfect square");
     let jpeg = dir.0.join("out.jpg").display().to_string();
     assert_one_clear_error(&farm(&["render", "-o", &jpeg]), "out.jpg");
+    // Errors clap finds itself are one line too.
+    assert_one_clear_error(&farm(&["render", "-o", &out, "--tile", "0"]), "--tile");
+    assert_one_clear_error(&farm(&["render", "--no-such-flag"]), "--no-such-flag");
 }

@@ -78,7 +78,19 @@ enum Command {
 }
 
 fn main() {
-    if let Err(error) = run(Cli::parse()) {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        // Help and version are not errors; clap prints them as they are.
+        Err(error) if !error.use_stderr() => error.exit(),
+        Err(error) => {
+            // clap's own message spans several lines (usage, a hint); its first line says what is wrong.
+            let rendered = error.render().to_string();
+            let first = rendered.lines().next().unwrap_or("bad arguments");
+            eprintln!("farm: {} (see farm --help)", first.trim_start_matches("error: "));
+            std::process::exit(2);
+        }
+    };
+    if let Err(error) = run(cli) {
         eprintln!("farm: {}", one_line(&error));
         std::process::exit(1);
     }
