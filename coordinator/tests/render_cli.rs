@@ -149,3 +149,51 @@ fn bad_settings_are_one_clear_error() {
     assert_one_clear_error(&farm(&["render", "-o", &out, "--tile", "0"]), "--tile");
     assert_one_clear_error(&farm(&["render", "--no-such-flag"]), "--no-such-flag");
 }
+
+/// A scene file `scene.toml` in `dir` naming `mesh.obj`, with the given extra TOML.
+fn scene_with(dir: &Path, obj: &str, extra_toml: &str) -> String {
+    let toml = format!(
+        "[camera]\neye = [0, 0, 5]\nlook_at = [0, 0, 0]\nfov_y = 40\n\n[[light]]\nposition = [0, 5, 5]\n\n\
+         [[mesh]]\nobj = \"mesh.obj\"\n{extra_toml}"
+    );
+    let write = |name: &str, text: &str| {
+        if let Err(error) = std::fs::write(dir.join(name), text) {
+            panic!("writing {name}: {error}");
+        }
+    };
+    write("scene.toml", &toml);
+    write("mesh.obj", obj);
+    dir.join("scene.toml").display().to_string()
+}
+
+#[test]
+fn every_bad_scene_input_reaches_the_cli_as_one_clear_line() {
+    let quad = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n";
+    let cases = [
+        ("unknown key", quad, "colour = 3\n", "colour"),
+        ("nan", "v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n", "", "mesh.obj"),
+        ("infinite", "v 0 0 0\nv 1e39 0 0\nv 0 1 0\nf 1 2 3\n", "", "mesh.obj"),
+        ("out of range", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 7\n", "", "mesh.obj"),
+        ("index zero", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n", "", "mesh.obj"),
+        ("empty", "v 0 0 0\n", "", "triangle"),
+        ("unknown material", quad, "material = \"nowhere\"\n", "nowhere"),
+    ];
+    for (what, obj, extra, mentions) in cases {
+        let dir = TempDir::new(&what.replace(' ', "-"));
+        let scene = scene_with(&dir.0, obj, extra);
+        let out = dir.0.join("out.png").display().to_string();
+        let output = farm(&["render", &scene, "-o", &out, "--width", "8", "--height", "8"]);
+        assert_one_clear_error(&output, mentions);
+        assert!(!Path::new(&out).exists(), "{what}: no image is written");
+    }
+    // The real malformed files of ../shared/scenes/obj-edge-cases that the loader refuses.
+    let edge_cases = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/scenes/obj-edge-cases");
+    for name in ["invalid-face-definition.obj", "issue-140-zero-face-idx.obj", "test-nan.obj"] {
+        let obj = std::fs::read_to_string(edge_cases.join(name)).unwrap_or_default();
+        assert!(!obj.is_empty(), "{name} is missing");
+        let dir = TempDir::new(name);
+        let scene = scene_with(&dir.0, &obj, "");
+        let output = farm(&["render", &scene, "-o", &dir.0.join("out.png").display().to_string()]);
+        assert_one_clear_error(&output, "mesh.obj");
+    }
+}
