@@ -7,7 +7,7 @@
 //! That visits at most 4 of the 8 children, in order, without ever forming a point. The nearest hit so far is
 //! kept until the next voxel starts beyond it.
 
-use glam::{BVec3A, Vec3, Vec3A};
+use glam::{Vec3, Vec3A};
 
 use super::build::{REFERENCE_SHARED, REFERENCE_TRIANGLE};
 use super::{LeafTriangle, Octree, RayScratch};
@@ -202,10 +202,7 @@ impl Octree {
                 children[k + 1] = children[k] ^ crossings[k].1;
             }
             let half = voxel.half * 0.5;
-            let child_center = |child: u32| {
-                let upper = BVec3A::new(child & 1 != 0, child & 2 != 0, child & 4 != 0);
-                voxel.center + Vec3A::select(upper, half, -half)
-            };
+            let child_center = |child: u32| voxel.center + CHILD_SIDE[(child & 7) as usize] * half;
             for k in (1..=count).rev() {
                 let child = children[k];
                 if node.child_occupied(child) {
@@ -233,6 +230,18 @@ impl Octree {
         found.then_some(best)
     }
 }
+
+/// Which way each child's center lies from its parent's, by child index (`x | y << 1 | z << 2`).
+const CHILD_SIDE: [Vec3A; 8] = [
+    Vec3A::new(-1.0, -1.0, -1.0),
+    Vec3A::new(1.0, -1.0, -1.0),
+    Vec3A::new(-1.0, 1.0, -1.0),
+    Vec3A::new(1.0, 1.0, -1.0),
+    Vec3A::new(-1.0, -1.0, 1.0),
+    Vec3A::new(1.0, -1.0, 1.0),
+    Vec3A::new(-1.0, 1.0, 1.0),
+    Vec3A::new(1.0, 1.0, 1.0),
+];
 
 /// Sorts three crossings by `t` (missing ones are at infinity and stay last) with a sorting network of
 /// conditional moves: the order is different for every ray and voxel, so branches would mispredict.
