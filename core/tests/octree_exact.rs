@@ -108,7 +108,8 @@ fn the_culled_reference_equals_testing_every_triangle() {
 
 /// The benchmark form: `FARM_EXACT_RAYS=1000000 cargo test --release -p farm-core --test octree_exact --
 /// --ignored --nocapture` prints, per model, how many of that many random rays the robust and the seed
-/// traversal answer differently from brute force (BENCHMARKS.md).
+/// traversal answer differently from brute force (BENCHMARKS.md). `FARM_EXACT_MODELS` picks the models, a
+/// `@OFFSET` suffix translating one by (OFFSET, OFFSET, OFFSET).
 #[test]
 #[ignore]
 fn exactness_table() {
@@ -117,7 +118,10 @@ fn exactness_table() {
     println!("| model | rays | robust: differs from brute force | seed: wrong or missed nearest hit |");
     println!("|---|---|---|---|");
     for name in models.split(',') {
-        let triangles = load_model(name);
+        // "fandisk@150000" is fandisk translated by (150000, 150000, 150000).
+        let (model, offset) = name.split_once('@').unwrap_or((name, "0"));
+        let offset = Vec3::splat(offset.parse().unwrap_or(0.0));
+        let triangles: Vec<[Vec3; 3]> = load_model(model).into_iter().map(|t| t.map(|p| p + offset)).collect();
         let octree = Octree::build(&triangles, OctreeParams::default());
         let brute = BruteForce::new(&triangles, TriangleTest::Watertight);
         let mut scratch = RayScratch::new(&octree);
