@@ -4,6 +4,40 @@
 //! - [`render_cmd`]: `farm render`, a whole image on this machine's cores, with progress and statistics.
 //! - [`trace_rays`]: `farm trace-rays`, the ray-query tool that answers the rays of `raykit.py` with the
 //!   octree, for comparison with Embree.
+//!
+//! The coordinator (`farm-coordinator`):
+//! - [`server`]: [`server::run`], the gRPC server on a listener until shutdown (both services, health,
+//!   reflection, the lease sweep); [`config`]: its tunables.
+//! - [`client_service`], [`worker_service`]: the two gRPC services, thin layers over [`farm::Farm`].
+//! - [`farm`]: the shared state and the job side (submit, cancel, status, encode, fetch); [`dispatch`]: the
+//!   worker side (join, lease, results, heartbeats, expiry).
+//! - [`jobs`]: a job and its tiles' states; [`tile_order`]: centre-first tile order; [`leases`]: the lease
+//!   table; [`workers`]: the joined workers and their event streams; [`tile_store`]: finished tiles as the
+//!   image's samples; [`image_file`]: the PNG/EXR file from them, as the core writes it.
+//! - [`upload`]: receiving a scene bundle; [`prepare`]: load, prepare and serialize it once;
+//!   [`scene_cache`]: prepared scenes by bundle.
+//! - [`status`], [`stats`], [`error`]: status messages, counters, and errors with their gRPC codes.
+//!
+//! The `farm` client's farm commands (`submit`, `jobs`, `watch`, `fetch`, `cancel`) are in [`client`].
 
+pub mod client;
+pub mod client_service;
+pub mod config;
+pub mod dispatch;
+pub mod error;
+pub mod farm;
+pub mod image_file;
+pub mod jobs;
+pub mod leases;
+pub mod prepare;
 pub mod render_cmd;
+pub mod scene_cache;
+pub mod server;
+pub mod stats;
+pub mod status;
+pub mod tile_order;
+pub mod tile_store;
 pub mod trace_rays;
+pub mod upload;
+pub mod worker_service;
+pub mod workers;

@@ -8,6 +8,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{bail, Context};
+use farm_core::caustics::{CausticParams, CausticStats};
 use farm_core::render::{
     default_scene, render_image, write_image, ImageFormat, LocalOptions, PreparedScene, RayCounts, RenderOverrides,
     Tile,
@@ -60,6 +61,17 @@ pub struct RenderReport {
     pub octree_nodes: u64,
     /// Octree build time, seconds.
     pub octree_build_s: f64,
+    /// The caustic pass's time, seconds (0 when it did not run): part of preparing the scene, like the octree.
+    pub caustic_pass_s: f64,
+    /// Beams the caustic pass traced (every step of every beam).
+    pub caustic_beams: u64,
+    /// Caustic triangles stored on the receivers.
+    pub caustic_triangles: u64,
+    /// The flux the caustic pass could not place, as a fraction of the flux it launched: the cost of its
+    /// subdivision limit.
+    pub caustic_lost_fraction: f64,
+    /// Everything the caustic pass counted, fluxes included.
+    pub caustics: CausticStats,
     /// Rays traced, by kind.
     pub rays: RayCounts,
     /// All rays traced.
@@ -77,13 +89,19 @@ impl RenderReport {
     pub fn summary_line(&self) -> String {
         let rays = &self.rays;
         format!(
-            "{}: {} triangles, octree {} nodes built in {:.3} s; {}x{} at {} spp: rays {} primary, {} shadow, \
+            "{}: {} triangles, octree {} nodes built in {:.3} s; caustics {:.3} s: {} beams, {} subdivisions, \
+             {} caustic triangles, {:.3}% of the flux lost; {}x{} at {} spp: rays {} primary, {} shadow, \
              {} reflected, {} refracted ({} total) in {:.3} s on {} threads = {:.2} Mrays/s; wall {:.3} s; \
              wrote {}",
             self.scene,
             self.triangles,
             self.octree_nodes,
             self.octree_build_s,
+            self.caustic_pass_s,
+            self.caustic_beams,
+            self.caustics.subdivisions,
+            self.caustic_triangles,
+            100.0 * self.caustic_lost_fraction,
             self.width,
             self.height,
             self.spp,
@@ -124,8 +142,10 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<RenderReport> {
     }
     let settings = args.overrides.apply(&scene.render)?;
     let triangles = scene.triangles.len() as u64;
-    let prepared = PreparedScene::prepare(scene);
+    let caustic_params = CausticParams { threads: args.threads, ..CausticParams::default() };
+    let prepared = PreparedScene::prepare_with(scene, &caustic_params);
     let build = *prepared.octree().stats();
+    let caustics = *prepared.caustics().stats();
 
     let options = LocalOptions { threads: args.threads, tile_size: args.tile_size };
     let tiles = Tile::grid(settings.width, settings.height, args.tile_size.max(1)).count();
@@ -154,6 +174,11 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<RenderReport> {
         triangles,
         octree_nodes: build.nodes,
         octree_build_s: build.build_seconds,
+        caustic_pass_s: caustics.pass_seconds,
+        caustic_beams: caustics.beams,
+        caustic_triangles: caustics.caustic_triangles,
+        caustic_lost_fraction: caustics.lost_fraction(),
+        caustics,
         rays: rendered.rays,
         rays_total,
         render_s,

@@ -13,10 +13,13 @@
 //!   traversal kept for comparison.
 //! - [`shading`]: the Whitted shading model: normals, reflection and refraction directions, Fresnel, ray
 //!   offsets, and the recursive shader.
+//! - [`caustics`]: the caustic pass: light beams from each point light through the specular triangles, the
+//!   caustic triangles they leave on the receivers, and the per-receiver index the shader looks them up in.
 //! - [`render`]: the prepared scene, the camera, tiles, the image and its PNG/EXR files, local rendering on
 //!   all cores, and the built-in default scene.
 //! - [`rays`]: the raw ray and hit files that `farm trace-rays` shares with `../shared/peers/raykit.py`.
 
+pub mod caustics;
 pub mod geometry;
 pub mod octree;
 pub mod rays;

@@ -1,4 +1,30 @@
-//! The tilefarm wire contract.
+//! `farm-proto`: the tilefarm wire contract, shared by the coordinator, the workers and the `farm` client.
 //!
-//! The gRPC services between clients, the coordinator and workers are defined in `proto/*.proto` and compiled
-//! here once the farm exists (issue 5); until then this crate only reserves its place in the workspace.
+//! # Layout
+//! - [`pb`]: the gRPC messages, clients and servers generated from `proto/farm.proto` (the `Farm` service for
+//!   clients, the `Worker` service for workers), and [`FILE_DESCRIPTOR_SET`] for server reflection.
+//! - [`blob`]: the prepared scene as the coordinator ships it: a small header (format, renderer version, BLAKE3
+//!   hash) in front of the bincode-encoded [`PreparedScene`](farm_core::render::PreparedScene).
+//! - [`settings`]: a job's render settings as the opaque bytes a lease carries.
+//! - [`samples`]: a tile's pixels as they travel from a worker to the coordinator: the final sRGB codes (or
+//!   linear floats for EXR), so the coordinator only copies them into place.
+//! - [`version`]: what a worker and a coordinator must agree on.
+//!
+//! Wire types stay here and at the edges of the coordinator and the worker; inside, both use the core's types.
+
+pub mod blob;
+pub mod samples;
+pub mod settings;
+pub mod version;
+
+/// The generated gRPC code for the `tilefarm.v1` package.
+pub mod pb {
+    tonic::include_proto!("tilefarm.v1");
+}
+
+/// The encoded `FileDescriptorSet` of `farm.proto`, for gRPC server reflection.
+pub const FILE_DESCRIPTOR_SET: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/tilefarm_descriptor.bin"));
+
+/// The largest payload one chunk message carries (scene files, the prepared scene, the result image): 1 MiB,
+/// a quarter of tonic's default 4 MiB message limit, so no message ever comes near it.
+pub const CHUNK_BYTES: usize = 1 << 20;

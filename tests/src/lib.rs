@@ -1,5 +1,20 @@
 //! End-to-end tests for tilefarm: each test in `tests/` starts the real binaries and talks to them as a user
-//! would. This library holds what the tests share: where the built binaries and the shared scenes are.
+//! would. This library holds what the tests share.
+//!
+//! - [`bins`]: the built `farm`, `farm-coordinator` and `farm-worker`, built first if need be.
+//! - [`process`]: a started process that is killed (after a SIGCONT) when dropped, even when a test fails,
+//!   and whose log is shown when it does.
+//! - [`farm`]: a coordinator on an ephemeral loopback port with workers, and the `farm` client against it.
+//! - [`rpc`]: reading a live coordinator's jobs and counters over gRPC, and waiting for a condition.
+//! - [`scenes`]: the scenes the tests render, and `farm render`'s images of them to compare against.
+//! - [`temp`]: temporary directories.
+
+pub mod bins;
+pub mod farm;
+pub mod process;
+pub mod rpc;
+pub mod scenes;
+pub mod temp;
 
 use std::path::PathBuf;
 

@@ -2,7 +2,12 @@
 
 use std::path::PathBuf;
 
-use clap::{Parser, Subcommand};
+use clap::{Args, Parser, Subcommand};
+use farm_coordinator::client::connect::DEFAULT_COORDINATOR;
+use farm_coordinator::client::fetch::{self, FetchArgs};
+use farm_coordinator::client::jobs::{self, state_name};
+use farm_coordinator::client::progress::require_done;
+use farm_coordinator::client::submit::{self, SubmitArgs, SubmitOutcome};
 use farm_coordinator::render_cmd::{self, RenderArgs};
 use farm_coordinator::trace_rays::{self, TraceRaysArgs};
 use farm_core::geometry::TriangleTest;
@@ -75,6 +80,77 @@ enum Command {
         #[arg(long, default_value_t = OctreeParams::default().max_depth)]
         max_depth: u32,
     },
+    /// Renders a scene on a farm: uploads it and every file it references, shows progress, writes the image.
+    Submit {
+        /// The scene file (TOML); without one, the built-in Cornell box.
+        scene: Option<PathBuf>,
+        /// The image to write: .png (8-bit sRGB, or 16-bit with --png16) or .exr (linear float).
+        #[arg(short, long, default_value = "render.png")]
+        output: PathBuf,
+        /// Image width in pixels (default: the scene's).
+        #[arg(long)]
+        width: Option<u32>,
+        /// Image height in pixels (default: the scene's).
+        #[arg(long)]
+        height: Option<u32>,
+        /// Samples per pixel, a perfect square (default: the scene's).
+        #[arg(long)]
+        spp: Option<u32>,
+        /// Reflection/refraction bounce limit (default: the scene's).
+        #[arg(long)]
+        max_depth: Option<u32>,
+        /// Tile side in pixels (default: the coordinator's); changes the speed, never the image.
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+        tile: Option<u32>,
+        /// Write a 16-bit PNG instead of an 8-bit one.
+        #[arg(long)]
+        png16: bool,
+        /// Jobs with a higher priority get tiles first; equal priorities run in submission order.
+        #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
+        priority: i32,
+        /// Queue the job, print its id and return; collect it later with `farm fetch ID -o OUT`.
+        #[arg(long)]
+        detach: bool,
+        #[command(flatten)]
+        farm: FarmArgs,
+    },
+    /// Lists the coordinator's jobs and counters.
+    Jobs {
+        #[command(flatten)]
+        farm: FarmArgs,
+    },
+    /// Follows a job with a progress bar until it finishes.
+    Watch {
+        /// The job's id.
+        id: u64,
+        #[command(flatten)]
+        farm: FarmArgs,
+    },
+    /// Waits for a job to finish and writes its image.
+    Fetch {
+        /// The job's id.
+        id: u64,
+        /// The image to write; its extension must match the job's format (.png or .exr).
+        #[arg(short, long, default_value = "render.png")]
+        output: PathBuf,
+        #[command(flatten)]
+        farm: FarmArgs,
+    },
+    /// Cancels a job: its tiles are no longer handed out, and its workers drop them at once.
+    Cancel {
+        /// The job's id.
+        id: u64,
+        #[command(flatten)]
+        farm: FarmArgs,
+    },
+}
+
+/// Where the farm commands find the coordinator.
+#[derive(Args)]
+struct FarmArgs {
+    /// The coordinator's URL.
+    #[arg(long, env = "FARM_COORDINATOR", default_value = DEFAULT_COORDINATOR)]
+    coordinator: String,
 }
 
 fn main() {
@@ -145,6 +221,46 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let report = trace_rays::run(&args)?;
             println!("{}", serde_json::to_string(&report)?);
         }
+        Command::Submit { scene, output, width, height, spp, max_depth, tile, png16, priority, detach, farm } => {
+            let args = SubmitArgs {
+                coordinator: farm.coordinator,
+                scene,
+                output,
+                overrides: RenderOverrides { width, height, spp, max_depth },
+                tile_size: tile,
+                png16,
+                priority,
+                detach,
+            };
+            match block_on(submit::run(&args))? {
+                SubmitOutcome::Queued(id) => println!("{id}"),
+                SubmitOutcome::Written { summary, .. } => println!("{summary}"),
+            }
+        }
+        Command::Jobs { farm } => print!("{}", jobs::format_listing(&block_on(jobs::list(&farm.coordinator))?)),
+        Command::Watch { id, farm } => {
+            let status = block_on(jobs::watch(&farm.coordinator, id))?;
+            println!("job {id}: {}, {}/{} tiles", state_name(status.state()), status.tiles_done, status.tiles_total);
+            require_done(&status)?;
+        }
+        Command::Fetch { id, output, farm } => {
+            let args = FetchArgs { coordinator: farm.coordinator, job: id, output };
+            let bytes = block_on(fetch::run(&args))?;
+            println!("job {id}: wrote {} ({bytes} bytes)", args.output.display());
+        }
+        Command::Cancel { id, farm } => {
+            let state = block_on(jobs::cancel(&farm.coordinator, id))?;
+            match state {
+                farm_proto::pb::JobState::Cancelled => println!("job {id} cancelled"),
+                other => println!("job {id} had finished already: {}", state_name(other)),
+            }
+        }
     }
     Ok(())
+}
+
+/// Runs a farm command on a single-threaded runtime: the client only waits on the network.
+fn block_on<T>(future: impl std::future::Future<Output = anyhow::Result<T>>) -> anyhow::Result<T> {
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    runtime.block_on(future)
 }

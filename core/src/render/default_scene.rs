@@ -1,5 +1,6 @@
 //! The scene `farm render` draws without a scene file: a Cornell box (the original's measurements, open at
-//! the front) with a mirror block, a glass ball on the short block and a point light under the ceiling. Its
+//! the front) with a mirror block, a glass ball on the floor and a point light under the ceiling, placed so
+//! that both caustics show: the mirror's on the ceiling and walls, the ball's in its shadow. Its
 //! files, in `core/assets/default-scene/` (where `SOURCES.md` says where the geometry comes from), are compiled
 //! into the binary and loaded through the same [`SceneBundle`] path as any scene, so the binary needs no files
 //! and the scene is checked like any other.

@@ -1,7 +1,7 @@
 //! Rendering: from a loaded scene to image files, the same way on one machine and on the farm.
 //!
 //! ```text
-//! Scene ── PreparedScene::prepare ──> PreparedScene        octree built, immutable from here on
+//! Scene ── PreparedScene::prepare ──> PreparedScene        octree built, caustics traced, immutable from here on
 //!        └─ render_tile(&prepared, &settings, tile) ──> TilePixels   linear f32 RGB, a pure function
 //!           └─ Image::insert, for every tile ──> Image ──> encode / write_image: PNG (sRGB) or EXR (linear)
 //! ```

@@ -2,28 +2,41 @@
 //!
 //! It is what a render farm ships to its workers (serialized, e.g. with bincode), so it holds only what
 //! depends on the scene itself: per-job settings (image size, samples, bounce limit) are passed to
-//! [`render_tile`](super::render_tile) instead, and one prepared scene serves every job over it.
+//! [`render_tile`](super::render_tile) instead, and one prepared scene serves every job over it. The caustic
+//! pass is part of preparing, with the scene file's `caustics`, `falloff` and `max_depth`: a job that asks for
+//! another bounce limit still gets the scene's caustics, and one with `caustics = "off"` does not show them.
 
 use serde::{Deserialize, Serialize};
 
+use crate::caustics::{trace_caustics, CausticMap, CausticParams};
 use crate::octree::{Octree, OctreeParams};
 use crate::scene::Scene;
 
-/// A scene and its octree. The fields are private so that nothing can change one without the other after
-/// [`PreparedScene::prepare`]; rendering takes it by shared reference from any number of threads.
+/// A scene, its octree and its caustics. The fields are private so that nothing can change one without the
+/// others after [`PreparedScene::prepare`]; rendering takes it by shared reference from any number of threads.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct PreparedScene {
     /// The triangles, materials, lights, camera and the scene file's render settings.
     scene: Scene,
     /// The octree over `scene`'s triangles, indexed as they are.
     octree: Octree,
+    /// The caustic triangles on the receivers, from the caustic pass over `scene` and `octree`.
+    caustics: CausticMap,
 }
 
 impl PreparedScene {
-    /// Builds the octree over the scene's triangles with the default parameters.
+    /// Builds the octree over the scene's triangles with the default parameters, then runs the caustic pass
+    /// with the default [`CausticParams`] on all cores.
     pub fn prepare(scene: Scene) -> PreparedScene {
+        PreparedScene::prepare_with(scene, &CausticParams::default())
+    }
+
+    /// Like [`PreparedScene::prepare`], with the caustic pass's parameters given (its thread count among them,
+    /// which never changes the result).
+    pub fn prepare_with(scene: Scene, caustics: &CausticParams) -> PreparedScene {
         let octree = Octree::build(&scene.triangle_positions(), OctreeParams::default());
-        PreparedScene { scene, octree }
+        let caustics = trace_caustics(&scene, &octree, caustics);
+        PreparedScene { scene, octree, caustics }
     }
 
     /// The scene.
@@ -34,5 +47,10 @@ impl PreparedScene {
     /// The octree over the scene's triangles, with its build statistics.
     pub fn octree(&self) -> &Octree {
         &self.octree
+    }
+
+    /// The caustics, with the statistics of the pass that made them.
+    pub fn caustics(&self) -> &CausticMap {
+        &self.caustics
     }
 }

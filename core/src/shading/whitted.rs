@@ -10,7 +10,10 @@
 //!    about the shading normal and `V` points back along the ray. Every triangle blocks shadow rays, glass
 //!    included: light that passes through transparent objects reaches surfaces only through the caustics
 //!    pass, not through shadow rays, so a glass ball casts a full shadow here.
-//! 4. Below `max_depth` bounces: a reflected ray in the mirror direction about the shading normal, and a
+//! 4. Caustics: `kd` times the irradiance of the caustic triangles covering the point
+//!    ([`crate::caustics::CausticMap::irradiance`]), like direct light, and on the viewer's side only. It is
+//!    added at every hit, so a caustic also shows in mirrors and through glass.
+//! 5. Below `max_depth` bounces: a reflected ray in the mirror direction about the shading normal, and a
 //!    refracted ray by Snell's law. Whether the ray enters (`eta = 1 / ior`) or leaves (`eta = ior`) is decided
 //!    by the geometric normal's winding, so closed meshes must be wound outwards. Without `fresnel` the weights
 //!    are `kr` and `kt`, and under total internal reflection the refracted ray is dropped and `kt` is added to
@@ -30,9 +33,10 @@ use super::directions::{reflect, refract};
 use super::fresnel;
 use super::normal::SurfaceNormals;
 use super::offset::{corner_magnitude, offset_origin};
+use crate::caustics::CausticMap;
 use crate::geometry::Ray;
 use crate::octree::{Octree, RayScratch};
-use crate::scene::{Falloff, Material, RenderSettings, Scene, Triangle};
+use crate::scene::{CausticsMode, Falloff, Material, RenderSettings, Scene, Triangle};
 
 /// The shader: a scene, its octree and the settings that shading depends on, borrowed for a tile.
 #[derive(Debug, Clone, Copy)]
@@ -43,6 +47,8 @@ pub struct Whitted<'a> {
     octree: &'a Octree,
     /// Ambient light, background, falloff and the bounce limit.
     settings: &'a RenderSettings,
+    /// The caustic triangles on the receivers, when the settings ask for caustics and the scene has some.
+    caustics: Option<&'a CausticMap>,
 }
 
 /// Where a ray hit, as the lighting and the secondary rays need it.
@@ -55,18 +61,26 @@ struct Surface {
     magnitude: f32,
 }
 
-/// A secondary ray to trace and what its colour is multiplied by.
-struct Branch {
+/// A secondary ray to trace and what its colour is multiplied by; the caustic pass follows light the same way.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Branch {
     /// Its unit direction.
-    direction: Vec3,
+    pub(crate) direction: Vec3,
     /// Its weight per channel.
-    weight: Vec3,
+    pub(crate) weight: Vec3,
 }
 
 impl<'a> Whitted<'a> {
     /// A shader for `scene`, whose triangles `octree` was built over.
     pub fn new(scene: &'a Scene, octree: &'a Octree, settings: &'a RenderSettings) -> Whitted<'a> {
-        Whitted { scene, octree, settings }
+        Whitted { scene, octree, settings, caustics: None }
+    }
+
+    /// The same shader adding the caustic irradiance of `caustics` at every hit, unless the settings say
+    /// `caustics = "off"`.
+    pub fn with_caustics(self, caustics: &'a CausticMap) -> Whitted<'a> {
+        let wanted = self.settings.caustics != CausticsMode::Off && !caustics.is_empty();
+        Whitted { caustics: wanted.then_some(caustics), ..self }
     }
 
     /// The colour `ray` brings back; its direction must be a unit vector (shadow ray distances and the
@@ -94,6 +108,11 @@ impl<'a> Whitted<'a> {
 
         let mut colour = material.ka * self.settings.ambient;
         colour += self.direct(&surface, view, material, scratch, rays);
+        if let Some(caustics) = self.caustics {
+            if material.kd != Vec3::ZERO {
+                colour += material.kd * caustics.irradiance(hit.triangle, hit.u, hit.v, surface.normals.front);
+            }
+        }
         if depth >= self.settings.max_depth {
             return colour;
         }
@@ -181,8 +200,13 @@ impl<'a> Whitted<'a> {
     }
 }
 
-/// The reflected and refracted rays a hit spawns, with their weights; `None` for one that is not traced.
-fn branches(direction: Vec3, normals: &SurfaceNormals, material: &Material) -> (Option<Branch>, Option<Branch>) {
+/// The reflected and refracted rays a hit spawns, with their weights; `None` for one that is not traced. The
+/// caustic pass uses it too, so light beams reflect and refract by exactly the shader's rules.
+pub(crate) fn branches(
+    direction: Vec3,
+    normals: &SurfaceNormals,
+    material: &Material,
+) -> (Option<Branch>, Option<Branch>) {
     let n = normals.shading;
     let transparent = material.kt != Vec3::ZERO;
     let mut reflect_weight = material.kr;

@@ -1,0 +1,83 @@
+//! `farm jobs`, `farm watch` and `farm cancel`.
+
+use farm_proto::pb::{CancelRequest, JobState, JobStatus, ListJobsRequest, ListJobsResponse};
+
+use super::connect::{connect, status_error};
+use super::progress::follow;
+
+/// The coordinator's jobs and counters.
+pub async fn list(coordinator: &str) -> anyhow::Result<ListJobsResponse> {
+    let mut client = connect(coordinator).await?;
+    Ok(client.list_jobs(ListJobsRequest {}).await.map_err(status_error)?.into_inner())
+}
+
+/// The listing as `farm jobs` prints it: a table, then the counters on one line.
+pub fn format_listing(listing: &ListJobsResponse) -> String {
+    let mut text = format!(
+        "{:>5}  {:<10} {:>15} {:>8} {:>12} {:>5} {:>8}  {}\n",
+        "ID", "STATE", "TILES", "WORKERS", "SIZE", "SPP", "PRIORITY", "SCENE"
+    );
+    for job in &listing.jobs {
+        text.push_str(&format!(
+            "{:>5}  {:<10} {:>15} {:>8} {:>12} {:>5} {:>8}  {}{}\n",
+            job.job_id,
+            state_name(job.state()),
+            format!("{}/{}", job.tiles_done, job.tiles_total),
+            job.workers_active,
+            format!("{}x{}", job.width, job.height),
+            job.spp,
+            job.priority,
+            job.label,
+            if job.error.is_empty() { String::new() } else { format!(" ({})", job.error) },
+        ));
+    }
+    for worker in &listing.workers {
+        text.push_str(&format!(
+            "worker {} {}: {} threads, {} leases held, {} tiles done\n",
+            worker.worker_id, worker.name, worker.threads, worker.leases, worker.tiles_done
+        ));
+    }
+    if let Some(stats) = &listing.stats {
+        text.push_str(&format!(
+            "workers {}, scenes prepared {} (cache hits {}), scene downloads {} ({} bytes shipped), tiles done {}, \
+             leases expired {}, duplicate results {} (mismatches {}), results rejected {}\n",
+            stats.workers,
+            stats.scenes_prepared,
+            stats.scene_cache_hits,
+            stats.scene_fetches,
+            stats.scene_bytes_shipped,
+            stats.tiles_done,
+            stats.leases_expired,
+            stats.duplicate_results,
+            stats.duplicate_mismatches,
+            stats.results_rejected,
+        ));
+    }
+    text
+}
+
+/// Follows a job until it finishes, with a progress bar; returns its last status.
+pub async fn watch(coordinator: &str, job: u64) -> anyhow::Result<JobStatus> {
+    let mut client = connect(coordinator).await?;
+    follow(&mut client, job).await
+}
+
+/// Cancels a job; returns its state afterwards.
+pub async fn cancel(coordinator: &str, job: u64) -> anyhow::Result<JobState> {
+    let mut client = connect(coordinator).await?;
+    let response = client.cancel(CancelRequest { job_id: job }).await.map_err(status_error)?.into_inner();
+    Ok(response.state())
+}
+
+/// A state as `farm jobs` shows it.
+pub fn state_name(state: JobState) -> &'static str {
+    match state {
+        JobState::Unspecified => "unknown",
+        JobState::Queued => "queued",
+        JobState::Running => "running",
+        JobState::Encoding => "encoding",
+        JobState::Done => "done",
+        JobState::Failed => "failed",
+        JobState::Cancelled => "cancelled",
+    }
+}

@@ -1,0 +1,145 @@
+//! `farm submit`: reads the scene file and every file it references (on this machine: the coordinator never
+//! opens a path a client names), uploads them as a bundle, follows the job with a progress bar and writes the
+//! image, byte for byte what `farm render` writes for the same scene and settings.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{bail, Context};
+use bytes::Bytes;
+use farm_core::render::default_scene::DEFAULT_SCENE_NAME;
+use farm_core::render::{default_scene_bundle, ImageFormat, RenderOverrides};
+use farm_core::scene::SceneBundle;
+use farm_proto::pb::{submit_request::Part, FileChunk, FileEntry, JobSpec, SubmitRequest};
+use farm_proto::samples::SampleFormat;
+use farm_proto::CHUNK_BYTES;
+
+use super::connect::{connect, status_error};
+use super::fetch::download;
+use super::progress::{follow, require_done};
+
+/// What `farm submit` was asked.
+#[derive(Debug, Clone)]
+pub struct SubmitArgs {
+    /// The coordinator's URL.
+    pub coordinator: String,
+    /// The scene file; `None` submits the built-in default scene.
+    pub scene: Option<PathBuf>,
+    /// The image to write; its extension picks the format.
+    pub output: PathBuf,
+    /// Size, samples, depth replacing the scene file's.
+    pub overrides: RenderOverrides,
+    /// Tile side; `None` leaves it to the coordinator.
+    pub tile_size: Option<u32>,
+    /// 16-bit PNG instead of 8-bit.
+    pub png16: bool,
+    /// Higher runs first.
+    pub priority: i32,
+    /// Queue the job, print its id and return, instead of following it.
+    pub detach: bool,
+}
+
+/// What happened, for the summary line.
+#[derive(Debug, Clone)]
+pub enum SubmitOutcome {
+    /// `--detach`: the job's id.
+    Queued(u64),
+    /// The image was written.
+    Written {
+        /// The job's id.
+        job: u64,
+        /// The summary line.
+        summary: String,
+    },
+}
+
+/// Submits the job, and unless detached, waits for it and writes the image.
+pub async fn run(args: &SubmitArgs) -> anyhow::Result<SubmitOutcome> {
+    let started = Instant::now();
+    let format = match (ImageFormat::from_path(&args.output)?, args.png16) {
+        (ImageFormat::Png8, true) => ImageFormat::Png16,
+        (ImageFormat::Exr, true) => bail!("--png16 applies to PNG output only; an EXR always holds 32-bit floats"),
+        (format, _) => format,
+    };
+    let (bundle, label) = match &args.scene {
+        Some(path) => (SceneBundle::from_scene_file(path)?, path.display().to_string()),
+        None => (default_scene_bundle().context("the built-in default scene")?, DEFAULT_SCENE_NAME.to_owned()),
+    };
+    let upload_bytes = bundle.total_bytes();
+    let mut client = connect(&args.coordinator).await?;
+    let spec = JobSpec {
+        scene_name: bundle.scene_name.clone(),
+        files: bundle
+            .files
+            .iter()
+            .map(|(name, bytes)| FileEntry { name: name.clone(), size: bytes.len() as u64 })
+            .collect(),
+        width: args.overrides.width,
+        height: args.overrides.height,
+        spp: args.overrides.spp,
+        max_depth: args.overrides.max_depth,
+        tile_size: args.tile_size.unwrap_or(0),
+        format: SampleFormat::for_image(format).to_wire().into(),
+        priority: args.priority,
+        label,
+    };
+    let response = client.submit(tokio_stream::iter(upload_messages(spec, bundle))).await.map_err(status_error)?;
+    let response = response.into_inner();
+    for warning in &response.warnings {
+        eprintln!("farm: warning: {warning}");
+    }
+    let id = response.job_id;
+    if let Some(status) = &response.status {
+        eprintln!(
+            "farm: job {id} queued: {}x{} at {} spp, {} tiles of {} px; scene {} ({upload_bytes} bytes uploaded)",
+            status.width,
+            status.height,
+            status.spp,
+            status.tiles_total,
+            status.tile_size,
+            if response.scene_cached { "already prepared" } else { "prepared" },
+        );
+    }
+    if args.detach {
+        return Ok(SubmitOutcome::Queued(id));
+    }
+    let followed = tokio::select! {
+        status = follow(&mut client, id) => status?,
+        _ = tokio::signal::ctrl_c() => bail!(
+            "interrupted; job {id} goes on: `farm fetch {id} -o {}` collects it, `farm cancel {id}` stops it",
+            args.output.display()
+        ),
+    };
+    require_done(&followed)?;
+    let bytes = download(&mut client, id, &args.output).await?;
+    let seconds = followed.render_s.max(1e-9);
+    let summary = format!(
+        "job {id}: {}x{} at {} spp, {} tiles; {:.1} Mrays rendered in {:.3} s = {:.2} Mrays/s; job {:.3} s \
+         (encoding included); wall {:.3} s; wrote {} ({bytes} bytes)",
+        followed.width,
+        followed.height,
+        followed.spp,
+        followed.tiles_total,
+        followed.rays as f64 / 1e6,
+        followed.render_s,
+        followed.rays as f64 / seconds / 1e6,
+        followed.running_s,
+        started.elapsed().as_secs_f64(),
+        args.output.display(),
+    );
+    Ok(SubmitOutcome::Written { job: id, summary })
+}
+
+/// The upload stream: the spec, then every file in the spec's order in chunks of at most [`CHUNK_BYTES`].
+fn upload_messages(spec: JobSpec, bundle: SceneBundle) -> Vec<SubmitRequest> {
+    let mut messages = vec![SubmitRequest { part: Some(Part::Spec(spec)) }];
+    for (index, (_, bytes)) in bundle.files.into_iter().enumerate() {
+        let bytes = Bytes::from(bytes);
+        for start in (0..bytes.len()).step_by(CHUNK_BYTES) {
+            let end = (start + CHUNK_BYTES).min(bytes.len());
+            let chunk = FileChunk { file: index as u32, data: bytes.slice(start..end) };
+            messages.push(SubmitRequest { part: Some(Part::Chunk(chunk)) });
+        }
+    }
+    messages
+}

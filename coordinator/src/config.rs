@@ -1,0 +1,48 @@
+//! [`CoordinatorConfig`]: the coordinator's tunables, from `farm-coordinator`'s flags.
+
+use std::time::Duration;
+
+/// How the coordinator hands out work and keeps scenes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CoordinatorConfig {
+    /// How long a lease lives without a heartbeat before its tile goes to another worker: long enough that a
+    /// busy worker on a slow network is not robbed, short enough that a frozen one does not hold up a job.
+    pub lease_timeout: Duration,
+    /// How often workers are asked to send a heartbeat; a quarter of the lease timeout, so three heartbeats
+    /// can be lost before a lease expires.
+    pub heartbeat_interval: Duration,
+    /// The tile side a job gets when it does not name one (see `bench/farm.md` for the measurement).
+    pub default_tile_size: u32,
+    /// How many prepared scenes are kept for later jobs once no job uses them.
+    pub scene_cache_entries: usize,
+}
+
+impl CoordinatorConfig {
+    /// The default lease timeout.
+    pub const DEFAULT_LEASE_TIMEOUT: Duration = Duration::from_secs(10);
+    /// The default tile side: per-tile overhead is below 1% from 32 up, and smaller tiles balance the end of a
+    /// job better (bench/farm.md).
+    pub const DEFAULT_TILE_SIZE: u32 = 32;
+    /// The largest tile side: a 512 x 512 tile of floats (3 MiB) still fits in one gRPC message.
+    pub const MAX_TILE_SIZE: u32 = 512;
+
+    /// The configuration for a lease timeout, everything else default.
+    pub fn with_lease_timeout(lease_timeout: Duration) -> CoordinatorConfig {
+        CoordinatorConfig {
+            lease_timeout,
+            heartbeat_interval: (lease_timeout / 4).max(Duration::from_millis(10)),
+            ..CoordinatorConfig::default()
+        }
+    }
+}
+
+impl Default for CoordinatorConfig {
+    fn default() -> CoordinatorConfig {
+        CoordinatorConfig {
+            lease_timeout: Self::DEFAULT_LEASE_TIMEOUT,
+            heartbeat_interval: Self::DEFAULT_LEASE_TIMEOUT / 4,
+            default_tile_size: Self::DEFAULT_TILE_SIZE,
+            scene_cache_entries: 8,
+        }
+    }
+}

@@ -1,0 +1,60 @@
+//! [`FarmError`]: why a request to the coordinator failed, and the gRPC status each reason travels as.
+//!
+//! Every message is one line a user can act on; the client prints it after `farm: `. The status code tells
+//! programs what kind of failure it is: the user's input (INVALID_ARGUMENT), a limit (RESOURCE_EXHAUSTED), an
+//! unknown id (NOT_FOUND), the wrong moment (FAILED_PRECONDITION), or the coordinator's own fault (INTERNAL).
+
+use farm_core::render::RenderError;
+use farm_core::scene::SceneError;
+use farm_proto::blob::BlobError;
+use tonic::Status;
+
+use crate::jobs::JobId;
+
+/// Why the coordinator refused or failed a request.
+#[derive(Debug, thiserror::Error)]
+pub enum FarmError {
+    /// The uploaded scene does not load: the core's message names the file and line.
+    #[error("{0}")]
+    Scene(#[from] SceneError),
+    /// A render setting (size, samples, depth, tile) is out of range.
+    #[error("{0}")]
+    Settings(#[from] RenderError),
+    /// The upload stream is malformed: no job spec first, a chunk for a file not declared, a short file.
+    #[error("scene upload: {0}")]
+    Upload(String),
+    /// The upload exceeds a limit, which the message names.
+    #[error("scene upload: {0}")]
+    TooLarge(String),
+    /// No job has this id.
+    #[error("no job {0}")]
+    NoJob(JobId),
+    /// A worker id the coordinator does not know (it restarted, or the worker was never joined).
+    #[error("unknown worker {0}: join again")]
+    NoWorker(u64),
+    /// The request does not fit the job's state, e.g. fetching a job that is still running.
+    #[error("{0}")]
+    WrongState(String),
+    /// A worker that may not join (another renderer version).
+    #[error("{0}")]
+    Refused(String),
+    /// The prepared scene could not be serialized: a bug, not the user's doing.
+    #[error("preparing the scene: {0}")]
+    Blob(#[from] BlobError),
+    /// Something the coordinator should not have let happen.
+    #[error("internal error: {0}")]
+    Internal(String),
+}
+
+impl From<FarmError> for Status {
+    fn from(error: FarmError) -> Status {
+        let message = error.to_string();
+        match error {
+            FarmError::Scene(_) | FarmError::Settings(_) | FarmError::Upload(_) => Status::invalid_argument(message),
+            FarmError::TooLarge(_) => Status::resource_exhausted(message),
+            FarmError::NoJob(_) | FarmError::NoWorker(_) => Status::not_found(message),
+            FarmError::WrongState(_) | FarmError::Refused(_) => Status::failed_precondition(message),
+            FarmError::Blob(_) | FarmError::Internal(_) => Status::internal(message),
+        }
+    }
+}

@@ -1,0 +1,52 @@
+//! [`FarmCounters`]: what the coordinator counts since it started, for `farm jobs` and the tests.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use farm_proto::pb::FarmStats;
+
+/// Counters updated without the farm's lock.
+#[derive(Debug, Default)]
+pub struct FarmCounters {
+    /// Scenes loaded and prepared.
+    pub scenes_prepared: AtomicU64,
+    /// Submissions whose scene was prepared already.
+    pub scene_cache_hits: AtomicU64,
+    /// Scene downloads by workers that ran to the end.
+    pub scene_fetches: AtomicU64,
+    /// Bytes of prepared scenes sent to workers: what a second job on the same scene must not add to.
+    pub scene_bytes_shipped: AtomicU64,
+    /// Tiles accepted.
+    pub tiles_done: AtomicU64,
+    /// Leases taken back from silent or departed workers.
+    pub leases_expired: AtomicU64,
+    /// Results for tiles already done, byte-identical to the stored ones.
+    pub duplicate_results: AtomicU64,
+    /// Results for tiles already done that differed from the stored ones: a renderer bug or a broken worker.
+    pub duplicate_mismatches: AtomicU64,
+    /// Results refused: never-leased attempts, wrong sizes, jobs that are gone.
+    pub results_rejected: AtomicU64,
+}
+
+impl FarmCounters {
+    /// Adds one to a counter.
+    pub fn bump(counter: &AtomicU64) {
+        counter.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// The counters on the wire, with the number of workers joined now.
+    pub fn snapshot(&self, workers: usize) -> FarmStats {
+        let read = |counter: &AtomicU64| counter.load(Ordering::Relaxed);
+        FarmStats {
+            workers: workers as u32,
+            scenes_prepared: read(&self.scenes_prepared),
+            scene_cache_hits: read(&self.scene_cache_hits),
+            scene_fetches: read(&self.scene_fetches),
+            scene_bytes_shipped: read(&self.scene_bytes_shipped),
+            tiles_done: read(&self.tiles_done),
+            leases_expired: read(&self.leases_expired),
+            duplicate_results: read(&self.duplicate_results),
+            duplicate_mismatches: read(&self.duplicate_mismatches),
+            results_rejected: read(&self.results_rejected),
+        }
+    }
+}

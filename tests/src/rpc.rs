@@ -1,0 +1,54 @@
+//! Reading a live coordinator over gRPC, as any client could, and waiting for conditions.
+
+use std::future::Future;
+use std::time::{Duration, Instant};
+
+use farm_proto::pb::farm_client::FarmClient;
+use farm_proto::pb::{ListJobsRequest, ListJobsResponse};
+
+/// Runs a future to completion on a fresh single-threaded runtime.
+pub fn block_on<T>(future: impl Future<Output = T>) -> T {
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap_or_else(|error| panic!("starting a runtime: {error}"));
+    runtime.block_on(future)
+}
+
+/// The coordinator's jobs, workers and counters.
+pub fn list(url: &str) -> ListJobsResponse {
+    block_on(async {
+        let mut client =
+            FarmClient::connect(url.to_owned()).await.unwrap_or_else(|error| panic!("connecting to {url}: {error}"));
+        client
+            .list_jobs(ListJobsRequest {})
+            .await
+            .unwrap_or_else(|status| panic!("listing jobs: {status}"))
+            .into_inner()
+    })
+}
+
+/// Polls the coordinator's listing every 20 ms until `condition` holds; panics with `what` after `timeout`.
+pub fn wait_for(
+    url: &str,
+    what: &str,
+    timeout: Duration,
+    condition: impl Fn(&ListJobsResponse) -> bool,
+) -> ListJobsResponse {
+    let deadline = Instant::now() + timeout;
+    loop {
+        let listing = list(url);
+        if condition(&listing) {
+            return listing;
+        }
+        assert!(Instant::now() < deadline, "timed out after {timeout:?} waiting for {what}; last listing: {listing:?}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// A connected channel to `url`, for any generated client.
+pub async fn channel(url: &str) -> tonic::transport::Channel {
+    let endpoint = tonic::transport::Endpoint::from_shared(url.to_owned())
+        .unwrap_or_else(|error| panic!("{url} is not a URL: {error}"));
+    endpoint.connect().await.unwrap_or_else(|error| panic!("connecting to {url}: {error}"))
+}

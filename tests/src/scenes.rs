@@ -1,0 +1,111 @@
+//! The scenes the tests render, and `farm render`'s image of each, made once per test run.
+//!
+//! The built-in Cornell box is what users render first, so one test renders it; its caustic pass makes
+//! preparing it take seconds, though, so the other tests render [`quick_scene`]: the same room, blocks and
+//! ball, with caustics off, which prepares in milliseconds and renders the same code paths (mirror, glass,
+//! shadows).
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Mutex, OnceLock};
+
+use crate::bins::binary;
+use crate::farm::assert_success;
+
+/// The quick scene's TOML.
+const QUICK_SCENE: &str = r#"
+[camera]
+eye = [278, 273, -800]
+look_at = [278, 273, 0]
+fov_y = 39.3
+
+[render]
+width = 160
+height = 120
+spp = 4
+caustics = "off"
+
+[[light]]
+position = [278, 500, 40]
+
+[material.white]
+kd = 0.75
+
+[material.mirror]
+kd = 0.03
+ks = 0.3
+ns = 200
+kr = 0.9
+
+[material.glass]
+kd = 0
+ks = 0.6
+ns = 400
+kr = 1
+kt = 1
+ior = 1.5
+fresnel = true
+
+[[mesh]]
+obj = "room.obj"
+
+[[mesh]]
+obj = "short_block.obj"
+material = "white"
+
+[[mesh]]
+obj = "tall_block.obj"
+material = "mirror"
+
+[[mesh]]
+obj = "glass_sphere.obj"
+material = "glass"
+"#;
+
+/// The quick scene's TOML path, written (with the default scene's meshes beside it) on first use.
+pub fn quick_scene() -> &'static Path {
+    static SCENE: OnceLock<PathBuf> = OnceLock::new();
+    SCENE.get_or_init(|| {
+        let dir =
+            crate::workspace_root().join("target").join("farm-tests").join(format!("quick-{}", std::process::id()));
+        let assets = crate::workspace_root().join("core").join("assets").join("default-scene");
+        let create = |result: std::io::Result<()>, what: &str| {
+            if let Err(error) = result {
+                panic!("{what}: {error}");
+            }
+        };
+        create(std::fs::create_dir_all(&dir), "creating the quick scene's directory");
+        for file in ["room.obj", "room.mtl", "short_block.obj", "tall_block.obj", "glass_sphere.obj"] {
+            create(std::fs::copy(assets.join(file), dir.join(file)).map(drop), file);
+        }
+        let path = dir.join("scene.toml");
+        create(std::fs::write(&path, QUICK_SCENE), "writing the quick scene");
+        path
+    })
+}
+
+/// `farm render`'s PNG of `scene` (`None`: the default scene) with `args`, made once per distinct request.
+pub fn reference_png(scene: Option<&Path>, args: &[&str]) -> Vec<u8> {
+    static CACHE: OnceLock<Mutex<HashMap<String, Vec<u8>>>> = OnceLock::new();
+    let key = format!("{scene:?} {args:?}");
+    let cache = CACHE.get_or_init(Mutex::default);
+    if let Some(bytes) = cache.lock().unwrap_or_else(std::sync::PoisonError::into_inner).get(&key) {
+        return bytes.clone();
+    }
+    static NEXT: AtomicUsize = AtomicUsize::new(0);
+    let dir = crate::temp::TempDir::new(&format!("reference-{}", NEXT.fetch_add(1, Ordering::Relaxed)));
+    let output_path = dir.join("reference.png");
+    let mut command = Command::new(binary("farm"));
+    command.arg("render");
+    if let Some(scene) = scene {
+        command.arg(scene);
+    }
+    command.arg("-o").arg(&output_path).args(args);
+    let output = command.output().unwrap_or_else(|error| panic!("running farm render: {error}"));
+    assert_success(&output, "farm render");
+    let bytes = std::fs::read(&output_path).unwrap_or_else(|error| panic!("reading the reference image: {error}"));
+    cache.lock().unwrap_or_else(std::sync::PoisonError::into_inner).insert(key, bytes.clone());
+    bytes
+}

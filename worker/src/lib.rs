@@ -1,0 +1,28 @@
+//! `farm-worker`: traces the tiles it leases from a coordinator.
+//!
+//! A worker dials the coordinator (so it can join from any machine that reaches it, at any time), joins with
+//! its renderer version, and keeps the join's event stream open while it works. Render threads take leased
+//! tiles from a local queue that the connection keeps topped up to `threads + prefetch`, so no thread waits for
+//! a round trip; finished tiles go back in batches, each batch asking for as many new leases as it returns.
+//! Prepared scenes are downloaded once by hash, in chunks, and kept in a small cache; the octree is never
+//! rebuilt here.
+//!
+//! # Layout
+//! - [`config`]: the worker's options.
+//! - [`session`]: one connection's life: join, heartbeats, leases and results, events; and [`run`], which
+//!   reconnects until shutdown.
+//! - [`scene_cache`]: prepared scenes by hash, downloaded on first use, bounded.
+//! - [`queue`]: the local queue of leased tiles that the render threads take from.
+//! - [`render`]: the render threads.
+//! - [`error`](mod@error): [`WorkerError`].
+
+pub mod config;
+pub mod error;
+pub mod queue;
+pub mod render;
+pub mod scene_cache;
+pub mod session;
+
+pub use config::WorkerConfig;
+pub use error::WorkerError;
+pub use session::run;

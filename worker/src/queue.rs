@@ -1,0 +1,174 @@
+//! [`WorkQueue`]: the leased tiles waiting for a render thread, and those being rendered.
+//!
+//! The connection pushes leases in; render threads pop them (blocking while it is empty). Cancelling a job
+//! removes its waiting tiles at once and marks it, so a thread rendering one of its tiles throws the result
+//! away; the heartbeat's list of lost leases removes single tiles the same way.
+
+use std::collections::{HashSet, VecDeque};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
+
+use farm_core::render::PreparedScene;
+use farm_core::scene::RenderSettings;
+use farm_proto::blob::SceneHash;
+use farm_proto::pb::{LeaseRef, TileLease};
+use farm_proto::samples::SampleFormat;
+
+/// What every tile of one job needs.
+#[derive(Debug)]
+pub struct JobContext {
+    /// The job's id.
+    pub id: u64,
+    /// Its prepared scene.
+    pub scene: Arc<PreparedScene>,
+    /// The scene's hash, so a thread knows when its scratch space belongs to another scene.
+    pub scene_hash: SceneHash,
+    /// The job's settings.
+    pub settings: RenderSettings,
+    /// The samples results carry.
+    pub format: SampleFormat,
+}
+
+/// One leased tile with its job.
+#[derive(Debug, Clone)]
+pub struct Assignment {
+    /// The lease as the coordinator gave it.
+    pub lease: TileLease,
+    /// Its job.
+    pub job: Arc<JobContext>,
+}
+
+impl Assignment {
+    /// The lease's name.
+    pub fn lease_ref(&self) -> LeaseRef {
+        LeaseRef { job_id: self.lease.job_id, tile: self.lease.tile, attempt: self.lease.attempt }
+    }
+}
+
+/// What the lock guards.
+#[derive(Debug, Default)]
+struct QueueState {
+    /// Leases waiting for a thread, in the order they came.
+    waiting: VecDeque<Assignment>,
+    /// Leases a thread is rendering.
+    running: Vec<LeaseRef>,
+    /// Jobs revoked by the coordinator: their tiles are not rendered, their results not sent.
+    revoked: HashSet<u64>,
+    /// Single leases the coordinator says this worker lost: their results are not sent.
+    lost: HashSet<(u64, u32, u32)>,
+    /// Set at shutdown: threads stop once the queue is empty.
+    closed: bool,
+}
+
+/// The queue, shared by the connection and the render threads.
+#[derive(Debug, Default)]
+pub struct WorkQueue {
+    /// The state.
+    state: Mutex<QueueState>,
+    /// Signalled when a lease arrives or the queue closes.
+    ready: Condvar,
+}
+
+impl WorkQueue {
+    /// An empty queue.
+    pub fn new() -> Arc<WorkQueue> {
+        Arc::new(WorkQueue::default())
+    }
+
+    /// The state, locked; a panicking render thread does not take the others down with it.
+    fn lock(&self) -> MutexGuard<'_, QueueState> {
+        self.state.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// Adds leases, skipping those of revoked jobs.
+    pub fn push(&self, assignments: impl IntoIterator<Item = Assignment>) {
+        let mut state = self.lock();
+        for assignment in assignments {
+            if !state.revoked.contains(&assignment.lease.job_id) {
+                state.waiting.push_back(assignment);
+            }
+        }
+        drop(state);
+        self.ready.notify_all();
+    }
+
+    /// The next lease to render, waiting for one; `None` once the queue is closed.
+    pub fn pop(&self) -> Option<Assignment> {
+        let mut state = self.lock();
+        loop {
+            if let Some(assignment) = state.waiting.pop_front() {
+                state.running.push(assignment.lease_ref());
+                return Some(assignment);
+            }
+            if state.closed {
+                return None;
+            }
+            state = self.ready.wait(state).unwrap_or_else(PoisonError::into_inner);
+        }
+    }
+
+    /// A thread is done with a lease; returns whether its result is still wanted.
+    pub fn finish(&self, lease: &LeaseRef) -> bool {
+        let mut state = self.lock();
+        if let Some(position) = state.running.iter().position(|running| running == lease) {
+            state.running.swap_remove(position);
+        }
+        let lost = state.lost.remove(&(lease.job_id, lease.tile, lease.attempt));
+        !lost && !state.revoked.contains(&lease.job_id)
+    }
+
+    /// Whether the job was revoked.
+    pub fn is_revoked(&self, job: u64) -> bool {
+        self.lock().revoked.contains(&job)
+    }
+
+    /// Drops a job's waiting tiles and marks it, so running ones are thrown away.
+    pub fn revoke(&self, job: u64) -> usize {
+        let mut state = self.lock();
+        state.revoked.insert(job);
+        let before = state.waiting.len();
+        state.waiting.retain(|assignment| assignment.lease.job_id != job);
+        before - state.waiting.len()
+    }
+
+    /// Drops leases the coordinator no longer counts as this worker's; returns how many were still here (a
+    /// lease whose result crossed the heartbeat on the way is reported lost too, and is no longer here).
+    pub fn drop_lost(&self, lost: &[LeaseRef]) -> usize {
+        if lost.is_empty() {
+            return 0;
+        }
+        let mut state = self.lock();
+        let before = state.waiting.len();
+        state.waiting.retain(|assignment| !lost.contains(&assignment.lease_ref()));
+        let mut dropped = before - state.waiting.len();
+        for lease in lost {
+            if state.running.contains(lease) {
+                state.lost.insert((lease.job_id, lease.tile, lease.attempt));
+                dropped += 1;
+            }
+        }
+        dropped
+    }
+
+    /// Drops every waiting lease (the connection broke: the coordinator hands them to others).
+    pub fn clear_waiting(&self) {
+        self.lock().waiting.clear();
+    }
+
+    /// Every lease held: waiting and running, for the heartbeat.
+    pub fn held(&self) -> Vec<LeaseRef> {
+        let state = self.lock();
+        state.waiting.iter().map(Assignment::lease_ref).chain(state.running.iter().cloned()).collect()
+    }
+
+    /// How many leases are waiting or running.
+    pub fn outstanding(&self) -> usize {
+        let state = self.lock();
+        state.waiting.len() + state.running.len()
+    }
+
+    /// Lets the threads finish what is waiting and stop.
+    pub fn close(&self) {
+        self.lock().closed = true;
+        self.ready.notify_all();
+    }
+}

@@ -1,0 +1,65 @@
+//! The render threads: each takes the next lease from the [`WorkQueue`], renders it with the core's
+//! [`render_tile_with`] (keeping one [`RayScratch`] per thread while the scene stays the same), turns the
+//! pixels into the job's samples and hands the result to the connection.
+
+use std::sync::Arc;
+use std::thread::JoinHandle;
+
+use farm_core::octree::RayScratch;
+use farm_core::render::{render_tile_with, Tile};
+use farm_proto::blob::SceneHash;
+use farm_proto::pb::TileResult;
+use tokio::sync::mpsc::UnboundedSender;
+
+use crate::queue::{Assignment, WorkQueue};
+
+/// Starts `threads` render threads.
+pub fn spawn_threads(
+    threads: usize,
+    queue: &Arc<WorkQueue>,
+    results: &UnboundedSender<TileResult>,
+) -> std::io::Result<Vec<JoinHandle<()>>> {
+    (0..threads.max(1))
+        .map(|index| {
+            let (queue, results) = (Arc::clone(queue), results.clone());
+            std::thread::Builder::new().name(format!("render-{index}")).spawn(move || render_loop(&queue, &results))
+        })
+        .collect()
+}
+
+/// One thread's life: until the queue closes.
+fn render_loop(queue: &WorkQueue, results: &UnboundedSender<TileResult>) {
+    let mut scratch: Option<(SceneHash, RayScratch)> = None;
+    while let Some(assignment) = queue.pop() {
+        let lease = assignment.lease_ref();
+        if queue.is_revoked(lease.job_id) {
+            queue.finish(&lease);
+            continue;
+        }
+        let result = render(&assignment, &mut scratch);
+        if queue.finish(&lease) && results.send(result).is_err() {
+            return;
+        }
+    }
+}
+
+/// Renders one leased tile into its result.
+fn render(assignment: &Assignment, scratch: &mut Option<(SceneHash, RayScratch)>) -> TileResult {
+    let job = &assignment.job;
+    let lease = &assignment.lease;
+    let scratch = match scratch {
+        Some((hash, scratch)) if *hash == job.scene_hash => scratch,
+        _ => &mut scratch.insert((job.scene_hash, RayScratch::new(job.scene.octree()))).1,
+    };
+    let tile = Tile { x: lease.x, y: lease.y, width: lease.width, height: lease.height };
+    let mut result =
+        TileResult { job_id: lease.job_id, tile: lease.tile, attempt: lease.attempt, ..TileResult::default() };
+    match render_tile_with(&job.scene, &job.settings, tile, scratch) {
+        Ok(pixels) => {
+            result.samples = job.format.encode(&pixels.pixels).into();
+            result.rays = pixels.rays.total();
+        }
+        Err(error) => result.error = error.to_string(),
+    }
+    result
+}

@@ -1,0 +1,326 @@
+//! [`run`]: a worker's life. Render threads start once; connections to the coordinator come and go (each a
+//! [`Session`]), with a growing pause between attempts, until shutdown or a refusal that retrying cannot fix.
+//!
+//! Within a session the connection task does all the talking: it tops the local queue up to
+//! `threads + prefetch` leases, sends finished tiles back in batches (each batch asking for as many new leases
+//! as it frees), reads the event stream (job revoked, work available), and downloads scenes. A separate task
+//! sends heartbeats, so a long scene download or a slow tile never lets the leases expire.
+
+use std::collections::HashMap;
+use std::future::Future;
+use std::sync::Arc;
+use std::time::Duration;
+
+use farm_proto::blob::{parse_hash, BLOB_FORMAT};
+use farm_proto::pb::worker_client::WorkerClient;
+use farm_proto::pb::{
+    worker_event, CompleteRequest, HeartbeatRequest, JobInfo, JoinRequest, LeaseRequest, LeaseResponse, OutputFormat,
+    TileResult, WorkerEvent,
+};
+use farm_proto::samples::SampleFormat;
+use farm_proto::settings::decode_settings;
+use farm_proto::version::RENDERER_VERSION;
+use farm_proto::CHUNK_BYTES;
+use tokio::sync::mpsc::{self, UnboundedReceiver};
+use tokio::sync::watch;
+use tokio::task::JoinHandle;
+use tonic::transport::{Channel, Endpoint};
+use tonic::{Code, Streaming};
+
+use crate::config::WorkerConfig;
+use crate::error::WorkerError;
+use crate::queue::{Assignment, JobContext, WorkQueue};
+use crate::render::spawn_threads;
+use crate::scene_cache::SceneCache;
+
+/// The most result bytes sent in one call, well under tonic's 4 MiB message limit (a single larger result, a
+/// 512 x 512 float tile of 3 MiB, still goes alone).
+const BATCH_BYTES: usize = 2 * CHUNK_BYTES;
+/// How long an idle worker waits before asking for work again, in case a work notice was lost.
+const IDLE_POLL: Duration = Duration::from_secs(2);
+/// The longest pause between connection attempts.
+const MAX_BACKOFF: Duration = Duration::from_secs(5);
+
+/// Works for the coordinator until `shutdown` completes. Returns an error only for what retrying cannot fix
+/// (a refusal, a malformed URL); a coordinator that is away is waited for.
+pub async fn run(config: WorkerConfig, shutdown: impl Future<Output = ()> + Send + 'static) -> Result<(), WorkerError> {
+    let (stop, stopped) = watch::channel(false);
+    tokio::spawn(async move {
+        shutdown.await;
+        let _ = stop.send(true);
+    });
+    let queue = WorkQueue::new();
+    let (results, mut finished) = mpsc::unbounded_channel();
+    let threads = spawn_threads(config.threads, &queue, &results)
+        .map_err(|error| WorkerError::Protocol(format!("starting the render threads: {error}")))?;
+    drop(results);
+    let mut scenes = SceneCache::new(config.scene_cache);
+    let mut backoff = Duration::from_millis(100);
+    let outcome = loop {
+        let mut session = Session { config: &config, queue: &queue, scenes: &mut scenes, jobs: HashMap::new() };
+        let mut stop_signal = stopped.clone();
+        match session.run(&mut finished, &mut stop_signal, &mut backoff).await {
+            Ok(()) => break Ok(()),
+            Err(error) if error.is_permanent() => break Err(error),
+            Err(error) => {
+                queue.clear_waiting();
+                tracing::warn!(%error, retry_in_ms = backoff.as_millis() as u64, "lost the coordinator; reconnecting");
+                tokio::select! {
+                    _ = tokio::time::sleep(backoff) => {}
+                    _ = stop_signal.wait_for(|stop| *stop) => break Ok(()),
+                }
+                backoff = (backoff * 2).min(MAX_BACKOFF);
+            }
+        }
+    };
+    queue.close();
+    for thread in threads {
+        let _ = thread.join();
+    }
+    outcome
+}
+
+/// One connection to the coordinator.
+struct Session<'a> {
+    /// The options.
+    config: &'a WorkerConfig,
+    /// The local queue the render threads take from.
+    queue: &'a Arc<WorkQueue>,
+    /// Scenes downloaded so far (they outlive the session).
+    scenes: &'a mut SceneCache,
+    /// The jobs this session has leases of.
+    jobs: HashMap<u64, Arc<JobContext>>,
+}
+
+/// Aborts the heartbeat task when the session ends, however it ends.
+struct AbortOnDrop(
+    /// The heartbeat task.
+    JoinHandle<()>,
+);
+
+impl Drop for AbortOnDrop {
+    fn drop(&mut self) {
+        self.0.abort();
+    }
+}
+
+impl Session<'_> {
+    /// Connects, joins and works until the connection breaks (an error) or shutdown (`Ok`).
+    async fn run(
+        &mut self,
+        finished: &mut UnboundedReceiver<TileResult>,
+        stop: &mut watch::Receiver<bool>,
+        backoff: &mut Duration,
+    ) -> Result<(), WorkerError> {
+        let url = &self.config.coordinator;
+        let endpoint = Endpoint::from_shared(url.clone())
+            .map_err(|error| WorkerError::BadUrl { url: url.clone(), reason: error.to_string() })?;
+        let channel = endpoint
+            .connect()
+            .await
+            .map_err(|error| WorkerError::Unreachable { url: url.clone(), reason: error_chain(&error) })?;
+        let mut client = WorkerClient::new(channel);
+        let join = JoinRequest {
+            renderer_version: RENDERER_VERSION.to_owned(),
+            blob_format: BLOB_FORMAT,
+            name: self.config.name.clone(),
+            threads: self.config.threads as u32,
+        };
+        let mut events = client.join(join).await.map_err(|status| match status.code() {
+            Code::FailedPrecondition => WorkerError::Refused(status.message().to_owned()),
+            _ => WorkerError::call("joining")(status),
+        })?;
+        let events = events.get_mut();
+        let welcome = match events.message().await.map_err(WorkerError::call("joining"))? {
+            Some(WorkerEvent { event: Some(worker_event::Event::Welcome(welcome)) }) => welcome,
+            _ => return Err(WorkerError::Protocol("the first event was not a welcome".into())),
+        };
+        *backoff = Duration::from_millis(100);
+        let worker_id = welcome.worker_id;
+        tracing::info!(worker_id, coordinator = %url, threads = self.config.threads, lease_timeout_ms = welcome.lease_timeout_ms, "joined");
+        let interval = Duration::from_millis(u64::from(welcome.heartbeat_interval_ms.max(10)));
+        let _heartbeat =
+            AbortOnDrop(tokio::spawn(heartbeat(client.clone(), worker_id, Arc::clone(self.queue), interval)));
+        self.work(&mut client, worker_id, events, finished, stop).await
+    }
+
+    /// The connection task's loop.
+    async fn work(
+        &mut self,
+        client: &mut WorkerClient<Channel>,
+        worker_id: u64,
+        events: &mut Streaming<WorkerEvent>,
+        finished: &mut UnboundedReceiver<TileResult>,
+        stop: &mut watch::Receiver<bool>,
+    ) -> Result<(), WorkerError> {
+        let target = self.config.target_leases();
+        // Whether the coordinator had nothing for us at the last ask: then we wait for a work notice.
+        let mut idle = false;
+        loop {
+            let want = target.saturating_sub(self.queue.outstanding());
+            if want > 0 && !idle {
+                let grant = client
+                    .lease(LeaseRequest { worker_id, want: want as u32 })
+                    .await
+                    .map_err(WorkerError::call("leasing tiles"))?
+                    .into_inner();
+                idle = grant.leases.len() < want;
+                self.accept(client, worker_id, grant).await?;
+                continue;
+            }
+            tokio::select! {
+                biased;
+                _ = stop.wait_for(|stop| *stop) => return Ok(()),
+                event = events.message() => match event.map_err(WorkerError::call("the event stream"))? {
+                    None => return Err(WorkerError::Protocol("the coordinator closed the event stream".into())),
+                    Some(WorkerEvent { event: Some(worker_event::Event::Revoked(revoked)) }) => {
+                        let dropped = self.queue.revoke(revoked.job_id);
+                        self.jobs.remove(&revoked.job_id);
+                        tracing::info!(job = revoked.job_id, dropped, "job revoked");
+                    }
+                    Some(_) => idle = false,
+                },
+                Some(first) = finished.recv() => {
+                    let batch = collect_batch(first, finished);
+                    let want = target.saturating_sub(self.queue.outstanding());
+                    let response = client
+                        .complete(CompleteRequest { worker_id, results: batch, want: want as u32 })
+                        .await
+                        .map_err(WorkerError::call("returning tiles"))?
+                        .into_inner();
+                    let grant = response.next.unwrap_or_default();
+                    idle = grant.leases.len() < want;
+                    self.accept(client, worker_id, grant).await?;
+                }
+                _ = tokio::time::sleep(IDLE_POLL), if idle => idle = false,
+            }
+        }
+    }
+
+    /// Queues a grant's leases, downloading the scenes of jobs new to this session first.
+    async fn accept(
+        &mut self,
+        client: &mut WorkerClient<Channel>,
+        worker_id: u64,
+        grant: LeaseResponse,
+    ) -> Result<(), WorkerError> {
+        if grant.leases.is_empty() {
+            return Ok(());
+        }
+        let mut failed: HashMap<u64, String> = HashMap::new();
+        for info in &grant.jobs {
+            if self.jobs.contains_key(&info.job_id) {
+                continue;
+            }
+            match self.context(client, worker_id, info).await? {
+                Ok(context) => {
+                    self.jobs.insert(info.job_id, Arc::new(context));
+                }
+                Err(reason) => {
+                    failed.insert(info.job_id, reason);
+                }
+            }
+        }
+        let mut assignments = Vec::with_capacity(grant.leases.len());
+        let mut failures = Vec::new();
+        for lease in grant.leases {
+            if let Some(reason) = failed.get(&lease.job_id) {
+                failures.push(TileResult {
+                    job_id: lease.job_id,
+                    tile: lease.tile,
+                    attempt: lease.attempt,
+                    error: reason.clone(),
+                    ..TileResult::default()
+                });
+            } else if let Some(job) = self.jobs.get(&lease.job_id) {
+                assignments.push(Assignment { lease, job: Arc::clone(job) });
+            }
+        }
+        self.queue.push(assignments);
+        if !failures.is_empty() {
+            // The job cannot be rendered here; saying so fails it with the reason, for the user to see.
+            client
+                .complete(CompleteRequest { worker_id, results: failures, want: 0 })
+                .await
+                .map_err(WorkerError::call("reporting a scene failure"))?;
+        }
+        // Jobs whose leases are all gone need not keep their scene alive beyond the cache.
+        self.jobs.retain(|_, job| Arc::strong_count(job) > 1);
+        Ok(())
+    }
+
+    /// What the tiles of a job need: its settings decoded and its scene at hand. The inner error is a reason
+    /// the job cannot be rendered by this worker.
+    async fn context(
+        &mut self,
+        client: &mut WorkerClient<Channel>,
+        worker_id: u64,
+        info: &JobInfo,
+    ) -> Result<Result<JobContext, String>, WorkerError> {
+        let Some(hash) = parse_hash(&info.scene_hash) else {
+            return Ok(Err("the job names a scene hash of the wrong length".into()));
+        };
+        let settings = match decode_settings(&info.settings) {
+            Ok(settings) => settings,
+            Err(error) => return Ok(Err(format!("the worker cannot read the job's settings: {error}"))),
+        };
+        let Ok(format) = OutputFormat::try_from(info.format).map(SampleFormat::from_wire) else {
+            return Ok(Err(format!("the job asks for sample format {}, unknown to this worker", info.format)));
+        };
+        let scene = match self.scenes.get(client, worker_id, &hash, info.scene_size).await? {
+            Ok(scene) => scene,
+            Err(error) => return Ok(Err(format!("the worker cannot decode the scene: {error}"))),
+        };
+        Ok(Ok(JobContext { id: info.job_id, scene, scene_hash: hash, settings, format }))
+    }
+}
+
+/// `first` and whatever else is finished already, up to [`BATCH_BYTES`].
+fn collect_batch(first: TileResult, finished: &mut UnboundedReceiver<TileResult>) -> Vec<TileResult> {
+    let mut bytes = first.samples.len();
+    let mut batch = vec![first];
+    while bytes < BATCH_BYTES {
+        match finished.try_recv() {
+            Ok(result) => {
+                bytes += result.samples.len();
+                batch.push(result);
+            }
+            Err(_) => break,
+        }
+    }
+    batch
+}
+
+/// Renews the leases every `interval`, and drops the ones the coordinator says this worker lost.
+async fn heartbeat(mut client: WorkerClient<Channel>, worker_id: u64, queue: Arc<WorkQueue>, interval: Duration) {
+    let mut ticks = tokio::time::interval(interval);
+    ticks.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    loop {
+        ticks.tick().await;
+        let held = queue.held();
+        match client.heartbeat(HeartbeatRequest { worker_id, held }).await {
+            Ok(response) => {
+                let dropped = queue.drop_lost(&response.into_inner().lost);
+                if dropped > 0 {
+                    tracing::info!(dropped, "the coordinator took back leases; dropped them");
+                }
+            }
+            Err(status) => tracing::warn!(status = %status.message(), "heartbeat failed"),
+        }
+    }
+}
+
+/// An error and its causes on one line.
+fn error_chain(error: &dyn std::error::Error) -> String {
+    let mut text = error.to_string();
+    let mut source = error.source();
+    while let Some(cause) = source {
+        let cause_text = cause.to_string();
+        if !text.contains(&cause_text) {
+            text.push_str(": ");
+            text.push_str(&cause_text);
+        }
+        source = cause.source();
+    }
+    text
+}
