@@ -9,13 +9,18 @@
 //!
 //! The floor is one large triangle whose edge is the mirror's foot, so no caustic triangle near a check point is
 //! cut by a receiver edge and the one holding a point is a whole beam's.
+//!
+//! With `falloff = "none"` the beam's flux is `Il cos(theta) area` at the mirror, the seed's formula, so the
+//! reflection has the irradiance the direct term gives at the mirror, `Il cos(theta_mirror)`, spread by the
+//! ratio of the areas: `Il cos(theta_floor) (d_mirror / d_floor)^2` with both distances from the mirrored light.
 
 mod caustics_support;
 
 use caustics_support::{caustic_at, covering, diffuse, mirror, params, scene, triangle, triangle_mean, wall_mirror};
 use farm_core::caustics::IrradianceMode;
 use farm_core::render::PreparedScene;
-use glam::Vec3;
+use farm_core::scene::{Falloff, Scene};
+use glam::{DVec3, Vec3};
 
 /// The check points and their closed-form irradiance.
 const POINTS: [(f32, f32); 4] = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (2.0, 0.5)];
@@ -25,11 +30,16 @@ fn exact(x: f64, y: f64) -> f64 {
 }
 
 fn prepared(ny: u32, nz: u32, mode: IrradianceMode) -> PreparedScene {
+    PreparedScene::prepare_with(mirror_scene(ny, nz, Falloff::InverseSquare), &params(mode, 6))
+}
+
+fn mirror_scene(ny: u32, nz: u32, falloff: Falloff) -> Scene {
     let mut triangles = wall_mirror(3.0, ny, nz, 0);
     let corners = [Vec3::new(-1.0, -100.0, 0.0), Vec3::new(200.0, 0.0, 0.0), Vec3::new(-1.0, 100.0, 0.0)];
     triangles.push(triangle(corners, 1));
-    let scene = scene(Vec3::new(0.0, 0.0, 1.0), vec![mirror(), diffuse()], triangles);
-    PreparedScene::prepare_with(scene, &params(mode, 6))
+    let mut scene = scene(Vec3::new(0.0, 0.0, 1.0), vec![mirror(), diffuse()], triangles);
+    scene.render.falloff = falloff;
+    scene
 }
 
 #[test]
@@ -76,5 +86,24 @@ fn constant_caustic_triangles_hold_the_mean_over_themselves() {
             );
             assert!(error < 0.01, "mirror {ny}x{nz} at ({x}, {y}): {value}, mean {mean}");
         }
+    }
+}
+
+#[test]
+fn without_falloff_the_reflection_follows_the_seeds_formula() {
+    let prepared =
+        PreparedScene::prepare_with(mirror_scene(32, 192, Falloff::None), &params(IrradianceMode::Interpolated, 6));
+    let mirrored = DVec3::new(-2.0, 0.0, 1.0);
+    for (x, y) in POINTS {
+        let floor = DVec3::new(f64::from(x), f64::from(y), 0.0);
+        let to_floor = floor - mirrored;
+        // Where the reflected ray leaves the mirror x = -1, and the two distances from the mirrored light.
+        let at_mirror = mirrored + to_floor * (1.0 / to_floor.x);
+        let (d_mirror, d_floor) = ((at_mirror - mirrored).length(), to_floor.length());
+        let expected = 10.0 * (1.0 / d_floor) * (d_mirror / d_floor).powi(2);
+        let value = f64::from(caustic_at(&prepared, floor.as_vec3(), Vec3::Z));
+        let error = (value - expected).abs() / expected;
+        println!("no falloff, mirror 32x192: ({x}, {y}) {value:.5} against {expected:.5}, error {error:.3e}");
+        assert!(error < 0.01, "({x}, {y}): {value}, expected {expected}");
     }
 }

@@ -2,9 +2,10 @@
 //!
 //! Fluxes are the mean over the three colour channels, in the light's units (watts for a light whose
 //! `color * intensity` is in watts per steradian under `inverse_square`). What left the lights towards specular
-//! triangles is accounted for: `launched = deposited + lost + cut + shadowed + escaped + absorbed`, up to the
-//! rounding of the Fresnel weights, which are averaged over each beam's corners and so differ a little between a
-//! beam and its four children.
+//! triangles is accounted for: `launched = deposited + lost + cut + shadowed + escaped + absorbed`, exactly (to
+//! rounding) for mirrors; with glass the Fresnel weights are averaged over each beam's corners, and so differ a
+//! little between a beam and its four children, and a split beam's child shadowed on the way to its parent's
+//! surface counts its whole flux as shadowed.
 
 use std::ops::AddAssign;
 
