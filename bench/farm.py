@@ -9,7 +9,8 @@
               worker's time from its first request to ready-to-trace
 
 Build first:  cargo build --release -p farm-coordinator -p farm-worker --bins --examples
-Run:          python3 bench/farm.py [--only throughput|capacity|shipping] [--rounds N]
+Run:          python3 bench/farm.py [--only throughput|capacity|shipping] [--rounds N] [--prefetch K]
+                                [--tiles 8,16,32,64]
 """
 
 import argparse
@@ -32,7 +33,7 @@ def binary(name):
 class Farm:
     """A release coordinator on an ephemeral port and `workers` workers of `threads` threads."""
 
-    def __init__(self, directory, workers, threads, extra=()):
+    def __init__(self, directory, workers, threads, extra=(), worker_extra=()):
         self.directory = directory
         self.log = open(os.path.join(directory, "coordinator.log"), "w")
         self.coordinator = subprocess.Popen(
@@ -45,7 +46,7 @@ class Farm:
         for index in range(workers):
             log = open(os.path.join(directory, f"worker-{index}.log"), "w")
             self.workers.append(subprocess.Popen(
-                [binary("farm-worker"), "--threads", str(threads), "--name", f"bench-{index}"],
+                [binary("farm-worker"), "--threads", str(threads), "--name", f"bench-{index}", *worker_extra],
                 env=self.env, stdout=subprocess.DEVNULL, stderr=log))
         time.sleep(0.5)
 
@@ -59,15 +60,16 @@ class Farm:
         self.log.close()
 
 
-def throughput(rounds):
+def throughput(rounds, prefetch, tiles_list):
     size = ["--width", "1920", "--height", "1080"]
+    print(f"Worker prefetch {prefetch}.\n")
     print("| tile px | tiles | farm render --threads 2: render s | farm, 2 workers x 1 thread: render s | "
           "farm / local throughput | farm overhead per tile (thread-ms) | PNG identical |")
     print("|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as directory:
-        farm = Farm(directory, workers=2, threads=1)
+        farm = Farm(directory, workers=2, threads=1, worker_extra=["--prefetch", str(prefetch)])
         try:
-            for tile in [8, 16, 32, 64]:
+            for tile in tiles_list:
                 local_best, farm_best, identical, tiles = None, None, True, 0
                 for _ in range(rounds):
                     local_png = os.path.join(directory, "local.png")
@@ -142,12 +144,14 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--only", choices=["throughput", "capacity", "shipping"])
     parser.add_argument("--rounds", type=int, default=2)
+    parser.add_argument("--prefetch", type=int, default=4, help="the workers' --prefetch for throughput")
+    parser.add_argument("--tiles", default="8,16,32,64", help="tile sizes for throughput")
     args = parser.parse_args()
     for name in ["throughput", "capacity", "shipping"]:
         if args.only in (None, name):
             print(f"\n### {name}\n", flush=True)
             if name == "throughput":
-                throughput(args.rounds)
+                throughput(args.rounds, args.prefetch, [int(tile) for tile in args.tiles.split(",")])
             else:
                 globals()[name]()
 
