@@ -64,26 +64,34 @@ obj = "glass_sphere.obj"
 material = "glass"
 "#;
 
-/// The quick scene's TOML path, written (with the default scene's meshes beside it) on first use.
+/// The quick scene's TOML path, written (with the default scene's meshes beside it) on first use. The
+/// directory is shared by every test run; each file is replaced by an atomic rename, so concurrent runs never
+/// see half a file and nothing accumulates.
 pub fn quick_scene() -> &'static Path {
     static SCENE: OnceLock<PathBuf> = OnceLock::new();
     SCENE.get_or_init(|| {
-        let dir =
-            crate::workspace_root().join("target").join("farm-tests").join(format!("quick-{}", std::process::id()));
+        let dir = crate::workspace_root().join("target").join("farm-tests").join("quick-scene");
         let assets = crate::workspace_root().join("core").join("assets").join("default-scene");
-        let create = |result: std::io::Result<()>, what: &str| {
-            if let Err(error) = result {
-                panic!("{what}: {error}");
-            }
-        };
-        create(std::fs::create_dir_all(&dir), "creating the quick scene's directory");
+        if let Err(error) = std::fs::create_dir_all(&dir) {
+            panic!("creating {}: {error}", dir.display());
+        }
         for file in ["room.obj", "room.mtl", "short_block.obj", "tall_block.obj", "glass_sphere.obj"] {
-            create(std::fs::copy(assets.join(file), dir.join(file)).map(drop), file);
+            let bytes = std::fs::read(assets.join(file)).unwrap_or_else(|error| panic!("reading {file}: {error}"));
+            write_atomically(&dir.join(file), &bytes);
         }
         let path = dir.join("scene.toml");
-        create(std::fs::write(&path, QUICK_SCENE), "writing the quick scene");
+        write_atomically(&path, QUICK_SCENE.as_bytes());
         path
     })
+}
+
+/// Writes `bytes` to `path` through a temporary file beside it and a rename.
+fn write_atomically(path: &Path, bytes: &[u8]) {
+    let temporary = path.with_extension(format!("tmp-{}", std::process::id()));
+    let written = std::fs::write(&temporary, bytes).and_then(|()| std::fs::rename(&temporary, path));
+    if let Err(error) = written {
+        panic!("writing {}: {error}", path.display());
+    }
 }
 
 /// `farm render`'s PNG of `scene` (`None`: the default scene) with `args`, made once per distinct request.

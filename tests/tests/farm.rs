@@ -13,8 +13,8 @@ use farm_tests::scenes::{quick_scene, reference_png};
 /// Long enough for any of these jobs on a loaded two-core machine.
 const JOB_TIMEOUT: Duration = Duration::from_secs(120);
 
-/// A job long enough to interrupt: 300 tiles of the quick scene at 9 samples per pixel.
-const LONG_JOB: [&str; 8] = ["--width", "320", "--height", "240", "--spp", "9", "--tile", "16"];
+/// A job long enough to interrupt: 300 tiles of the quick scene at 16 samples per pixel.
+const LONG_JOB: [&str; 8] = ["--width", "320", "--height", "240", "--spp", "16", "--tile", "16"];
 
 fn read(path: &Path) -> Vec<u8> {
     std::fs::read(path).unwrap_or_else(|error| panic!("reading {}: {error}", path.display()))

@@ -8,8 +8,8 @@ pub struct WorkerConfig {
     /// Rendering threads.
     pub threads: usize,
     /// Leased tiles kept waiting beyond one per thread, so a thread that finishes a tile starts the next at
-    /// once instead of waiting for a round trip; small, since a worker that dies holds them until they are
-    /// taken back.
+    /// once instead of waiting for a round trip, and results go back in batches of half this many; small,
+    /// since they are the tiles a job's end waits on and a frozen worker holds until its leases expire.
     pub prefetch: usize,
     /// Prepared scenes kept in memory after their jobs, so a later job on the same scene downloads nothing.
     pub scene_cache: usize,
@@ -18,8 +18,9 @@ pub struct WorkerConfig {
 }
 
 impl WorkerConfig {
-    /// The default prefetch.
-    pub const DEFAULT_PREFETCH: usize = 2;
+    /// The default prefetch: finished tiles go back two at a time (half the prefetch), with two more queued
+    /// to cover the round trip (bench/farm.md measures 2, 4 and 8).
+    pub const DEFAULT_PREFETCH: usize = 4;
     /// The default scene cache size.
     pub const DEFAULT_SCENE_CACHE: usize = 4;
 

@@ -160,6 +160,11 @@ impl WorkQueue {
         state.waiting.iter().map(Assignment::lease_ref).chain(state.running.iter().cloned()).collect()
     }
 
+    /// How many leases are waiting for a thread.
+    pub fn waiting(&self) -> usize {
+        self.lock().waiting.len()
+    }
+
     /// How many leases are waiting or running.
     pub fn outstanding(&self) -> usize {
         let state = self.lock();

@@ -9,7 +9,7 @@
 use std::collections::HashMap;
 use std::future::Future;
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use farm_proto::blob::{parse_hash, BLOB_FORMAT};
 use farm_proto::pb::worker_client::WorkerClient;
@@ -36,6 +36,9 @@ use crate::scene_cache::SceneCache;
 /// The most result bytes sent in one call, well under tonic's 4 MiB message limit (a single larger result, a
 /// 512 x 512 float tile of 3 MiB, still goes alone).
 const BATCH_BYTES: usize = 2 * CHUNK_BYTES;
+/// The longest a finished tile waits to be batched with others: short enough that progress shows smoothly
+/// and the coordinator sees tiles promptly.
+const MAX_RESULT_DELAY: Duration = Duration::from_millis(50);
 /// How long an idle worker waits before asking for work again, in case a work notice was lost.
 const IDLE_POLL: Duration = Duration::from_secs(2);
 /// The longest pause between connection attempts.
@@ -144,7 +147,9 @@ impl Session<'_> {
         self.work(&mut client, worker_id, events, finished, stop).await
     }
 
-    /// The connection task's loop.
+    /// The connection task's loop. Finished tiles are held back until half the prefetch is used up (or the
+    /// queue runs dry, or [`MAX_RESULT_DELAY`] passes), then returned in one call that also refills the queue:
+    /// one round trip per batch instead of one or two per tile.
     async fn work(
         &mut self,
         client: &mut WorkerClient<Channel>,
@@ -154,11 +159,37 @@ impl Session<'_> {
         stop: &mut watch::Receiver<bool>,
     ) -> Result<(), WorkerError> {
         let target = self.config.target_leases();
+        let batch = (self.config.prefetch / 2).max(1);
         // Whether the coordinator had nothing for us at the last ask: then we wait for a work notice.
         let mut idle = false;
+        let mut pending: Vec<TileResult> = Vec::new();
+        let mut oldest = Instant::now();
         loop {
+            while let Ok(result) = finished.try_recv() {
+                if pending.is_empty() {
+                    oldest = Instant::now();
+                }
+                pending.push(result);
+            }
             let want = target.saturating_sub(self.queue.outstanding());
-            if want > 0 && !idle {
+            let bytes: usize = pending.iter().map(|result| result.samples.len()).sum();
+            let due = pending.len() >= batch
+                || self.queue.waiting() == 0
+                || bytes >= BATCH_BYTES
+                || oldest.elapsed() >= MAX_RESULT_DELAY;
+            if !pending.is_empty() && due {
+                let results = take_batch(&mut pending);
+                let response = client
+                    .complete(CompleteRequest { worker_id, results, want: want as u32 })
+                    .await
+                    .map_err(WorkerError::call("returning tiles"))?
+                    .into_inner();
+                let grant = response.next.unwrap_or_default();
+                idle = grant.leases.len() < want;
+                self.accept(client, worker_id, grant).await?;
+                continue;
+            }
+            if pending.is_empty() && want > 0 && !idle {
                 let grant = client
                     .lease(LeaseRequest { worker_id, want: want as u32 })
                     .await
@@ -176,23 +207,19 @@ impl Session<'_> {
                     Some(WorkerEvent { event: Some(worker_event::Event::Revoked(revoked)) }) => {
                         let dropped = self.queue.revoke(revoked.job_id);
                         self.jobs.remove(&revoked.job_id);
+                        pending.retain(|result| result.job_id != revoked.job_id);
                         tracing::info!(job = revoked.job_id, dropped, "job revoked");
                     }
                     Some(_) => idle = false,
                 },
-                Some(first) = finished.recv() => {
-                    let batch = collect_batch(first, finished);
-                    let want = target.saturating_sub(self.queue.outstanding());
-                    let response = client
-                        .complete(CompleteRequest { worker_id, results: batch, want: want as u32 })
-                        .await
-                        .map_err(WorkerError::call("returning tiles"))?
-                        .into_inner();
-                    let grant = response.next.unwrap_or_default();
-                    idle = grant.leases.len() < want;
-                    self.accept(client, worker_id, grant).await?;
+                Some(result) = finished.recv() => {
+                    if pending.is_empty() {
+                        oldest = Instant::now();
+                    }
+                    pending.push(result);
                 }
-                _ = tokio::time::sleep(IDLE_POLL), if idle => idle = false,
+                _ = tokio::time::sleep_until((oldest + MAX_RESULT_DELAY).into()), if !pending.is_empty() => {}
+                _ = tokio::time::sleep(IDLE_POLL), if idle && pending.is_empty() => idle = false,
             }
         }
     }
@@ -275,20 +302,17 @@ impl Session<'_> {
     }
 }
 
-/// `first` and whatever else is finished already, up to [`BATCH_BYTES`].
-fn collect_batch(first: TileResult, finished: &mut UnboundedReceiver<TileResult>) -> Vec<TileResult> {
-    let mut bytes = first.samples.len();
-    let mut batch = vec![first];
-    while bytes < BATCH_BYTES {
-        match finished.try_recv() {
-            Ok(result) => {
-                bytes += result.samples.len();
-                batch.push(result);
-            }
-            Err(_) => break,
-        }
-    }
-    batch
+/// The oldest pending results, up to [`BATCH_BYTES`] of samples (at least one).
+fn take_batch(pending: &mut Vec<TileResult>) -> Vec<TileResult> {
+    let mut bytes = 0;
+    let count = pending
+        .iter()
+        .position(|result| {
+            bytes += result.samples.len();
+            bytes > BATCH_BYTES
+        })
+        .map_or(pending.len(), |over| over.max(1));
+    pending.drain(..count).collect()
 }
 
 /// Renews the leases every `interval`, and drops the ones the coordinator says this worker lost.
