@@ -29,7 +29,9 @@ pub enum PassOutcome {
 pub struct CausticStats {
     /// Whether the pass ran.
     pub outcome: PassOutcome,
-    /// Wall time of the pass, in seconds: what it adds to preparing the scene.
+    /// Wall time of the pass, in seconds: what it adds to preparing the scene. Not serialized, so the same scene
+    /// prepared twice gives the same scene blob, byte for byte (and the same content hash); a decoded scene reads 0.
+    #[serde(skip)]
     pub pass_seconds: f64,
     /// Pairs of a light and a specular triangle it can reach: the sources of beams.
     pub sources: u64,

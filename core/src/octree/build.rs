@@ -35,7 +35,9 @@ impl Default for OctreeParams {
 /// How a build went.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct BuildStats {
-    /// Wall time of the build, in seconds.
+    /// Wall time of the build, in seconds. Not serialized, so the same scene prepared twice gives the same scene
+    /// blob, byte for byte (and the same content hash); a decoded octree reads 0.
+    #[serde(skip)]
     pub build_seconds: f64,
     /// Nodes, inner and leaves.
     pub nodes: u64,
