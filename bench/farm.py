@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The farm's benchmarks (bench/farm.md, issue 5), on this machine, against release builds:
+"""The farm's benchmarks (the farm section of BENCHMARKS.md, issue 5), on this machine, against release builds:
 
   throughput  two workers of one thread each against `farm render --threads 2`, default scene at 1920x1080, at
               several tile sizes: the rendering time of each (first tile to last, no preparing, no encoding),

@@ -1,4 +1,4 @@
-//! The caustic pass's benchmarks: bench/caustics.md's tables come from here.
+//! The caustic pass's benchmarks: the caustics tables of BENCHMARKS.md come from here.
 //!
 //! ```sh
 //! cargo run --release -p farm-core --example caustics_bench -- passes [--spp N] [SCENE.toml ...]

@@ -50,7 +50,7 @@
 //! [`IrradianceMode::Constant`] is the seed's constant `E` per caustic triangle. [`IrradianceMode::Interpolated`]
 //! gives each corner of a caustic triangle the irradiance of all beams sharing that corner (their flux over
 //! their area, [`corner_irradiance`]) and interpolates linearly in between, which converges as the square of the
-//! beam size instead of linearly; it is the default, as bench/caustics.md measures. A beam focusing to almost
+//! beam size instead of linearly; it is the default, as BENCHMARKS.md measures. A beam focusing to almost
 //! nothing is bounded ([`landing`]), a folded beam counts its absolute area, overlapping caustic triangles add,
 //! and a point on an edge shared by two caustic triangles is counted once ([`coverage`]).
 //!

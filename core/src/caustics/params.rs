@@ -1,7 +1,7 @@
 //! [`CausticParams`]: the knobs of the caustic pass, which trade its time against the caustics' accuracy.
 //!
 //! They are not scene-file keys (yet): [`crate::render::PreparedScene::prepare`] uses the defaults, which the
-//! speed against error tables of bench/caustics.md chose, and tests and benchmarks pass their own to
+//! speed against error tables of BENCHMARKS.md chose, and tests and benchmarks pass their own to
 //! [`crate::render::PreparedScene::prepare_with`].
 
 use serde::{Deserialize, Serialize};
@@ -58,7 +58,7 @@ impl CausticParams {
 }
 
 impl Default for CausticParams {
-    /// The defaults bench/caustics.md chose from its speed against error tables.
+    /// The defaults BENCHMARKS.md chose from its speed against error tables.
     fn default() -> Self {
         CausticParams {
             subdivision_limit: 4,
