@@ -7,7 +7,11 @@
 //! ```sh
 //! cargo build --release -p farm-coordinator --bins --examples
 //! target/release/examples/farm_capacity --workers 200 --seconds 10 --tile 8
+//! target/release/examples/farm_capacity --workers 200 --seconds 10 --tile 8 --data-dir /tmp/capacity-store
 //! ```
+//!
+//! With `--data-dir` the coordinator commits every accepted tile to its SQLite store before answering; it is
+//! stopped with SIGTERM at the end, and its last log line gives the transactions and changes it committed.
 
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
@@ -46,15 +50,23 @@ struct Args {
     /// Image side: enough tiles that the job outlasts the measurement.
     #[arg(long, default_value_t = 16384)]
     size: u32,
+    /// Passed to the coordinator: keep its state in a store there (emptied first).
+    #[arg(long)]
+    data_dir: Option<std::path::PathBuf>,
 }
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
     let exe = std::env::current_exe()?;
     let bin = exe.parent().and_then(|dir| dir.parent()).context("locating target/<profile>")?.join("farm-coordinator");
-    let mut coordinator = Command::new(&bin)
-        .args(["--listen", "127.0.0.1:0", "--lease-timeout-ms", "60000"])
-        .env("RUST_LOG", "warn")
+    let mut command = Command::new(&bin);
+    command.args(["--listen", "127.0.0.1:0", "--lease-timeout-ms", "60000"]);
+    if let Some(dir) = &args.data_dir {
+        let _ = std::fs::remove_dir_all(dir);
+        command.arg("--data-dir").arg(dir);
+    }
+    let mut coordinator = command
+        .env("RUST_LOG", "warn,farm_coordinator::store=info")
         .stdout(Stdio::piped())
         .spawn()
         .with_context(|| format!("starting {}", bin.display()))?;
@@ -65,6 +77,13 @@ fn main() -> anyhow::Result<()> {
     let url = format!("http://{address}");
     let runtime = tokio::runtime::Runtime::new()?;
     let outcome = runtime.block_on(measure(&args, &url, pid));
+    // SIGTERM: a coordinator with a store commits what it has and logs its commit counts.
+    // SAFETY: kill(2) on our own child, not yet reaped.
+    unsafe { libc::kill(pid as i32, libc::SIGTERM) };
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while coordinator.try_wait()?.is_none() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(50));
+    }
     let _ = coordinator.kill();
     let _ = coordinator.wait();
     outcome

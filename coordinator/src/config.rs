@@ -1,5 +1,6 @@
 //! [`CoordinatorConfig`]: the coordinator's tunables, from `farm-coordinator`'s flags.
 
+use std::path::PathBuf;
 use std::time::Duration;
 
 /// How the coordinator hands out work and keeps scenes.
@@ -15,6 +16,12 @@ pub struct CoordinatorConfig {
     pub default_tile_size: u32,
     /// How many prepared scenes are kept for later jobs once no job uses them.
     pub scene_cache_entries: usize,
+    /// Where the job store keeps jobs, scenes, tiles and results across restarts (`--data-dir`); `None` keeps
+    /// nothing.
+    pub data_dir: Option<PathBuf>,
+    /// How many finished jobs' image files stay in memory; older ones are read from the store, or are gone
+    /// without one.
+    pub keep_results: usize,
 }
 
 impl CoordinatorConfig {
@@ -43,6 +50,8 @@ impl Default for CoordinatorConfig {
             heartbeat_interval: Self::DEFAULT_LEASE_TIMEOUT / 4,
             default_tile_size: Self::DEFAULT_TILE_SIZE,
             scene_cache_entries: 8,
+            data_dir: None,
+            keep_results: 16,
         }
     }
 }

@@ -1,21 +1,26 @@
 //! The lease and result rules of [`dispatch`](super), on a real [`Farm`] without the network: duplicates are
-//! compared and never overwrite, unknown attempts and wrong sizes are refused, expired and departed workers'
-//! tiles go to others, and a late result of an earlier attempt still counts.
+//! compared and never overwrite, unknown attempts, other workers' leases and wrong sizes are refused without
+//! losing the good results of the same batch, expired and departed workers' tiles go to others, a late result
+//! of an earlier attempt still counts, the retry limits, result retention, and a restart from the store.
 
 use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use farm_core::scene::SceneBundle;
-use farm_proto::pb::{JobSpec, LeaseRef, TileResult, WorkerEvent};
+use farm_proto::pb::{JobSpec, LeaseRef, LeaseResponse, TileResult, WorkerEvent};
 use tokio::sync::mpsc;
-use tonic::Status;
+use tonic::{Code, Status};
 
 use crate::config::CoordinatorConfig;
+use crate::error::FarmError;
 use crate::farm::Farm;
 use crate::jobs::JobState;
 use crate::tile_store::Comparison;
 use crate::workers::WorkerId;
+
+/// A worker's event stream, kept open for as long as the test runs.
+type Events = mpsc::Receiver<Result<WorkerEvent, Status>>;
 
 /// A one-triangle scene.
 fn bundle() -> SceneBundle {
@@ -28,28 +33,73 @@ fn bundle() -> SceneBundle {
     SceneBundle::from_memory("scene.toml", files).unwrap_or_else(|error| panic!("bundle: {error}"))
 }
 
-/// A farm with one job of four 4x4 tiles (8-bit samples: 48 bytes a tile) and two workers.
-async fn farm(lease_timeout: Duration) -> (Arc<Farm>, [WorkerId; 2], Vec<mpsc::Receiver<Result<WorkerEvent, Status>>>) {
-    let farm = Farm::new(CoordinatorConfig::with_lease_timeout(lease_timeout));
-    let spec = JobSpec { width: Some(8), height: Some(8), spp: Some(1), tile_size: 4, ..JobSpec::default() };
-    let submitted = farm.submit(spec, bundle()).await.unwrap_or_else(|error| panic!("submit: {error}"));
+/// The job every test submits: four 4x4 tiles (8-bit samples: 48 bytes a tile).
+fn spec() -> JobSpec {
+    JobSpec { width: Some(8), height: Some(8), spp: Some(1), tile_size: 4, ..JobSpec::default() }
+}
+
+/// A farm with `config`, one job, and `N` workers.
+async fn farm_with<const N: usize>(config: CoordinatorConfig) -> (Arc<Farm>, [WorkerId; N], Vec<Events>) {
+    let farm = Farm::new(config);
+    let submitted = farm.submit(spec(), bundle()).await.unwrap_or_else(|error| panic!("submit: {error}"));
     assert_eq!(submitted.job_id, 1);
+    let (ids, receivers) = join::<N>(&farm);
+    (farm, ids, receivers)
+}
+
+/// `N` workers joined to `farm`.
+fn join<const N: usize>(farm: &Arc<Farm>) -> ([WorkerId; N], Vec<Events>) {
     let mut receivers = Vec::new();
-    let mut ids = [0; 2];
+    let mut ids = [0; N];
     for (index, id) in ids.iter_mut().enumerate() {
         let (sender, receiver) = mpsc::channel(16);
         *id = farm.join(format!("w{index}"), 1, sender);
         receivers.push(receiver);
     }
-    (farm, ids, receivers)
+    (ids, receivers)
+}
+
+/// A farm with one job and two workers.
+async fn farm(lease_timeout: Duration) -> (Arc<Farm>, [WorkerId; 2], Vec<Events>) {
+    farm_with(CoordinatorConfig::with_lease_timeout(lease_timeout)).await
 }
 
 fn result(tile: u32, attempt: u32, fill: u8) -> TileResult {
     TileResult { job_id: 1, tile, attempt, samples: vec![fill; 48].into(), rays: 16, ..TileResult::default() }
 }
 
-fn complete(farm: &Arc<Farm>, worker: WorkerId, results: Vec<TileResult>) {
-    farm.complete(worker, results, 0).unwrap_or_else(|error| panic!("complete: {error}"));
+fn failure(tile: u32, attempt: u32, reason: &str) -> TileResult {
+    TileResult { job_id: 1, tile, attempt, error: reason.to_owned(), ..TileResult::default() }
+}
+
+async fn complete(farm: &Arc<Farm>, worker: WorkerId, results: Vec<TileResult>) {
+    farm.complete(worker, results, 0).await.unwrap_or_else(|error| panic!("complete: {error}"));
+}
+
+/// A call that must be refused with FAILED_PRECONDITION; returns the message.
+async fn refused(farm: &Arc<Farm>, worker: WorkerId, results: Vec<TileResult>) -> String {
+    match farm.complete(worker, results, 4).await {
+        Ok(grant) => panic!("accepted, granting {grant:?}"),
+        Err(error) => {
+            let message = error.to_string();
+            let status = Status::from(error);
+            assert_eq!(status.code(), Code::FailedPrecondition, "{message}");
+            message
+        }
+    }
+}
+
+fn lease(farm: &Arc<Farm>, worker: WorkerId, want: u32) -> LeaseResponse {
+    farm.lease(worker, want).unwrap_or_else(|error| panic!("lease: {error}"))
+}
+
+/// Waits until job `id` reaches a finished state.
+async fn finished(farm: &Arc<Farm>, id: u64) {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while !farm.lock().jobs.get(&id).is_some_and(|job| job.state.is_finished()) {
+        assert!(Instant::now() < deadline, "job {id} never finished");
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
 }
 
 #[tokio::test]
@@ -60,9 +110,9 @@ async fn duplicates_are_compared_and_never_overwrite() {
     assert_eq!(grant.jobs.len(), 1);
     assert!(grant.leases.iter().all(|lease| lease.attempt == 1));
     let first = grant.leases[0].tile;
-    complete(&farm, a, vec![result(first, 1, 7)]);
-    complete(&farm, a, vec![result(first, 1, 7)]);
-    complete(&farm, a, vec![result(first, 1, 8)]);
+    complete(&farm, a, vec![result(first, 1, 7)]).await;
+    complete(&farm, a, vec![result(first, 1, 7)]).await;
+    complete(&farm, a, vec![result(first, 1, 8)]).await;
     let counters = &farm.counters;
     assert_eq!(counters.duplicate_results.load(Ordering::Relaxed), 1);
     assert_eq!(counters.duplicate_mismatches.load(Ordering::Relaxed), 1);
@@ -76,17 +126,76 @@ async fn duplicates_are_compared_and_never_overwrite() {
 #[tokio::test]
 async fn results_for_attempts_never_handed_out_or_of_the_wrong_size_are_refused() {
     let (farm, [a, _], _events) = farm(Duration::from_secs(10)).await;
-    let grant = farm.lease(a, 1).unwrap_or_else(|error| panic!("{error}"));
+    let grant = lease(&farm, a, 1);
     let tile = grant.leases[0].tile;
-    complete(&farm, a, vec![result(tile, 2, 1), result(tile + 1, 1, 1)]);
+    let message = refused(&farm, a, vec![result(tile, 2, 1), result(tile + 1, 1, 1)]).await;
+    assert!(message.contains("2 of 2 tile results refused"), "{message}");
+    assert!(message.contains("never handed out"), "{message}");
     let mut short = result(tile, 1, 1);
     short.samples = vec![1; 47].into();
-    complete(&farm, a, vec![short]);
+    assert!(refused(&farm, a, vec![short]).await.contains("47 bytes of samples"));
     let unknown_job = TileResult { job_id: 9, ..result(tile, 1, 1) };
-    complete(&farm, a, vec![unknown_job]);
+    assert!(refused(&farm, a, vec![unknown_job]).await.contains("there is no job 9"));
     assert_eq!(farm.counters.results_rejected.load(Ordering::Relaxed), 4);
     assert_eq!(farm.lock().jobs[&1].done, 0);
     assert!(farm.lease(99, 1).is_err(), "an unknown worker is refused");
+}
+
+#[tokio::test]
+async fn a_refused_result_loses_none_of_the_good_ones_in_its_batch() {
+    let (farm, [a, b], _events) = farm(Duration::from_secs(10)).await;
+    let mine = lease(&farm, a, 2);
+    let theirs = lease(&farm, b, 1);
+    let (good, other) = (mine.leases[0].tile, theirs.leases[0].tile);
+    // b's lease is not a's to return: refused, while a's own result in the same call is taken.
+    let message = refused(&farm, a, vec![result(good, 1, 3), result(other, 1, 3)]).await;
+    assert!(message.contains("1 of 2 tile results refused (the other 1 were taken)"), "{message}");
+    assert!(message.contains("does not hold"), "{message}");
+    {
+        let state = farm.lock();
+        let job = &state.jobs[&1];
+        assert_eq!(job.done, 1);
+        assert_eq!(job.store.compare(&job.tiles[good as usize], &[3; 48]), Comparison::Same);
+        assert!(state.leases.holds(b, &crate::leases::TileKey { job: 1, tile: other }, 1), "b keeps its lease");
+    }
+    assert_eq!(farm.counters.results_rejected.load(Ordering::Relaxed), 1);
+    assert_eq!(farm.counters.tiles_done.load(Ordering::Relaxed), 1);
+}
+
+#[tokio::test]
+async fn a_tile_that_fails_on_three_workers_fails_its_job_with_their_reasons() {
+    let (farm, workers, _events) = farm_with::<3>(CoordinatorConfig::default()).await;
+    let first = lease(&farm, workers[0], 1).leases[0].tile;
+    for (n, &worker) in workers.iter().enumerate() {
+        let grant = lease(&farm, worker, 1);
+        let (tile, attempt) = if n == 0 { (first, 1) } else { (grant.leases[0].tile, grant.leases[0].attempt) };
+        assert_eq!(tile, first, "the failed tile goes to a worker it has not failed on first");
+        assert_eq!(attempt, n as u32 + 1);
+        complete(&farm, worker, vec![failure(tile, attempt, &format!("out of memory {n}"))]).await;
+        let state = farm.lock().jobs[&1].state;
+        assert_eq!(state == JobState::Failed, n == 2, "after {} failures: {state:?}", n + 1);
+    }
+    let status = farm.status(1).unwrap_or_else(|error| panic!("{error}"));
+    assert!(status.error.contains("failed on 3 workers"), "{}", status.error);
+    for n in 0..3 {
+        assert!(status.error.contains(&format!("out of memory {n}")), "{}", status.error);
+    }
+    assert_eq!(farm.counters.tile_failures.load(Ordering::Relaxed), 3);
+    assert!(lease(&farm, workers[1], 4).leases.is_empty(), "a failed job hands out nothing");
+}
+
+#[tokio::test]
+async fn a_worker_that_fails_three_tiles_of_a_job_gets_no_more_of_it() {
+    let (farm, [a, b], _events) = farm(Duration::from_secs(10)).await;
+    let grant = lease(&farm, a, 3);
+    complete(&farm, a, grant.leases.iter().map(|lease| failure(lease.tile, lease.attempt, "no GPU")).collect()).await;
+    assert!(lease(&farm, a, 4).leases.is_empty(), "a failed three tiles of job 1");
+    assert_eq!(farm.lock().jobs[&1].state, JobState::Running, "no tile failed on three workers");
+    let retried = lease(&farm, b, 4);
+    assert_eq!(retried.leases.len(), 4, "b gets the failed tiles and the last one");
+    complete(&farm, b, retried.leases.iter().map(|lease| result(lease.tile, lease.attempt, 1)).collect()).await;
+    finished(&farm, 1).await;
+    assert_eq!(farm.lock().jobs[&1].state, JobState::Done);
 }
 
 #[tokio::test]
@@ -101,12 +210,12 @@ async fn expired_leases_go_to_another_worker_and_a_late_result_still_counts() {
     assert!(second.leases.iter().all(|lease| lease.attempt == 2), "{second:?}");
     let tile = first.leases[0].tile;
     // a wakes up: its result for attempt 1 is as good as any.
-    complete(&farm, a, vec![result(tile, 1, 5)]);
+    complete(&farm, a, vec![result(tile, 1, 5)]).await;
     assert_eq!(farm.lock().jobs[&1].done, 1);
     let held = vec![LeaseRef { job_id: 1, tile, attempt: 2 }];
     let lost = farm.heartbeat(b, held.clone()).unwrap_or_else(|error| panic!("{error}"));
     assert_eq!(lost, held, "b is told its lease of the finished tile is gone");
-    complete(&farm, b, vec![result(tile, 2, 5)]);
+    complete(&farm, b, vec![result(tile, 2, 5)]).await;
     assert_eq!(farm.counters.duplicate_results.load(Ordering::Relaxed), 1);
 }
 
@@ -124,15 +233,109 @@ async fn a_departed_workers_tiles_are_handed_out_again_at_once() {
 async fn the_last_tile_encodes_the_image_and_cancel_stops_a_job() {
     let (farm, [a, _], _events) = farm(Duration::from_secs(10)).await;
     let grant = farm.lease(a, 4).unwrap_or_else(|error| panic!("{error}"));
-    complete(&farm, a, grant.leases.iter().map(|lease| result(lease.tile, 1, 200)).collect());
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while farm.status(1).map(|status| status.state()).ok() != Some(farm_proto::pb::JobState::Done) {
-        assert!(Instant::now() < deadline, "the job never finished encoding");
-        tokio::time::sleep(Duration::from_millis(10)).await;
-    }
+    complete(&farm, a, grant.leases.iter().map(|lease| result(lease.tile, 1, 200)).collect()).await;
+    finished(&farm, 1).await;
     let (file, _) = farm.result(1).unwrap_or_else(|error| panic!("{error}"));
     assert_eq!(&file[..8], b"\x89PNG\r\n\x1a\n");
     assert_eq!(farm.status(1).map(|status| status.rays).ok(), Some(64));
     assert_eq!(farm.cancel(1).ok(), Some(JobState::Done), "a done job stays done");
     assert!(farm.cancel(2).is_err(), "no job 2");
+}
+
+#[tokio::test]
+async fn a_late_result_for_a_done_job_is_acknowledged_and_counted() {
+    let (farm, [a, _], _events) = farm(Duration::from_secs(10)).await;
+    let grant = lease(&farm, a, 4);
+    complete(&farm, a, grant.leases.iter().map(|lease| result(lease.tile, 1, 9)).collect()).await;
+    finished(&farm, 1).await;
+    complete(&farm, a, vec![result(grant.leases[0].tile, 1, 9)]).await;
+    assert_eq!(farm.counters.late_results.load(Ordering::Relaxed), 1, "no store to compare with: counted");
+    assert_eq!(farm.lock().jobs[&1].state, JobState::Done);
+    assert!(farm.result(1).is_ok());
+}
+
+#[tokio::test]
+async fn only_the_last_results_stay_in_memory_and_older_ones_expire_without_a_store() {
+    let config = CoordinatorConfig { keep_results: 1, ..CoordinatorConfig::default() };
+    let (farm, [a, _], _events) = farm_with::<2>(config).await;
+    let second = farm.submit(spec(), bundle()).await.unwrap_or_else(|error| panic!("{error}")).job_id;
+    let grant = lease(&farm, a, 8);
+    assert_eq!(grant.leases.len(), 8);
+    let results = grant.leases.iter().map(|lease| TileResult { job_id: lease.job_id, ..result(lease.tile, 1, 4) });
+    complete(&farm, a, results.collect()).await;
+    finished(&farm, 1).await;
+    finished(&farm, second).await;
+    let retained: Vec<u64> = farm.lock().retained.iter().copied().collect();
+    assert_eq!(retained.len(), 1, "one result kept: {retained:?}");
+    let (newer, older) = if retained[0] == 1 { (1, second) } else { (second, 1) };
+    assert!(farm.result(newer).is_ok());
+    match farm.result(older) {
+        Err(error @ FarmError::Expired(_)) => {
+            assert!(error.to_string().contains("--keep-results"), "{error}");
+            assert_eq!(Status::from(error).code(), Code::NotFound);
+        }
+        other => panic!("the older result should have expired: {other:?}"),
+    }
+}
+
+/// A fresh directory for a store.
+fn data_dir(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("farm-dispatch-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+#[tokio::test]
+async fn a_restarted_farm_resumes_its_job_with_only_the_missing_tiles_and_serves_old_results() {
+    let dir = data_dir("restart");
+    let config = CoordinatorConfig { data_dir: Some(dir.clone()), keep_results: 1, ..CoordinatorConfig::default() };
+    let open = || Farm::open(config.clone()).unwrap_or_else(|error| panic!("opening the store: {error}"));
+    let (done_tile, first_file) = {
+        let farm = open();
+        farm.resume();
+        let first = farm.submit(spec(), bundle()).await.unwrap_or_else(|error| panic!("{error}")).job_id;
+        let ([a], _events) = join::<1>(&farm);
+        let grant = lease(&farm, a, 4);
+        complete(&farm, a, grant.leases.iter().map(|lease| result(lease.tile, 1, 6)).collect()).await;
+        finished(&farm, first).await;
+        let (file, _) = farm.result(first).unwrap_or_else(|error| panic!("{error}"));
+        let second = farm.submit(spec(), bundle()).await.unwrap_or_else(|error| panic!("{error}")).job_id;
+        assert_eq!(second, 2);
+        let grant = lease(&farm, a, 2);
+        complete(&farm, a, vec![TileResult { job_id: 2, ..result(grant.leases[0].tile, 1, 6) }]).await;
+        // Crash: nothing is closed; the second lease is still out.
+        std::mem::forget(farm);
+        (grant.leases[0].tile, file)
+    };
+    let farm = open();
+    {
+        let state = farm.lock();
+        assert_eq!(state.jobs[&1].state, JobState::Done);
+        assert_eq!(state.jobs[&2].done, 1, "the acknowledged tile was committed");
+    }
+    let (file, _) = farm.result(1).unwrap_or_else(|error| panic!("job 1 from the store: {error}"));
+    assert!(file == first_file, "the stored file is the one served before");
+    farm.resume();
+    let ([a], _events) = join::<1>(&farm);
+    let deadline = Instant::now() + Duration::from_secs(10);
+    let grant = loop {
+        let grant = lease(&farm, a, 8);
+        if !grant.leases.is_empty() {
+            break grant;
+        }
+        assert!(Instant::now() < deadline, "the resumed job never became runnable");
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    };
+    assert_eq!(grant.leases.len(), 3, "only the missing tiles: {grant:?}");
+    assert!(grant.leases.iter().all(|lease| lease.tile != done_tile && lease.job_id == 2));
+    let results = grant.leases.iter().map(|lease| TileResult { job_id: 2, ..result(lease.tile, 1, 6) }).collect();
+    complete(&farm, a, results).await;
+    finished(&farm, 2).await;
+    let (resumed, _) = farm.result(2).unwrap_or_else(|error| panic!("{error}"));
+    assert!(resumed == first_file, "the same samples make the same file, across the restart");
+    assert_eq!(farm.counters.tiles_done.load(Ordering::Relaxed), 3);
+    let third = farm.submit(spec(), bundle()).await.unwrap_or_else(|error| panic!("{error}")).job_id;
+    assert_eq!(third, 3, "ids go on from the stored ones");
+    farm.close();
+    let _ = std::fs::remove_dir_all(&dir);
 }

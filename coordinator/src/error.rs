@@ -10,6 +10,7 @@ use farm_proto::blob::BlobError;
 use tonic::Status;
 
 use crate::jobs::JobId;
+use crate::store::StoreError;
 
 /// Why the coordinator refused or failed a request.
 #[derive(Debug, thiserror::Error)]
@@ -41,6 +42,15 @@ pub enum FarmError {
     /// The prepared scene could not be serialized: a bug, not the user's doing.
     #[error("preparing the scene: {0}")]
     Blob(#[from] BlobError),
+    /// The job store (`--data-dir`) failed.
+    #[error("{0}")]
+    Store(#[from] StoreError),
+    /// A finished job's image file is no longer kept; the message says why.
+    #[error("{0}")]
+    Expired(String),
+    /// The coordinator is shutting down; once restarted it answers again.
+    #[error("the coordinator is stopping; try again once it is back")]
+    Stopping,
     /// Something the coordinator should not have let happen.
     #[error("internal error: {0}")]
     Internal(String),
@@ -52,9 +62,10 @@ impl From<FarmError> for Status {
         match error {
             FarmError::Scene(_) | FarmError::Settings(_) | FarmError::Upload(_) => Status::invalid_argument(message),
             FarmError::TooLarge(_) => Status::resource_exhausted(message),
-            FarmError::NoJob(_) | FarmError::NoWorker(_) => Status::not_found(message),
+            FarmError::NoJob(_) | FarmError::NoWorker(_) | FarmError::Expired(_) => Status::not_found(message),
+            FarmError::Stopping => Status::unavailable(message),
             FarmError::WrongState(_) | FarmError::Refused(_) => Status::failed_precondition(message),
-            FarmError::Blob(_) | FarmError::Internal(_) => Status::internal(message),
+            FarmError::Blob(_) | FarmError::Store(_) | FarmError::Internal(_) => Status::internal(message),
         }
     }
 }

@@ -16,6 +16,7 @@
 //!   image's samples; [`image_file`]: the PNG/EXR file from them, as the core writes it.
 //! - [`upload`]: receiving a scene bundle; [`prepare`]: load, prepare and serialize it once;
 //!   [`scene_cache`]: prepared scenes by bundle.
+//! - [`store`]: the job store behind `--data-dir` (SQLite), its group commits, and resuming after a restart.
 //! - [`status`], [`stats`], [`error`]: status messages, counters, and errors with their gRPC codes.
 //!
 //! The `farm` client's farm commands (`submit`, `jobs`, `watch`, `fetch`, `cancel`) are in [`client`].
@@ -35,6 +36,7 @@ pub mod scene_cache;
 pub mod server;
 pub mod stats;
 pub mod status;
+pub mod store;
 pub mod tile_order;
 pub mod tile_store;
 pub mod trace_rays;

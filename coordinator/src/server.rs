@@ -26,15 +26,38 @@ pub enum ServerError {
     /// The reflection service could not read a descriptor set (a build problem).
     #[error("setting up reflection: {0}")]
     Reflection(#[from] tonic_reflection::server::Error),
+    /// The job store (`--data-dir`) could not be opened or read.
+    #[error("{0}")]
+    Store(#[from] crate::store::StoreError),
 }
 
-/// Serves a new coordinator with `config` on `listener` until `shutdown` completes.
+/// How long a graceful stop waits for open calls to end before the coordinator exits anyway.
+const STOP_GRACE: Duration = Duration::from_secs(10);
+
+/// Serves a coordinator with `config` on `listener` until `shutdown` completes. Its store is opened (and the
+/// stored jobs resumed) before it serves; at shutdown it stops handing out work and commits what it has.
 pub async fn run(
     listener: TcpListener,
     config: CoordinatorConfig,
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<(), ServerError> {
-    serve(Farm::new(config), listener, shutdown).await
+    let farm = Farm::open(config)?;
+    farm.resume();
+    let (stopping, stopped) = (Arc::clone(&farm), tokio::sync::Notify::new());
+    let shutdown = async {
+        shutdown.await;
+        stopping.stop();
+        stopped.notify_one();
+    };
+    let served = tokio::select! {
+        served = serve(Arc::clone(&farm), listener, shutdown) => served,
+        () = async { stopped.notified().await; tokio::time::sleep(STOP_GRACE).await } => {
+            tracing::warn!("calls still open {STOP_GRACE:?} after the stop; exiting anyway");
+            Ok(())
+        }
+    };
+    farm.close();
+    served
 }
 
 /// Serves `farm` on `listener` until `shutdown` completes.

@@ -25,6 +25,10 @@ pub struct FarmCounters {
     pub duplicate_mismatches: AtomicU64,
     /// Results refused: never-leased attempts, wrong sizes, jobs that are gone.
     pub results_rejected: AtomicU64,
+    /// Results for jobs already finished that could no longer be compared (or were cancelled): acknowledged.
+    pub late_results: AtomicU64,
+    /// Tiles a worker reported it could not render.
+    pub tile_failures: AtomicU64,
 }
 
 impl FarmCounters {
@@ -47,6 +51,8 @@ impl FarmCounters {
             duplicate_results: read(&self.duplicate_results),
             duplicate_mismatches: read(&self.duplicate_mismatches),
             results_rejected: read(&self.results_rejected),
+            late_results: read(&self.late_results),
+            tile_failures: read(&self.tile_failures),
         }
     }
 }

@@ -109,7 +109,7 @@ impl Worker for WorkerService {
 
     async fn complete(&self, request: Request<CompleteRequest>) -> Result<Response<CompleteResponse>, Status> {
         let request = request.into_inner();
-        let next = self.farm.complete(request.worker_id, request.results, request.want)?;
+        let next = self.farm.complete(request.worker_id, request.results, request.want).await?;
         Ok(Response::new(CompleteResponse { next: Some(next) }))
     }
 

@@ -2,7 +2,7 @@
 //! pointed at it. Everything it started dies with it.
 
 use std::io::{BufRead, BufReader};
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, ExitStatus, Output, Stdio};
 use std::sync::mpsc;
 use std::time::Duration;
 
@@ -23,37 +23,81 @@ pub struct TestFarm {
     coordinator: Process,
     /// Its URL, `http://127.0.0.1:PORT`.
     pub url: String,
+    /// The coordinator's arguments, to restart it the same way.
+    coordinator_args: Vec<String>,
+    /// Coordinators started so far, to give each its own log.
+    coordinators_started: usize,
     /// Logs and images (declared last: removed after the processes are gone).
     pub dir: TempDir,
+}
+
+/// A TCP port on 127.0.0.1 that was free a moment ago, for a coordinator that must come back on the same
+/// address after a restart.
+pub fn free_port() -> u16 {
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap_or_else(|error| panic!("binding: {error}"));
+    listener.local_addr().unwrap_or_else(|error| panic!("reading the address: {error}")).port()
+}
+
+/// Starts `farm-coordinator ARGS`, logging to `log`, and reads the bound address from its first line of stdout.
+fn spawn_coordinator(args: &[String], log: &std::path::Path) -> (Process, String) {
+    let mut command = Command::new(binary("farm-coordinator"));
+    command.args(args).env("RUST_LOG", "info").stdout(Stdio::piped());
+    let mut coordinator = Process::spawn("farm-coordinator", command, log);
+    let stdout = coordinator.child_mut().stdout.take().unwrap_or_else(|| panic!("no stdout pipe"));
+    let (sender, receiver) = mpsc::channel();
+    std::thread::spawn(move || {
+        let mut line = String::new();
+        let _ = BufReader::new(stdout).read_line(&mut line);
+        let _ = sender.send(line);
+    });
+    let line = receiver
+        .recv_timeout(START_TIMEOUT)
+        .unwrap_or_else(|_| panic!("the coordinator printed no address: {}", coordinator.log()));
+    let address = line
+        .trim()
+        .strip_prefix("farm-coordinator listening on ")
+        .unwrap_or_else(|| panic!("unexpected first line {line:?}; log: {}", coordinator.log()))
+        .to_owned();
+    (coordinator, format!("http://{address}"))
 }
 
 impl TestFarm {
     /// Starts a coordinator on 127.0.0.1 port 0 with the given lease timeout, and reads the bound address from
     /// its first line of stdout.
     pub fn start(name: &str, lease_timeout_ms: u64) -> TestFarm {
+        TestFarm::start_with(name, lease_timeout_ms, "127.0.0.1:0", &[])
+    }
+
+    /// Starts a coordinator listening on `listen` with the given lease timeout and `extra` arguments (such as
+    /// `--data-dir`).
+    pub fn start_with(name: &str, lease_timeout_ms: u64, listen: &str, extra: &[String]) -> TestFarm {
         let dir = TempDir::new(name);
-        let mut command = Command::new(binary("farm-coordinator"));
-        command
-            .args(["--listen", "127.0.0.1:0", "--lease-timeout-ms", &lease_timeout_ms.to_string()])
-            .env("RUST_LOG", "info")
-            .stdout(Stdio::piped());
-        let mut coordinator = Process::spawn("farm-coordinator", command, &dir.join("coordinator.log"));
-        let stdout = coordinator.child_mut().stdout.take().unwrap_or_else(|| panic!("no stdout pipe"));
-        let (sender, receiver) = mpsc::channel();
-        std::thread::spawn(move || {
-            let mut line = String::new();
-            let _ = BufReader::new(stdout).read_line(&mut line);
-            let _ = sender.send(line);
-        });
-        let line = receiver
-            .recv_timeout(START_TIMEOUT)
-            .unwrap_or_else(|_| panic!("the coordinator printed no address: {}", coordinator.log()));
-        let address = line
-            .trim()
-            .strip_prefix("farm-coordinator listening on ")
-            .unwrap_or_else(|| panic!("unexpected first line {line:?}; log: {}", coordinator.log()))
-            .to_owned();
-        TestFarm { workers: Vec::new(), coordinator, url: format!("http://{address}"), dir }
+        let mut args: Vec<String> =
+            ["--listen", listen, "--lease-timeout-ms", &lease_timeout_ms.to_string()].map(str::to_owned).into();
+        args.extend_from_slice(extra);
+        let (coordinator, url) = spawn_coordinator(&args, &dir.join("coordinator.log"));
+        TestFarm { workers: Vec::new(), coordinator, url, coordinator_args: args, coordinators_started: 1, dir }
+    }
+
+    /// SIGKILL to the coordinator, and waits for it to be gone.
+    pub fn kill_coordinator(&mut self) {
+        self.coordinator.kill();
+    }
+
+    /// SIGTERM to the coordinator; its exit status if it exits within `timeout`.
+    pub fn terminate_coordinator(&mut self, timeout: Duration) -> Option<ExitStatus> {
+        self.coordinator.signal(libc::SIGTERM);
+        self.coordinator.wait_timeout(timeout)
+    }
+
+    /// Starts the coordinator again with the same arguments (after it was killed or stopped); it must come
+    /// back on the same address, which needs a fixed `listen` port.
+    pub fn restart_coordinator(&mut self) {
+        self.coordinators_started += 1;
+        let log = self.dir.join(&format!("coordinator-{}.log", self.coordinators_started));
+        let (coordinator, url) = spawn_coordinator(&self.coordinator_args, &log);
+        assert_eq!(url, self.url, "the restarted coordinator listens where the first one did");
+        self.coordinator = coordinator;
     }
 
     /// Starts a worker with `threads` threads and waits until the coordinator counts it; returns its index.

@@ -179,11 +179,17 @@ impl Session<'_> {
                 || oldest.elapsed() >= MAX_RESULT_DELAY;
             if !pending.is_empty() && due {
                 let results = take_batch(&mut pending);
-                let response = client
-                    .complete(CompleteRequest { worker_id, results, want: want as u32 })
-                    .await
-                    .map_err(WorkerError::call("returning tiles"))?
-                    .into_inner();
+                let response = match client.complete(CompleteRequest { worker_id, results, want: want as u32 }).await {
+                    Ok(response) => response.into_inner(),
+                    // Some results were refused (e.g. leases from before the coordinator restarted); the others
+                    // were taken. Nothing to redo: ask for work afresh.
+                    Err(status) if status.code() == Code::FailedPrecondition => {
+                        tracing::warn!(status = %status.message(), "the coordinator refused some results");
+                        idle = false;
+                        continue;
+                    }
+                    Err(status) => return Err(WorkerError::call("returning tiles")(status)),
+                };
                 let grant = response.next.unwrap_or_default();
                 idle = grant.leases.len() < want;
                 self.accept(client, worker_id, grant).await?;

@@ -27,6 +27,13 @@ struct Cli {
     /// Prepared scenes kept for later jobs once no job uses them.
     #[arg(long, default_value_t = CoordinatorConfig::default().scene_cache_entries)]
     scene_cache: usize,
+    /// Keep jobs, scenes, finished tiles and results in DIR/farm.sqlite, and resume unfinished jobs on start.
+    #[arg(long, env = "FARM_DATA_DIR")]
+    data_dir: Option<std::path::PathBuf>,
+    /// Finished jobs whose image file stays in memory (older ones are read from --data-dir, or expire).
+    #[arg(long, default_value_t = CoordinatorConfig::default().keep_results as u64)]
+    #[arg(value_parser = clap::value_parser!(u64).range(1..))]
+    keep_results: u64,
 }
 
 fn main() {
@@ -56,6 +63,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     let config = CoordinatorConfig {
         scene_cache_entries: cli.scene_cache,
         default_tile_size: cli.tile_size,
+        data_dir: cli.data_dir,
+        keep_results: cli.keep_results as usize,
         ..CoordinatorConfig::with_lease_timeout(Duration::from_millis(cli.lease_timeout_ms))
     };
     let runtime = tokio::runtime::Runtime::new().context("starting the async runtime")?;

@@ -15,8 +15,8 @@ use farm_proto::samples::SampleFormat;
 use farm_proto::CHUNK_BYTES;
 
 use super::connect::{connect, status_error};
-use super::fetch::download;
-use super::progress::{follow, require_done};
+use super::fetch::{download, follow_reconnecting};
+use super::progress::require_done;
 
 /// What `farm submit` was asked.
 #[derive(Debug, Clone)]
@@ -104,7 +104,7 @@ pub async fn run(args: &SubmitArgs) -> anyhow::Result<SubmitOutcome> {
         return Ok(SubmitOutcome::Queued(id));
     }
     let followed = tokio::select! {
-        status = follow(&mut client, id) => status?,
+        status = follow_reconnecting(&mut client, id) => status?,
         _ = tokio::signal::ctrl_c() => bail!(
             "interrupted; job {id} goes on: `farm fetch {id} -o {}` collects it, `farm cancel {id}` stops it",
             args.output.display()

@@ -1,0 +1,182 @@
+//! [`JobStore`]: where the coordinator keeps what must survive it: jobs with their settings and state, the scene
+//! bundles they were submitted with, every finished tile's samples, and finished jobs' image files.
+//!
+//! The coordinator writes through [`Committer`], which groups the changes of concurrent calls into one
+//! transaction, and answers a call only once its changes are committed: a tile acknowledged to a worker is on
+//! disk. On start it reads everything back ([`JobStore::jobs`]) and resumes the unfinished jobs.
+//!
+//! - [`sqlite`]: [`SqliteStore`], an embedded SQLite database (WAL mode) in `--data-dir`.
+//! - [`NullStore`]: keeps nothing, for a coordinator without `--data-dir`.
+//! - [`committer`]: the writer thread and its group commits.
+//! - [`resume`]: a coordinator started from its store, resuming the unfinished jobs.
+//!
+//! The trait is small on purpose: a server database (several coordinators sharing one store) implements the
+//! same six methods.
+
+pub mod committer;
+pub mod resume;
+pub mod sqlite;
+
+use std::fmt::Debug;
+use std::sync::Arc;
+
+use bytes::Bytes;
+use farm_core::scene::SceneBundle;
+use farm_proto::samples::SampleFormat;
+
+use crate::jobs::{JobId, JobState};
+use crate::scene_cache::BundleHash;
+
+pub use committer::Committer;
+pub use sqlite::SqliteStore;
+
+/// Why the store failed.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    /// The database could not be opened or created.
+    #[error("opening the job store {path}: {source}")]
+    Open {
+        /// The database file.
+        path: String,
+        /// SQLite's reason.
+        source: rusqlite::Error,
+    },
+    /// A read or write failed.
+    #[error("the job store: {0}")]
+    Sqlite(#[from] rusqlite::Error),
+    /// The database holds something this coordinator cannot use.
+    #[error("the job store holds {0}")]
+    Corrupt(String),
+    /// A group commit failed; every call in the group gets its message.
+    #[error("committing to the job store: {0}")]
+    Commit(String),
+    /// The writer thread has stopped (the coordinator is shutting down).
+    #[error("the job store is closed")]
+    Closed,
+}
+
+/// What a job is, as stored: enough to lay its tiles out again and render the same image.
+#[derive(Debug, Clone)]
+pub struct JobRecord {
+    /// Its id, kept across restarts so clients keep watching the same job.
+    pub id: JobId,
+    /// How `farm jobs` names it.
+    pub label: String,
+    /// Higher runs first.
+    pub priority: i32,
+    /// The render settings as the bytes a lease carries (`farm_proto::settings`).
+    pub settings: Bytes,
+    /// The tile side.
+    pub tile_size: u32,
+    /// The samples tiles come back as.
+    pub format: SampleFormat,
+    /// The bundle the scene is prepared from again after a restart.
+    pub bundle: BundleHash,
+    /// Where it is.
+    pub state: JobState,
+    /// Why it failed.
+    pub error: Option<String>,
+}
+
+/// One finished tile, as stored.
+#[derive(Debug, Clone)]
+pub struct TileRecord {
+    /// The tile's index in the job's grid.
+    pub tile: u32,
+    /// Rays traced for it, for the job's statistics.
+    pub rays: u64,
+    /// Its samples, exactly as the worker sent them.
+    pub samples: Bytes,
+}
+
+/// A stored job and, while it is unfinished, its finished tiles.
+#[derive(Debug)]
+pub struct StoredJob {
+    /// The job.
+    pub record: JobRecord,
+    /// Its finished tiles (empty for a finished job: its image file replaced them).
+    pub tiles: Vec<TileRecord>,
+}
+
+/// One change to the store; a commit applies a group of them in one transaction, in order.
+#[derive(Debug, Clone)]
+pub enum Change {
+    /// A scene bundle, stored once per hash.
+    Bundle {
+        /// Its hash (the scene cache's key).
+        hash: BundleHash,
+        /// Its files.
+        bundle: Arc<SceneBundle>,
+    },
+    /// A new job.
+    Job(JobRecord),
+    /// A finished tile (a second copy of the same tile is ignored).
+    Tile {
+        /// Its job.
+        job: JobId,
+        /// The tile.
+        tile: TileRecord,
+    },
+    /// A job's new state (cancelled, failed).
+    State {
+        /// The job.
+        job: JobId,
+        /// Its state now.
+        state: JobState,
+        /// Why it failed.
+        error: Option<String>,
+    },
+    /// A job's image file: the job is done, and its tiles are no longer needed.
+    Result {
+        /// The job.
+        job: JobId,
+        /// The encoded file.
+        file: Bytes,
+    },
+}
+
+/// Where the coordinator's state survives it.
+pub trait JobStore: Send + Sync + Debug {
+    /// Whether anything is kept: false for [`NullStore`], so callers can skip building changes.
+    fn durable(&self) -> bool;
+    /// Applies `changes` in one transaction: all of them or none.
+    fn apply(&self, changes: &[&Change]) -> Result<(), StoreError>;
+    /// Every job, by id, with the finished tiles of the unfinished ones.
+    fn jobs(&self) -> Result<Vec<StoredJob>, StoreError>;
+    /// The bundle with this hash.
+    fn bundle(&self, hash: &BundleHash) -> Result<Option<SceneBundle>, StoreError>;
+    /// A done job's image file.
+    fn result(&self, job: JobId) -> Result<Option<Vec<u8>>, StoreError>;
+    /// A finished tile's samples, while its job has no image file yet.
+    fn tile(&self, job: JobId, tile: u32) -> Result<Option<Vec<u8>>, StoreError>;
+}
+
+/// The store of a coordinator without `--data-dir`: nothing is kept, nothing is found.
+#[derive(Debug, Default)]
+pub struct NullStore;
+
+impl JobStore for NullStore {
+    fn durable(&self) -> bool {
+        false
+    }
+
+    fn apply(&self, _changes: &[&Change]) -> Result<(), StoreError> {
+        Ok(())
+    }
+
+    fn jobs(&self) -> Result<Vec<StoredJob>, StoreError> {
+        Ok(Vec::new())
+    }
+
+    fn bundle(&self, _hash: &BundleHash) -> Result<Option<SceneBundle>, StoreError> {
+        Ok(None)
+    }
+
+    fn result(&self, _job: JobId) -> Result<Option<Vec<u8>>, StoreError> {
+        Ok(None)
+    }
+
+    fn tile(&self, _job: JobId, _tile: u32) -> Result<Option<Vec<u8>>, StoreError> {
+        Ok(None)
+    }
+}

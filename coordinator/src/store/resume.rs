@@ -1,0 +1,147 @@
+//! Starting a coordinator from its store: [`Farm::open`] reads every job back before the coordinator serves,
+//! and [`Farm::resume`] prepares the unfinished jobs' scenes again from their stored bundles, then hands out
+//! only the tiles the store does not have.
+//!
+//! A resumed job keeps its id, settings and finished tiles; its prepared scene is built anew (the same image:
+//! preparation is deterministic in what it renders), so workers download it once more. A done job's image file
+//! stays in the store and is served from there.
+
+use std::cmp::Reverse;
+use std::path::Path;
+use std::sync::Arc;
+
+use farm_proto::settings::decode_settings;
+
+use super::{Change, JobStore, NullStore, SqliteStore, StoreError, StoredJob};
+use crate::config::CoordinatorConfig;
+use crate::farm::{stop_job, Farm};
+use crate::jobs::{Job, JobId, JobRequest, JobState};
+use crate::scene_cache::BundleHash;
+
+impl Farm {
+    /// A coordinator over the store in `config.data_dir` (none: a store that keeps nothing), with every stored
+    /// job read back. Call [`Farm::resume`] from the runtime to restart the unfinished ones.
+    pub fn open(config: CoordinatorConfig) -> Result<Arc<Farm>, StoreError> {
+        let store: Arc<dyn JobStore> = match &config.data_dir {
+            Some(dir) => Arc::new(SqliteStore::open(Path::new(dir))?),
+            None => Arc::new(NullStore),
+        };
+        let stored = store.jobs()?;
+        let farm = Farm::with_store(config, store);
+        farm.restore(stored);
+        Ok(farm)
+    }
+
+    /// Puts the stored jobs back: finished ones as they were, unfinished ones with their tiles, waiting for
+    /// their scene.
+    fn restore(&self, stored: Vec<StoredJob>) {
+        let mut state = self.lock();
+        let mut failed = Vec::new();
+        for StoredJob { record, tiles } in stored {
+            let id = record.id;
+            state.last_job = state.last_job.max(id);
+            let settings = match decode_settings(&record.settings) {
+                Ok(settings) => settings,
+                Err(error) => {
+                    tracing::error!(job = id, %error, "a stored job's settings do not decode; it is marked failed");
+                    failed.push((id, format!("its stored settings do not decode: {error}")));
+                    continue;
+                }
+            };
+            let request = JobRequest {
+                label: record.label,
+                priority: record.priority,
+                settings,
+                settings_bytes: record.settings,
+                tile_size: record.tile_size,
+                format: record.format,
+                scene: None,
+                bundle: record.bundle,
+            };
+            let mut job = Job::new(id, request);
+            if record.state.is_finished() {
+                job.error = record.error;
+                job.done = if record.state == JobState::Done { job.tile_count() } else { 0 };
+                job.finish(record.state);
+                state.jobs.insert(id, job);
+                continue;
+            }
+            let restored = tiles.iter().filter(|tile| job.restore_tile(tile)).count();
+            if restored < tiles.len() {
+                tracing::warn!(job = id, ignored = tiles.len() - restored, "stored tiles that do not fit the job");
+            }
+            if job.done > 0 {
+                job.state = JobState::Running;
+                job.started = Some(std::time::Instant::now());
+            }
+            tracing::info!(job = id, tiles_done = job.done, tiles = job.tile_count(), "job resumed from the store");
+            state.jobs.insert(id, job);
+        }
+        drop(state);
+        for (id, reason) in failed {
+            self.record(vec![Change::State { job: id, state: JobState::Failed, error: Some(reason) }]);
+        }
+    }
+
+    /// Restarts every unfinished restored job: those with every tile go straight to encoding; the others get
+    /// their scene prepared again, in the background, and then tiles are handed out.
+    pub fn resume(self: &Arc<Self>) {
+        let mut encode = Vec::new();
+        let mut prepare: Vec<(JobId, BundleHash)> = Vec::new();
+        {
+            let mut state = self.lock();
+            for job in state.jobs.values_mut().filter(|job| job.state.is_active() && job.request.scene.is_none()) {
+                if job.done == job.tile_count() {
+                    job.state = JobState::Encoding;
+                    encode.push((job.id, job.store.take()));
+                } else {
+                    prepare.push((job.id, job.request.bundle));
+                }
+            }
+        }
+        for (id, samples) in encode {
+            self.spawn_encode(id, samples);
+        }
+        if prepare.is_empty() {
+            return;
+        }
+        let farm = Arc::clone(self);
+        tokio::spawn(async move {
+            for (id, bundle) in prepare {
+                if let Err(error) = farm.resume_job(id, bundle).await {
+                    tracing::error!(job = id, %error, "a stored job cannot be resumed; it is marked failed");
+                    let reason = format!("resuming after a restart: {error}");
+                    let mut state = farm.lock();
+                    stop_job(&mut state, id, JobState::Failed, Some(reason.clone()));
+                    drop(state);
+                    farm.record(vec![Change::State { job: id, state: JobState::Failed, error: Some(reason) }]);
+                    farm.notify_changed();
+                }
+            }
+        });
+    }
+
+    /// Prepares a resumed job's scene from its stored bundle and makes the job runnable.
+    async fn resume_job(&self, id: JobId, bundle: BundleHash) -> Result<(), String> {
+        let store = Arc::clone(&self.store);
+        let loaded = tokio::task::spawn_blocking(move || store.bundle(&bundle))
+            .await
+            .map_err(|error| format!("reading the scene bundle: {error}"))?
+            .map_err(|error| error.to_string())?;
+        let Some(files) = loaded else { return Err("its scene bundle is not in the store".into()) };
+        let (scene, _) = self.prepared_scene(bundle, Arc::new(files)).await.map_err(|error| error.to_string())?;
+        let mut state = self.lock();
+        let Some(job) = state.jobs.get_mut(&id) else { return Ok(()) };
+        if !job.state.is_active() {
+            return Ok(());
+        }
+        job.request.scene = Some(scene);
+        let priority = job.request.priority;
+        state.runnable.insert((Reverse(priority), id));
+        state.workers.announce_work();
+        drop(state);
+        tracing::info!(job = id, "resumed job's scene prepared; handing out its missing tiles");
+        self.notify_changed();
+        Ok(())
+    }
+}

@@ -1,0 +1,348 @@
+//! [`SqliteStore`]: the [`JobStore`] in an embedded SQLite database, `DIR/farm.sqlite`, in WAL mode.
+//!
+//! WAL mode lets the reads (a fetch of an old result, a restart) run beside the writer, and makes a commit one
+//! append to the log. `synchronous = FULL` syncs the log at every commit, so a tile acknowledged to a worker
+//! survives a power cut as well as a crash of the coordinator; the [`Committer`](super::Committer) groups
+//! concurrent calls into one commit, which is what keeps that affordable (bench/farm.md).
+//!
+//! Bundle files are stored in chunks of [`FILE_CHUNK`] bytes: a file may be larger (2 GiB) than SQLite's
+//! largest value (1 GB).
+
+use std::path::Path;
+use std::sync::{Mutex, MutexGuard, PoisonError};
+
+use bytes::Bytes;
+use farm_core::scene::SceneBundle;
+use farm_proto::pb::OutputFormat;
+use farm_proto::samples::SampleFormat;
+use rusqlite::{params, Connection, OptionalExtension};
+
+use super::{Change, JobRecord, JobStore, StoreError, StoredJob, TileRecord};
+use crate::jobs::{JobId, JobState};
+use crate::scene_cache::BundleHash;
+
+/// The database's file name inside the data directory.
+pub const DATABASE_FILE: &str = "farm.sqlite";
+/// The layout version, in `PRAGMA user_version`: a database of another layout is refused, not misread.
+const SCHEMA_VERSION: i64 = 1;
+/// How long a statement waits for a lock another connection holds.
+const BUSY_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(5);
+/// The largest piece of a bundle file in one row.
+const FILE_CHUNK: usize = 64 << 20;
+
+const SCHEMA: &str = "
+CREATE TABLE IF NOT EXISTS bundles (hash BLOB PRIMARY KEY, scene_name TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS bundle_files (
+    hash BLOB NOT NULL, file INTEGER NOT NULL, chunk INTEGER NOT NULL, name TEXT NOT NULL, bytes BLOB NOT NULL,
+    PRIMARY KEY (hash, file, chunk));
+CREATE TABLE IF NOT EXISTS jobs (
+    id INTEGER PRIMARY KEY, label TEXT NOT NULL, priority INTEGER NOT NULL, settings BLOB NOT NULL,
+    tile_size INTEGER NOT NULL, format INTEGER NOT NULL, bundle BLOB NOT NULL, state TEXT NOT NULL, error TEXT);
+CREATE TABLE IF NOT EXISTS tiles (
+    job INTEGER NOT NULL, tile INTEGER NOT NULL, rays INTEGER NOT NULL, samples BLOB NOT NULL,
+    PRIMARY KEY (job, tile));
+CREATE TABLE IF NOT EXISTS results (job INTEGER PRIMARY KEY, file BLOB NOT NULL);
+";
+
+/// The SQLite job store.
+#[derive(Debug)]
+pub struct SqliteStore {
+    /// The connection the writer thread commits through.
+    writer: Mutex<Connection>,
+    /// A second connection for reads, which WAL mode lets run while a commit is in progress.
+    reader: Mutex<Connection>,
+}
+
+impl SqliteStore {
+    /// Opens (creating if need be) `dir/farm.sqlite`.
+    pub fn open(dir: &Path) -> Result<SqliteStore, StoreError> {
+        let path = dir.join(DATABASE_FILE);
+        let open_error = |source| StoreError::Open { path: path.display().to_string(), source };
+        std::fs::create_dir_all(dir).map_err(|error| StoreError::Open {
+            path: path.display().to_string(),
+            source: rusqlite::Error::InvalidPath(format!("creating {}: {error}", dir.display()).into()),
+        })?;
+        let writer = Connection::open(&path).map_err(open_error)?;
+        // Another coordinator (or a leftover connection) writing at the same moment is waited for, not an error.
+        writer.busy_timeout(BUSY_TIMEOUT).map_err(open_error)?;
+        let mode: String = writer.query_row("PRAGMA journal_mode = WAL", [], |row| row.get(0)).map_err(open_error)?;
+        if !mode.eq_ignore_ascii_case("wal") {
+            return Err(StoreError::Corrupt(format!("a database that refuses WAL mode (journal mode {mode})")));
+        }
+        writer.execute_batch("PRAGMA synchronous = FULL; PRAGMA foreign_keys = OFF;").map_err(open_error)?;
+        let version: i64 = writer.query_row("PRAGMA user_version", [], |row| row.get(0)).map_err(open_error)?;
+        match version {
+            0 => {
+                writer.execute_batch(SCHEMA).map_err(open_error)?;
+                writer.execute_batch(&format!("PRAGMA user_version = {SCHEMA_VERSION}")).map_err(open_error)?;
+            }
+            SCHEMA_VERSION => {}
+            other => {
+                return Err(StoreError::Corrupt(format!(
+                    "layout version {other}; this coordinator reads version {SCHEMA_VERSION}"
+                )))
+            }
+        }
+        let reader = Connection::open(&path).map_err(open_error)?;
+        reader.busy_timeout(BUSY_TIMEOUT).map_err(open_error)?;
+        Ok(SqliteStore { writer: Mutex::new(writer), reader: Mutex::new(reader) })
+    }
+
+    /// A connection, taken over if a panic poisoned its lock (SQLite rolls back what the panic left open).
+    fn locked(connection: &Mutex<Connection>) -> MutexGuard<'_, Connection> {
+        connection.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+}
+
+/// A job state's name in the database.
+fn state_name(state: JobState) -> &'static str {
+    state.name()
+}
+
+/// A job state from its name in the database.
+fn parse_state(name: &str) -> Result<JobState, StoreError> {
+    JobState::from_name(name).ok_or_else(|| StoreError::Corrupt(format!("a job in the unknown state {name:?}")))
+}
+
+/// A bundle hash from its column.
+fn parse_hash(bytes: &[u8]) -> Result<BundleHash, StoreError> {
+    bytes.try_into().map_err(|_| StoreError::Corrupt(format!("a bundle hash of {} bytes", bytes.len())))
+}
+
+impl JobStore for SqliteStore {
+    fn durable(&self) -> bool {
+        true
+    }
+
+    fn apply(&self, changes: &[&Change]) -> Result<(), StoreError> {
+        let mut connection = Self::locked(&self.writer);
+        let transaction = connection.transaction()?;
+        for change in changes {
+            match change {
+                Change::Bundle { hash, bundle } => {
+                    let inserted = transaction
+                        .prepare_cached("INSERT OR IGNORE INTO bundles (hash, scene_name) VALUES (?1, ?2)")?
+                        .execute(params![&hash[..], bundle.scene_name])?;
+                    if inserted == 0 {
+                        continue;
+                    }
+                    let mut insert = transaction.prepare_cached(
+                        "INSERT INTO bundle_files (hash, file, chunk, name, bytes) VALUES (?1, ?2, ?3, ?4, ?5)",
+                    )?;
+                    for (file, (name, bytes)) in bundle.files.iter().enumerate() {
+                        // An empty file still needs its row, so it comes back.
+                        let chunks: Vec<&[u8]> =
+                            if bytes.is_empty() { vec![&[][..]] } else { bytes.chunks(FILE_CHUNK).collect() };
+                        for (chunk, piece) in chunks.into_iter().enumerate() {
+                            insert.execute(params![&hash[..], file as i64, chunk as i64, name, piece])?;
+                        }
+                    }
+                }
+                Change::Job(job) => {
+                    transaction
+                        .prepare_cached(
+                            "INSERT OR REPLACE INTO jobs (id, label, priority, settings, tile_size, format, bundle, \
+                             state, error) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
+                        )?
+                        .execute(params![
+                            job.id as i64,
+                            job.label,
+                            job.priority,
+                            &job.settings[..],
+                            job.tile_size,
+                            job.format.to_wire() as i32,
+                            &job.bundle[..],
+                            state_name(job.state),
+                            job.error,
+                        ])?;
+                }
+                Change::Tile { job, tile } => {
+                    transaction
+                        .prepare_cached(
+                            "INSERT OR IGNORE INTO tiles (job, tile, rays, samples) VALUES (?1, ?2, ?3, ?4)",
+                        )?
+                        .execute(params![*job as i64, tile.tile, tile.rays as i64, &tile.samples[..]])?;
+                }
+                Change::State { job, state, error } => {
+                    transaction
+                        .prepare_cached("UPDATE jobs SET state = ?2, error = ?3 WHERE id = ?1")?
+                        .execute(params![*job as i64, state_name(*state), error])?;
+                    if state.is_finished() {
+                        transaction.prepare_cached("DELETE FROM tiles WHERE job = ?1")?.execute([*job as i64])?;
+                    }
+                }
+                Change::Result { job, file } => {
+                    transaction
+                        .prepare_cached("INSERT OR REPLACE INTO results (job, file) VALUES (?1, ?2)")?
+                        .execute(params![*job as i64, &file[..]])?;
+                    transaction
+                        .prepare_cached("UPDATE jobs SET state = ?2, error = NULL WHERE id = ?1")?
+                        .execute(params![*job as i64, state_name(JobState::Done)])?;
+                    transaction.prepare_cached("DELETE FROM tiles WHERE job = ?1")?.execute([*job as i64])?;
+                }
+            }
+        }
+        transaction.commit()?;
+        Ok(())
+    }
+
+    fn jobs(&self) -> Result<Vec<StoredJob>, StoreError> {
+        let connection = Self::locked(&self.reader);
+        let mut select = connection.prepare(
+            "SELECT id, label, priority, settings, tile_size, format, bundle, state, error FROM jobs ORDER BY id",
+        )?;
+        let rows = select.query_map([], |row| {
+            Ok((
+                row.get::<_, i64>(0)?,
+                row.get::<_, String>(1)?,
+                row.get::<_, i32>(2)?,
+                row.get::<_, Vec<u8>>(3)?,
+                row.get::<_, u32>(4)?,
+                row.get::<_, i32>(5)?,
+                row.get::<_, Vec<u8>>(6)?,
+                row.get::<_, String>(7)?,
+                row.get::<_, Option<String>>(8)?,
+            ))
+        })?;
+        let mut jobs = Vec::new();
+        for row in rows {
+            let (id, label, priority, settings, tile_size, format, bundle, state, error) = row?;
+            let format = OutputFormat::try_from(format)
+                .map(SampleFormat::from_wire)
+                .map_err(|_| StoreError::Corrupt(format!("job {id} with the unknown output format {format}")))?;
+            let record = JobRecord {
+                id: id as JobId,
+                label,
+                priority,
+                settings: Bytes::from(settings),
+                tile_size,
+                format,
+                bundle: parse_hash(&bundle)?,
+                state: parse_state(&state)?,
+                error,
+            };
+            jobs.push(StoredJob { record, tiles: Vec::new() });
+        }
+        let mut tiles = connection.prepare("SELECT tile, rays, samples FROM tiles WHERE job = ?1")?;
+        for job in jobs.iter_mut().filter(|job| !job.record.state.is_finished()) {
+            let rows = tiles.query_map([job.record.id as i64], |row| {
+                Ok(TileRecord {
+                    tile: row.get(0)?,
+                    rays: row.get::<_, i64>(1)? as u64,
+                    samples: Bytes::from(row.get::<_, Vec<u8>>(2)?),
+                })
+            })?;
+            job.tiles = rows.collect::<Result<_, _>>()?;
+        }
+        Ok(jobs)
+    }
+
+    fn bundle(&self, hash: &BundleHash) -> Result<Option<SceneBundle>, StoreError> {
+        let connection = Self::locked(&self.reader);
+        let scene_name: Option<String> = connection
+            .query_row("SELECT scene_name FROM bundles WHERE hash = ?1", [&hash[..]], |row| row.get(0))
+            .optional()?;
+        let Some(scene_name) = scene_name else { return Ok(None) };
+        let mut select =
+            connection.prepare("SELECT file, name, bytes FROM bundle_files WHERE hash = ?1 ORDER BY file, chunk")?;
+        let mut files: Vec<(i64, String, Vec<u8>)> = Vec::new();
+        let rows = select.query_map([&hash[..]], |row| Ok((row.get(0)?, row.get(1)?, row.get::<_, Vec<u8>>(2)?)))?;
+        for row in rows {
+            let (file, name, bytes): (i64, String, Vec<u8>) = row?;
+            match files.last_mut() {
+                Some((last, _, collected)) if *last == file => collected.extend_from_slice(&bytes),
+                _ => files.push((file, name, bytes)),
+            }
+        }
+        let bundle = SceneBundle::from_memory(scene_name, files.into_iter().map(|(_, name, bytes)| (name, bytes)))
+            .map_err(|error| StoreError::Corrupt(format!("a scene bundle that no longer loads: {error}")))?;
+        Ok(Some(bundle))
+    }
+
+    fn result(&self, job: JobId) -> Result<Option<Vec<u8>>, StoreError> {
+        let connection = Self::locked(&self.reader);
+        Ok(connection
+            .query_row("SELECT file FROM results WHERE job = ?1", [job as i64], |row| row.get(0))
+            .optional()?)
+    }
+
+    fn tile(&self, job: JobId, tile: u32) -> Result<Option<Vec<u8>>, StoreError> {
+        let connection = Self::locked(&self.reader);
+        Ok(connection
+            .query_row("SELECT samples FROM tiles WHERE job = ?1 AND tile = ?2", params![job as i64, tile], |row| {
+                row.get(0)
+            })
+            .optional()?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use bytes::Bytes;
+    use farm_core::scene::SceneBundle;
+    use farm_proto::samples::SampleFormat;
+
+    use super::SqliteStore;
+    use crate::jobs::JobState;
+    use crate::store::{Change, JobRecord, JobStore, TileRecord};
+
+    fn temp_dir(name: &str) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("farm-store-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        dir
+    }
+
+    #[test]
+    fn jobs_tiles_bundles_and_results_come_back_after_reopening() {
+        let dir = temp_dir("roundtrip");
+        let files = [("scene.toml".to_owned(), b"x = 1".to_vec()), ("empty.obj".to_owned(), Vec::new())];
+        let bundle = SceneBundle::from_memory("scene.toml", files).unwrap_or_else(|error| panic!("{error}"));
+        let hash = [7; 32];
+        let record = |id, state| JobRecord {
+            id,
+            label: format!("job {id}"),
+            priority: -1,
+            settings: Bytes::from_static(b"settings"),
+            tile_size: 16,
+            format: SampleFormat::Srgb16,
+            bundle: hash,
+            state,
+            error: None,
+        };
+        let tile = |tile| TileRecord { tile, rays: 99, samples: Bytes::from(vec![tile as u8; 6]) };
+        {
+            let store = SqliteStore::open(&dir).unwrap_or_else(|error| panic!("{error}"));
+            let changes = [
+                Change::Bundle { hash, bundle: Arc::new(bundle.clone()) },
+                Change::Bundle { hash, bundle: Arc::new(bundle.clone()) },
+                Change::Job(record(1, JobState::Queued)),
+                Change::Job(record(2, JobState::Queued)),
+                Change::Tile { job: 1, tile: tile(3) },
+                Change::Tile { job: 1, tile: tile(3) },
+                Change::Tile { job: 1, tile: tile(5) },
+                Change::Tile { job: 2, tile: tile(0) },
+                Change::Result { job: 2, file: Bytes::from_static(b"PNG") },
+            ];
+            store.apply(&changes.iter().collect::<Vec<_>>()).unwrap_or_else(|error| panic!("{error}"));
+        }
+        let store = SqliteStore::open(&dir).unwrap_or_else(|error| panic!("{error}"));
+        let jobs = store.jobs().unwrap_or_else(|error| panic!("{error}"));
+        assert_eq!(jobs.len(), 2);
+        assert_eq!(jobs[0].record.format, SampleFormat::Srgb16);
+        assert_eq!(jobs[0].record.state, JobState::Queued);
+        let mut tiles: Vec<u32> = jobs[0].tiles.iter().map(|tile| tile.tile).collect();
+        tiles.sort_unstable();
+        assert_eq!(tiles, [3, 5], "a second copy of tile 3 is ignored");
+        assert_eq!(jobs[1].record.state, JobState::Done);
+        assert!(jobs[1].tiles.is_empty(), "a done job's tiles are replaced by its file");
+        assert_eq!(store.result(2).ok().flatten().as_deref(), Some(&b"PNG"[..]));
+        assert_eq!(store.tile(1, 5).ok().flatten(), Some(vec![5; 6]));
+        assert_eq!(store.tile(2, 0).ok().flatten(), None);
+        let restored = store.bundle(&hash).ok().flatten().unwrap_or_else(|| panic!("the bundle is stored"));
+        assert_eq!(restored.files, bundle.files);
+        assert!(store.bundle(&[0; 32]).ok().flatten().is_none());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

@@ -1,0 +1,176 @@
+//! Crash safety end to end: a coordinator with `--data-dir` killed (SIGKILL) or stopped (SIGTERM) in the middle
+//! of a job, restarted on the same address with the same data directory, finishes the job byte-identical to
+//! `farm render` without rendering a finished tile again, while `farm submit` rides out the restart and the
+//! workers rejoin. And results a worker does not hold, refused over gRPC without losing the good ones.
+
+use std::path::Path;
+use std::time::Duration;
+
+use farm_proto::blob::BLOB_FORMAT;
+use farm_proto::pb::worker_client::WorkerClient;
+use farm_proto::pb::{
+    worker_event, CompleteRequest, JobState, JoinRequest, LeaseRequest, ListJobsResponse, TileResult,
+};
+use farm_proto::version::RENDERER_VERSION;
+use farm_tests::farm::{assert_success, free_port, TestFarm};
+use farm_tests::rpc::{block_on, channel, list, wait_for};
+use farm_tests::scenes::{quick_scene, reference_png};
+use farm_tests::temp::TempDir;
+use tonic::Code;
+
+/// Long enough for any of these jobs on a loaded two-core machine.
+const JOB_TIMEOUT: Duration = Duration::from_secs(180);
+
+/// The default scene, long enough to stop in the middle: 1200 tiles at 25 samples per pixel.
+const JOB: [&str; 8] = ["--width", "640", "--height", "480", "--spp", "25", "--tile", "16"];
+
+/// How the coordinator is taken down mid-job.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Stop {
+    /// SIGKILL: no chance to do anything.
+    Kill,
+    /// SIGTERM: a graceful stop, which must exit 0.
+    Terminate,
+}
+
+/// Job 1's (tiles done, tiles total).
+fn progress(listing: &ListJobsResponse) -> (u32, u32) {
+    listing.jobs.iter().find(|job| job.job_id == 1).map_or((0, 1), |job| (job.tiles_done, job.tiles_total))
+}
+
+fn recovers_after(stop: Stop, name: &str) {
+    let data = TempDir::new(&format!("{name}-data"));
+    let listen = format!("127.0.0.1:{}", free_port());
+    let extra = ["--data-dir".to_owned(), data.path().display().to_string()];
+    let mut farm = TestFarm::start_with(name, 10_000, &listen, &extra);
+    farm.add_worker(1);
+    farm.add_worker(1);
+    let output = farm.dir.join("resumed.png");
+    let mut args = vec!["submit".to_owned(), "-o".to_owned(), output.display().to_string()];
+    args.extend(JOB.iter().map(|arg| (*arg).to_owned()));
+    let mut submit = farm.spawn_farm("submit", &args.iter().map(String::as_str).collect::<Vec<_>>());
+    let before = wait_for(&farm.url, "a fifth of the tiles", JOB_TIMEOUT, |listing| {
+        let (done, total) = progress(listing);
+        done * 5 >= total
+    });
+    let (done_before, total) = progress(&before);
+    match stop {
+        Stop::Kill => farm.kill_coordinator(),
+        Stop::Terminate => {
+            let status = farm.terminate_coordinator(Duration::from_secs(30));
+            let status = status.unwrap_or_else(|| panic!("SIGTERM: the coordinator did not exit within 30 s"));
+            assert!(status.success(), "SIGTERM: the coordinator exits 0, not {status:?}: {}", farm.coordinator_log());
+        }
+    }
+    farm.restart_coordinator();
+    // The tiles the store had are the restarted job's done tiles that this coordinator did not accept itself.
+    let after = list(&farm.url);
+    let (done_after, total_after) = progress(&after);
+    assert_eq!(total_after, total, "the same job, resumed");
+    let accepted_since = after.stats.unwrap_or_default().tiles_done;
+    let restored = done_after - accepted_since as u32;
+    assert!(restored >= 1 && restored < total, "restored {restored} of {total} tiles");
+    if stop == Stop::Terminate {
+        assert!(restored >= done_before, "a graceful stop commits every tile it had: {restored} < {done_before}");
+    }
+    let status = submit.wait_timeout(JOB_TIMEOUT).unwrap_or_else(|| panic!("farm submit did not finish"));
+    assert!(status.success(), "farm submit across the restart: {status:?}\n{}", submit.log());
+    let image = std::fs::read(&output).unwrap_or_else(|error| panic!("reading {}: {error}", output.display()));
+    let reference = reference_png(None, &JOB);
+    assert!(image == reference, "the resumed job's PNG ({} bytes) differs from farm render's", image.len());
+    let listing = wait_for(&farm.url, "the job to be done", JOB_TIMEOUT, |listing| {
+        listing.jobs.first().is_some_and(|job| job.state() == JobState::Done)
+    });
+    let stats = listing.stats.unwrap_or_default();
+    assert_eq!(
+        stats.tiles_done,
+        u64::from(total - restored),
+        "after the restart exactly the missing tiles were accepted: none of the {restored} stored was redone"
+    );
+    assert_eq!(listing.workers.len(), 2, "both workers rejoined the restarted coordinator");
+    assert!(listing.workers.iter().all(|worker| worker.tiles_done > 0), "{listing:?}");
+}
+
+#[test]
+fn a_coordinator_killed_mid_job_resumes_it_from_its_data_dir() {
+    recovers_after(Stop::Kill, "recover-kill");
+}
+
+#[test]
+fn a_coordinator_stopped_with_sigterm_exits_zero_and_resumes_the_job() {
+    recovers_after(Stop::Terminate, "recover-term");
+}
+
+#[test]
+fn a_finished_jobs_result_is_fetched_after_a_restart() {
+    let data = TempDir::new("refetch-data");
+    let listen = format!("127.0.0.1:{}", free_port());
+    let extra = ["--data-dir".to_owned(), data.path().display().to_string()];
+    let mut farm = TestFarm::start_with("refetch", 10_000, &listen, &extra);
+    farm.add_worker(1);
+    let scene = quick_scene().display().to_string();
+    let first = farm.dir.join("first.png");
+    assert_success(&farm.farm(&["submit", &scene, "-o", &first.display().to_string()]), "farm submit");
+    farm.kill_coordinator();
+    farm.restart_coordinator();
+    let again = farm.dir.join("again.png");
+    assert_success(&farm.farm(&["fetch", "1", "-o", &again.display().to_string()]), "farm fetch after a restart");
+    let read = |path: &Path| std::fs::read(path).unwrap_or_else(|error| panic!("{}: {error}", path.display()));
+    assert!(read(&first) == read(&again), "the stored file is the one written before");
+    assert!(read(&first) == reference_png(Some(quick_scene()), &[]), "and farm render's");
+}
+
+#[test]
+fn results_the_worker_does_not_hold_are_refused_and_the_good_ones_kept() {
+    let farm = TestFarm::start("refused", 10_000);
+    let scene = quick_scene().display().to_string();
+    let queued = farm.farm(&["submit", &scene, "--detach", "--tile", "16"]);
+    assert_success(&queued, "farm submit --detach");
+    block_on(async {
+        let mut client = WorkerClient::new(channel(&farm.url).await);
+        let join = JoinRequest {
+            renderer_version: RENDERER_VERSION.to_owned(),
+            blob_format: BLOB_FORMAT,
+            ..Default::default()
+        };
+        let mut events = client.join(join).await.unwrap_or_else(|status| panic!("join: {status}")).into_inner();
+        let worker_id = match events.message().await {
+            Ok(Some(event)) => match event.event {
+                Some(worker_event::Event::Welcome(welcome)) => welcome.worker_id,
+                other => panic!("the first event: {other:?}"),
+            },
+            other => panic!("no welcome: {other:?}"),
+        };
+        let grant = client
+            .lease(LeaseRequest { worker_id, want: 1 })
+            .await
+            .unwrap_or_else(|status| panic!("lease: {status}"))
+            .into_inner();
+        let lease = grant.leases.first().cloned().unwrap_or_else(|| panic!("no lease: {grant:?}"));
+        let samples = vec![0u8; (lease.width * lease.height * 3) as usize];
+        let good = TileResult {
+            job_id: lease.job_id,
+            tile: lease.tile,
+            attempt: lease.attempt,
+            samples: samples.clone().into(),
+            ..Default::default()
+        };
+        let forged = TileResult { tile: lease.tile + 1, ..good.clone() };
+        let request = CompleteRequest { worker_id, results: vec![good, forged], want: 1 };
+        let status = match client.complete(request).await {
+            Ok(response) => panic!("a forged result was accepted: {response:?}"),
+            Err(status) => status,
+        };
+        assert_eq!(status.code(), Code::FailedPrecondition, "{status:?}");
+        assert!(status.message().contains("1 of 2 tile results refused"), "{}", status.message());
+        let wrong_job = TileResult { job_id: 77, tile: 0, attempt: 1, samples: samples.into(), ..Default::default() };
+        let request = CompleteRequest { worker_id, results: vec![wrong_job], want: 1 };
+        let status = client.complete(request).await.err().unwrap_or_else(|| panic!("job 77 accepted"));
+        assert_eq!(status.code(), Code::FailedPrecondition, "{status:?}");
+    });
+    let listing = list(&farm.url);
+    let stats = listing.stats.unwrap_or_default();
+    assert_eq!(stats.results_rejected, 2, "both refusals counted: {stats:?}");
+    assert_eq!(stats.tiles_done, 1, "the good result of the refused batch was kept");
+    assert_eq!(progress(&listing).0, 1);
+}
