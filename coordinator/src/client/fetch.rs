@@ -61,12 +61,21 @@ enum Probe {
     Refused(Status),
 }
 
+/// Whether a failed call says the coordinator is away rather than refusing: UNAVAILABLE, or a transport
+/// failure on this side (a connection that broke mid-call, which tonic reports as UNKNOWN with the transport
+/// error as its source; a status the coordinator sent has no source).
+fn coordinator_away(status: &Status) -> bool {
+    match status.code() {
+        Code::Unavailable => true,
+        Code::Unknown => std::error::Error::source(status).is_some(),
+        _ => false,
+    }
+}
+
 /// Asks for the job's first status once.
 async fn probe(client: &mut FarmClient<Channel>, id: u64) -> Probe {
-    let classify = |status: Status| match status.code() {
-        Code::Unavailable => Probe::Unavailable(status),
-        _ => Probe::Refused(status),
-    };
+    let classify =
+        |status: Status| if coordinator_away(&status) { Probe::Unavailable(status) } else { Probe::Refused(status) };
     let mut stream = match client.watch(WatchRequest { job_id: id }).await {
         Ok(response) => response.into_inner(),
         Err(status) => return classify(status),
@@ -174,7 +183,7 @@ pub async fn download(client: &mut FarmClient<Channel>, job: u64, path: &Path) -
     loop {
         match download_once(client, job, path).await {
             Ok(written) => return Ok(written),
-            Err(Failure::Status(status)) if status.code() == Code::Unavailable => outage.wait(status, job).await?,
+            Err(Failure::Status(status)) if coordinator_away(&status) => outage.wait(status, job).await?,
             Err(Failure::Status(status)) => return Err(status_error(status)),
             Err(Failure::Other(error)) => return Err(error),
         }
