@@ -191,7 +191,10 @@ async fn simulate(
             })
             .collect();
         let count = results.len() as u64;
-        let response = client.complete(CompleteRequest { worker_id, results, want: prefetch }).await?.into_inner();
+        let response = client
+            .complete(CompleteRequest { worker_id, results, want: prefetch, released: Vec::new() })
+            .await?
+            .into_inner();
         done.fetch_add(count, Ordering::Relaxed);
         calls.fetch_add(1, Ordering::Relaxed);
         leases = response.next.unwrap_or_default().leases;

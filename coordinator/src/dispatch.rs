@@ -92,6 +92,31 @@ impl Farm {
         Ok(lost)
     }
 
+    /// A stopping worker gives back leases it will not render: their tiles go to the others at once. Leases it
+    /// no longer holds (expired, done elsewhere) are skipped.
+    pub fn release(&self, worker: WorkerId, leases: Vec<LeaseRef>) -> Result<(), FarmError> {
+        let mut state = self.lock();
+        self.heard_from(&mut state, worker)?;
+        let mut released = 0;
+        for lease in leases {
+            let key = TileKey { job: lease.job_id, tile: lease.tile };
+            if !state.leases.holds(worker, &key, lease.attempt) {
+                continue;
+            }
+            let _ = state.leases.release(&key);
+            if let Some(job) = state.jobs.get_mut(&key.job) {
+                job.requeue(key.tile);
+            }
+            released += 1;
+        }
+        if released > 0 {
+            FarmCounters::add(&self.counters.leases_released, released);
+            state.workers.announce_work();
+            tracing::info!(worker = %state.workers.name(worker), released, "leases given back by a stopping worker");
+        }
+        Ok(())
+    }
+
     /// Takes back every lease whose deadline has passed.
     pub fn expire(&self, now: Instant) {
         let mut state = self.lock();
@@ -144,6 +169,7 @@ impl Farm {
                 let Some((tile, attempt)) = job.next_tile() else { break };
                 let Some(rect) = job.tiles.get(tile as usize) else { continue };
                 state.leases.grant(TileKey { job: id, tile }, Lease { attempt, worker, deadline });
+                FarmCounters::bump(&self.counters.tiles_leased);
                 response.leases.push(TileLease {
                     job_id: id,
                     tile,
@@ -232,6 +258,7 @@ impl Farm {
         job.rays += result.rays;
         let _ = state.leases.release(&key);
         FarmCounters::bump(&self.counters.tiles_done);
+        FarmCounters::add(&self.counters.rays, result.rays);
         if let Some(entry) = state.workers.get_mut(worker) {
             entry.tiles_done += 1;
         }

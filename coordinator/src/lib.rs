@@ -7,7 +7,9 @@
 //!
 //! The coordinator (`farm-coordinator`):
 //! - [`server`]: [`server::run`], the gRPC server on a listener until shutdown (both services, health,
-//!   reflection, the lease sweep); [`config`]: its tunables.
+//!   reflection, the lease sweep, TLS, keepalive); [`config`]: its tunables.
+//! - [`auth`]: the shared token's check on the `Farm` and `Worker` services; [`metrics`]: the Prometheus
+//!   endpoint (`--metrics`).
 //! - [`client_service`], [`worker_service`]: the two gRPC services, thin layers over [`farm::Farm`].
 //! - [`farm`]: the shared state and the job side (submit, cancel, status, encode, fetch); [`dispatch`]: the
 //!   worker side (join, lease, results, heartbeats, expiry).
@@ -20,6 +22,7 @@
 //!
 //! The `farm` client's farm commands (`submit`, `jobs`, `watch`, `fetch`, `cancel`) are in [`client`].
 
+pub mod auth;
 pub mod client;
 pub mod client_service;
 pub mod config;
@@ -29,6 +32,7 @@ pub mod farm;
 pub mod image_file;
 pub mod jobs;
 pub mod leases;
+pub mod metrics;
 pub mod prepare;
 pub mod render_cmd;
 pub mod scene_cache;

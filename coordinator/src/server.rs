@@ -1,21 +1,37 @@
 //! [`run`]: the coordinator's gRPC server on a listener until a shutdown signal: the `Farm` service for
-//! clients, the `Worker` service for workers, the standard health service and server reflection (v1 and
-//! v1alpha), plus the sweep that takes back expired leases.
+//! clients, the `Worker` service for workers (both behind the token check of [`auth`](crate::auth)), the
+//! standard health service and server reflection (v1 and v1alpha, open without a token), plus the sweep that
+//! takes back expired leases and, when asked, the [`metrics`](crate::metrics) endpoint. TLS (rustls) and
+//! HTTP/2 keepalive are set here; [`ServeOptions`] carries what `farm-coordinator`'s security flags chose.
 
 use std::future::Future;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use farm_proto::dial::{Token, KEEPALIVE_INTERVAL, KEEPALIVE_TIMEOUT, TCP_KEEPALIVE};
 use farm_proto::pb::farm_server::FarmServer;
 use farm_proto::pb::worker_server::WorkerServer;
 use tokio::net::TcpListener;
+use tonic::service::interceptor::InterceptedService;
 use tonic::transport::server::TcpIncoming;
-use tonic::transport::Server;
+use tonic::transport::{Identity, Server, ServerTlsConfig};
 
+use crate::auth::Authenticator;
 use crate::client_service::ClientService;
 use crate::config::CoordinatorConfig;
 use crate::farm::Farm;
 use crate::worker_service::WorkerService;
+
+/// What `farm-coordinator`'s security and operations flags add to the server.
+#[derive(Debug, Default)]
+pub struct ServeOptions {
+    /// The shared token every `Farm` and `Worker` call must carry; `None` lets every call in.
+    pub token: Option<Token>,
+    /// The certificate chain and private key to serve TLS with; `None` serves plain-text HTTP/2.
+    pub tls: Option<Identity>,
+    /// Where to serve the Prometheus metrics, if anywhere.
+    pub metrics: Option<TcpListener>,
+}
 
 /// Why the server stopped with an error.
 #[derive(Debug, thiserror::Error)]
@@ -32,15 +48,17 @@ pub enum ServerError {
 pub async fn run(
     listener: TcpListener,
     config: CoordinatorConfig,
+    options: ServeOptions,
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<(), ServerError> {
-    serve(Farm::new(config), listener, shutdown).await
+    serve(Farm::new(config), listener, options, shutdown).await
 }
 
 /// Serves `farm` on `listener` until `shutdown` completes.
 pub async fn serve(
     farm: Arc<Farm>,
     listener: TcpListener,
+    options: ServeOptions,
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<(), ServerError> {
     let (health, health_service) = tonic_health::server::health_reporter();
@@ -61,17 +79,33 @@ pub async fn serve(
     let (reflection_v1, reflection_v1alpha) = (v1.build_v1()?, v1alpha.build_v1alpha()?);
 
     let sweep = tokio::spawn(sweep_leases(Arc::clone(&farm)));
-    // Small unary calls must not wait for Nagle's algorithm.
-    let incoming = TcpIncoming::from(listener).with_nodelay(Some(true));
-    let served = Server::builder()
+    let metrics = options.metrics.map(|listener| tokio::spawn(crate::metrics::serve(Arc::clone(&farm), listener)));
+    // Small unary calls must not wait for Nagle's algorithm; TCP keepalive is the backstop for a peer whose
+    // host vanished while HTTP/2 was idle.
+    let incoming = TcpIncoming::from(listener).with_nodelay(Some(true)).with_keepalive(Some(TCP_KEEPALIVE));
+    // HTTP/2 PINGs close a connection whose peer stopped answering (a frozen or cut-off worker) within
+    // KEEPALIVE_INTERVAL + KEEPALIVE_TIMEOUT; closing a worker's connection hands its tiles out again at once.
+    let mut builder = Server::builder()
+        .http2_keepalive_interval(Some(KEEPALIVE_INTERVAL))
+        .http2_keepalive_timeout(Some(KEEPALIVE_TIMEOUT));
+    if let Some(identity) = options.tls {
+        builder = builder.tls_config(ServerTlsConfig::new().identity(identity))?;
+    }
+    let token = options.token.as_ref();
+    let clients = Authenticator::new(token, "Farm", Arc::clone(&farm));
+    let workers = Authenticator::new(token, "Worker", Arc::clone(&farm));
+    let served = builder
         .add_service(health_service)
         .add_service(reflection_v1)
         .add_service(reflection_v1alpha)
-        .add_service(FarmServer::new(ClientService::new(Arc::clone(&farm))))
-        .add_service(WorkerServer::new(WorkerService::new(Arc::clone(&farm))))
+        .add_service(InterceptedService::new(FarmServer::new(ClientService::new(Arc::clone(&farm))), clients))
+        .add_service(InterceptedService::new(WorkerServer::new(WorkerService::new(Arc::clone(&farm))), workers))
         .serve_with_incoming_shutdown(incoming, shutdown)
         .await;
     sweep.abort();
+    if let Some(metrics) = metrics {
+        metrics.abort();
+    }
     Ok(served?)
 }
 

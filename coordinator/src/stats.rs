@@ -1,4 +1,4 @@
-//! [`FarmCounters`]: what the coordinator counts since it started, for `farm jobs` and the tests.
+//! [`FarmCounters`]: what the coordinator counts since it started, for `farm jobs`, the metrics and the tests.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -25,12 +25,30 @@ pub struct FarmCounters {
     pub duplicate_mismatches: AtomicU64,
     /// Results refused: never-leased attempts, wrong sizes, jobs that are gone.
     pub results_rejected: AtomicU64,
+    /// Leases handed out, first attempts and later ones: with `tiles_done`, how much work was repeated.
+    pub tiles_leased: AtomicU64,
+    /// Leases a stopping worker gave back unrendered, handed out again at once.
+    pub leases_released: AtomicU64,
+    /// Rays traced for the accepted tiles, for the metrics' rays per second.
+    pub rays: AtomicU64,
+    /// Calls refused for a missing or wrong token: a misconfigured worker, or someone probing.
+    pub calls_unauthenticated: AtomicU64,
 }
 
 impl FarmCounters {
     /// Adds one to a counter.
     pub fn bump(counter: &AtomicU64) {
         counter.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// Adds `amount` to a counter.
+    pub fn add(counter: &AtomicU64, amount: u64) {
+        counter.fetch_add(amount, Ordering::Relaxed);
+    }
+
+    /// A counter's value now.
+    pub fn read(counter: &AtomicU64) -> u64 {
+        counter.load(Ordering::Relaxed)
     }
 
     /// The counters on the wire, with the number of workers joined now.

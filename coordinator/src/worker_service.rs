@@ -109,6 +109,9 @@ impl Worker for WorkerService {
 
     async fn complete(&self, request: Request<CompleteRequest>) -> Result<Response<CompleteResponse>, Status> {
         let request = request.into_inner();
+        if !request.released.is_empty() {
+            self.farm.release(request.worker_id, request.released)?;
+        }
         let next = self.farm.complete(request.worker_id, request.results, request.want)?;
         Ok(Response::new(CompleteResponse { next: Some(next) }))
     }

@@ -9,10 +9,13 @@
 //! - [`samples`]: a tile's pixels as they travel from a worker to the coordinator: the final sRGB codes (or
 //!   linear floats for EXR), so the coordinator only copies them into place.
 //! - [`version`]: what a worker and a coordinator must agree on.
+//! - [`dial`]: reaching the coordinator as a client or worker: the shared token, TLS, keepalive, and the
+//!   health probe of the `healthcheck` subcommands.
 //!
 //! Wire types stay here and at the edges of the coordinator and the worker; inside, both use the core's types.
 
 pub mod blob;
+pub mod dial;
 pub mod samples;
 pub mod settings;
 pub mod version;

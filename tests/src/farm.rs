@@ -1,14 +1,18 @@
 //! [`TestFarm`]: a coordinator on an ephemeral loopback port, the workers a test adds, and the `farm` client
-//! pointed at it. Everything it started dies with it.
+//! pointed at it, optionally with a token and TLS ([`Security`]). Everything it started dies with it.
 
 use std::io::{BufRead, BufReader};
+use std::path::PathBuf;
 use std::process::{Command, Output, Stdio};
 use std::sync::mpsc;
 use std::time::Duration;
 
+use farm_proto::dial::{Dial, Token};
+use farm_proto::pb::ListJobsResponse;
+
 use crate::bins::binary;
 use crate::process::Process;
-use crate::rpc::wait_for;
+use crate::rpc::{list_with, wait_for_with};
 use crate::temp::TempDir;
 
 /// How long a process may take to start listening or joining on a loaded two-core machine.
@@ -21,39 +25,132 @@ pub struct TestFarm {
     workers: Vec<Process>,
     /// The coordinator.
     coordinator: Process,
-    /// Its URL, `http://127.0.0.1:PORT`.
+    /// Its URL, `http://127.0.0.1:PORT` (`https://` with TLS).
     pub url: String,
+    /// The token and TLS it was started with, which the workers and clients of the farm use too.
+    pub security: Security,
+    /// The metrics URL, `http://127.0.0.1:PORT/metrics`, when started with `--metrics`.
+    pub metrics_url: Option<String>,
     /// Logs and images (declared last: removed after the processes are gone).
     pub dir: TempDir,
+}
+
+/// How a test farm is secured; the default is neither token nor TLS.
+#[derive(Debug, Clone, Default)]
+pub struct Security {
+    /// The shared token the coordinator requires, given to its workers and clients.
+    pub token: Option<String>,
+    /// The coordinator's TLS certificate and key, and the CA its workers and clients trust.
+    pub tls: Option<TlsFiles>,
+}
+
+/// PEM files for a TLS coordinator.
+#[derive(Debug, Clone)]
+pub struct TlsFiles {
+    /// The coordinator's certificate chain.
+    pub cert: PathBuf,
+    /// Its private key.
+    pub key: PathBuf,
+    /// The CA that signed it.
+    pub ca: PathBuf,
 }
 
 impl TestFarm {
     /// Starts a coordinator on 127.0.0.1 port 0 with the given lease timeout, and reads the bound address from
     /// its first line of stdout.
     pub fn start(name: &str, lease_timeout_ms: u64) -> TestFarm {
+        TestFarm::start_with(name, lease_timeout_ms, Security::default(), &[])
+    }
+
+    /// [`TestFarm::start`] with a token and TLS, and more coordinator arguments; `--metrics 127.0.0.1:0`
+    /// among them fills [`TestFarm::metrics_url`].
+    pub fn start_with(name: &str, lease_timeout_ms: u64, security: Security, args: &[&str]) -> TestFarm {
         let dir = TempDir::new(name);
         let mut command = Command::new(binary("farm-coordinator"));
         command
             .args(["--listen", "127.0.0.1:0", "--lease-timeout-ms", &lease_timeout_ms.to_string()])
+            .args(args)
             .env("RUST_LOG", "info")
+            .env_remove("FARM_TOKEN")
             .stdout(Stdio::piped());
+        if let Some(token) = &security.token {
+            command.args(["--token", token]);
+        }
+        if let Some(tls) = &security.tls {
+            command.arg("--tls-cert").arg(&tls.cert).arg("--tls-key").arg(&tls.key);
+        }
         let mut coordinator = Process::spawn("farm-coordinator", command, &dir.join("coordinator.log"));
         let stdout = coordinator.child_mut().stdout.take().unwrap_or_else(|| panic!("no stdout pipe"));
         let (sender, receiver) = mpsc::channel();
+        // Every line is passed on, and the pipe read to its end, so a late line never meets a closed pipe.
         std::thread::spawn(move || {
-            let mut line = String::new();
-            let _ = BufReader::new(stdout).read_line(&mut line);
-            let _ = sender.send(line);
+            for line in BufReader::new(stdout).lines() {
+                let Ok(line) = line else { return };
+                let _ = sender.send(line);
+            }
         });
-        let line = receiver
-            .recv_timeout(START_TIMEOUT)
-            .unwrap_or_else(|_| panic!("the coordinator printed no address: {}", coordinator.log()));
+        let next_line = |what: &str| {
+            receiver
+                .recv_timeout(START_TIMEOUT)
+                .unwrap_or_else(|_| panic!("the coordinator printed no {what}: {}", coordinator.log()))
+        };
+        let line = next_line("address");
         let address = line
             .trim()
             .strip_prefix("farm-coordinator listening on ")
-            .unwrap_or_else(|| panic!("unexpected first line {line:?}; log: {}", coordinator.log()))
+            .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
             .to_owned();
-        TestFarm { workers: Vec::new(), coordinator, url: format!("http://{address}"), dir }
+        let metrics_url = args.contains(&"--metrics").then(|| {
+            let line = next_line("metrics address");
+            line.trim()
+                .strip_prefix("farm-coordinator metrics on ")
+                .unwrap_or_else(|| panic!("unexpected second line {line:?}"))
+                .to_owned()
+        });
+        let scheme = if security.tls.is_some() { "https" } else { "http" };
+        let url = format!("{scheme}://{address}");
+        TestFarm { workers: Vec::new(), coordinator, url, security, metrics_url, dir }
+    }
+
+    /// How a client reaches this farm's coordinator: its URL, token and CA.
+    pub fn dial(&self) -> Dial {
+        let token = self
+            .security
+            .token
+            .as_deref()
+            .map(|token| Token::new(token).unwrap_or_else(|error| panic!("the test's token: {error}")));
+        let tls_ca =
+            self.security.tls.as_ref().map(|tls| {
+                std::fs::read(&tls.ca).unwrap_or_else(|error| panic!("reading {}: {error}", tls.ca.display()))
+            });
+        Dial { url: self.url.clone(), token, tls_ca }
+    }
+
+    /// The coordinator's jobs, workers and counters.
+    pub fn list(&self) -> ListJobsResponse {
+        list_with(&self.dial())
+    }
+
+    /// Polls the coordinator's listing until `condition` holds; panics with `what` after `timeout`.
+    pub fn wait_for(
+        &self,
+        what: &str,
+        timeout: Duration,
+        condition: impl Fn(&ListJobsResponse) -> bool,
+    ) -> ListJobsResponse {
+        wait_for_with(&self.dial(), what, timeout, condition)
+    }
+
+    /// The arguments that give a worker or a `farm` farm command this farm's token and CA.
+    fn security_args(&self) -> Vec<String> {
+        let mut args = Vec::new();
+        if let Some(token) = &self.security.token {
+            args.extend(["--token".to_owned(), token.clone()]);
+        }
+        if let Some(tls) = &self.security.tls {
+            args.extend(["--tls-ca".to_owned(), tls.ca.display().to_string()]);
+        }
+        args
     }
 
     /// Starts a worker with `threads` threads and waits until the coordinator counts it; returns its index.
@@ -61,33 +158,45 @@ impl TestFarm {
         let index = self.workers.len();
         let joined = self.joined_workers() + 1;
         let name = format!("worker-{index}");
-        let mut command = Command::new(binary("farm-worker"));
-        command
-            .args(["--coordinator", &self.url, "--threads", &threads.to_string(), "--name", &name])
-            .env("RUST_LOG", "info")
-            .stdout(Stdio::null());
+        let command = self.worker_command(&["--threads", &threads.to_string(), "--name", &name]);
         self.workers.push(Process::spawn(&name, command, &self.dir.join(&format!("{name}.log"))));
         let _ = self.joined_workers_at_least(joined);
         index
     }
 
+    /// A `farm-worker` command for this farm (its URL, token and CA) with `args`, not started.
+    pub fn worker_command(&self, args: &[&str]) -> Command {
+        let mut command = Command::new(binary("farm-worker"));
+        command
+            .args(["--coordinator", &self.url])
+            .args(self.security_args())
+            .args(args)
+            .env("RUST_LOG", "info")
+            .env_remove("FARM_TOKEN")
+            .stdout(Stdio::null());
+        command
+    }
+
     /// The workers joined now.
     fn joined_workers(&self) -> usize {
-        crate::rpc::list(&self.url).workers.len()
+        self.list().workers.len()
     }
 
     /// Waits until at least `count` workers are joined.
     pub fn joined_workers_at_least(&self, count: usize) -> usize {
-        wait_for(&self.url, &format!("{count} workers to join"), START_TIMEOUT, |listing| {
-            listing.workers.len() >= count
-        })
-        .workers
-        .len()
+        self.wait_for(&format!("{count} workers to join"), START_TIMEOUT, |listing| listing.workers.len() >= count)
+            .workers
+            .len()
     }
 
     /// A worker the test added.
     pub fn worker(&mut self, index: usize) -> &mut Process {
         &mut self.workers[index]
+    }
+
+    /// The coordinator's process, e.g. to signal it.
+    pub fn coordinator_process(&mut self) -> &mut Process {
+        &mut self.coordinator
     }
 
     /// The coordinator's log so far.
@@ -97,17 +206,29 @@ impl TestFarm {
 
     /// `farm ARGS` against this coordinator, to completion.
     pub fn farm(&self, args: &[&str]) -> Output {
-        let mut command = Command::new(binary("farm"));
-        command.args(args).env("FARM_COORDINATOR", &self.url).stdin(Stdio::null());
+        let mut command = self.farm_command(args);
+        command.stdin(Stdio::null());
         command.output().unwrap_or_else(|error| panic!("running farm {args:?}: {error}"))
+    }
+
+    /// A `farm ARGS` command against this coordinator, not started: `FARM_COORDINATOR` set, and for a farm
+    /// command (`submit`, `jobs`, ...) this farm's token and CA after `ARGS`.
+    pub fn farm_command(&self, args: &[&str]) -> Command {
+        let mut command = Command::new(binary("farm"));
+        command.args(args).env("FARM_COORDINATOR", &self.url).env_remove("FARM_TOKEN");
+        let farm_commands = ["submit", "jobs", "watch", "fetch", "cancel"];
+        if args.first().is_some_and(|command| farm_commands.contains(command)) {
+            command.args(self.security_args());
+        }
+        command
     }
 
     /// `farm ARGS` against this coordinator, in the background, stdout to `NAME.stdout` in the directory.
     pub fn spawn_farm(&self, name: &str, args: &[&str]) -> Process {
         let stdout = std::fs::File::create(self.dir.join(&format!("{name}.stdout")))
             .unwrap_or_else(|error| panic!("creating {name}.stdout: {error}"));
-        let mut command = Command::new(binary("farm"));
-        command.args(args).env("FARM_COORDINATOR", &self.url).stdout(Stdio::from(stdout));
+        let mut command = self.farm_command(args);
+        command.stdout(Stdio::from(stdout));
         Process::spawn(name, command, &self.dir.join(&format!("{name}.log")))
     }
 }

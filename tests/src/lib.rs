@@ -4,13 +4,16 @@
 //! - [`bins`]: the built `farm`, `farm-coordinator` and `farm-worker`, built first if need be.
 //! - [`process`]: a started process that is killed (after a SIGCONT) when dropped, even when a test fails,
 //!   and whose log is shown when it does.
-//! - [`farm`]: a coordinator on an ephemeral loopback port with workers, and the `farm` client against it.
+//! - [`farm`]: a coordinator on an ephemeral loopback port with workers, and the `farm` client against it,
+//!   with or without a token and TLS.
+//! - [`metrics`]: scraping a coordinator's Prometheus metrics over TCP.
 //! - [`rpc`]: reading a live coordinator's jobs and counters over gRPC, and waiting for a condition.
 //! - [`scenes`]: the scenes the tests render, and `farm render`'s images of them to compare against.
 //! - [`temp`]: temporary directories.
 
 pub mod bins;
 pub mod farm;
+pub mod metrics;
 pub mod process;
 pub mod rpc;
 pub mod scenes;

@@ -3,6 +3,7 @@
 use std::future::Future;
 use std::time::{Duration, Instant};
 
+use farm_proto::dial::Dial;
 use farm_proto::pb::farm_client::FarmClient;
 use farm_proto::pb::{ListJobsRequest, ListJobsResponse};
 
@@ -17,10 +18,15 @@ pub fn block_on<T>(future: impl Future<Output = T>) -> T {
 
 /// The coordinator's jobs, workers and counters.
 pub fn list(url: &str) -> ListJobsResponse {
+    list_with(&Dial::plain(url))
+}
+
+/// The jobs, workers and counters of a coordinator that may want a token or TLS.
+pub fn list_with(dial: &Dial) -> ListJobsResponse {
     block_on(async {
-        let mut client =
-            FarmClient::connect(url.to_owned()).await.unwrap_or_else(|error| panic!("connecting to {url}: {error}"));
-        client
+        let url = &dial.url;
+        let channel = dial.connect().await.unwrap_or_else(|error| panic!("connecting to {url}: {error}"));
+        FarmClient::new(channel)
             .list_jobs(ListJobsRequest {})
             .await
             .unwrap_or_else(|status| panic!("listing jobs: {status}"))
@@ -35,9 +41,19 @@ pub fn wait_for(
     timeout: Duration,
     condition: impl Fn(&ListJobsResponse) -> bool,
 ) -> ListJobsResponse {
+    wait_for_with(&Dial::plain(url), what, timeout, condition)
+}
+
+/// [`wait_for`] on a coordinator that may want a token or TLS.
+pub fn wait_for_with(
+    dial: &Dial,
+    what: &str,
+    timeout: Duration,
+    condition: impl Fn(&ListJobsResponse) -> bool,
+) -> ListJobsResponse {
     let deadline = Instant::now() + timeout;
     loop {
-        let listing = list(url);
+        let listing = list_with(dial);
         if condition(&listing) {
             return listing;
         }

@@ -1,10 +1,14 @@
 //! [`WorkerConfig`]: what `farm-worker`'s flags set.
 
+use std::time::Duration;
+
+use farm_proto::dial::Dial;
+
 /// How a worker connects and works.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct WorkerConfig {
-    /// The coordinator's URL, e.g. `http://10.0.0.1:50051`.
-    pub coordinator: String,
+    /// The coordinator (e.g. `http://10.0.0.1:50051`), its token and CA.
+    pub coordinator: Dial,
     /// Rendering threads.
     pub threads: usize,
     /// Leased tiles kept waiting beyond one per thread, so a thread that finishes a tile starts the next at
@@ -23,6 +27,10 @@ impl WorkerConfig {
     pub const DEFAULT_PREFETCH: usize = 4;
     /// The default scene cache size.
     pub const DEFAULT_SCENE_CACHE: usize = 4;
+    /// How long a stopping worker (SIGTERM) waits for the tiles its threads are rendering: under the 10 s a
+    /// container runtime gives before SIGKILL. Tiles still rendering then are left; closing the connection
+    /// hands them to other workers at once.
+    pub const STOP_GRACE: Duration = Duration::from_secs(8);
 
     /// The leases the worker tries to hold at once.
     pub fn target_leases(&self) -> usize {

@@ -1,27 +1,17 @@
 //! [`WorkerError`]: why a worker stopped or reconnects.
 
+use farm_proto::dial::DialError;
+use tonic::Code;
+
 /// What went wrong with the coordinator.
 #[derive(Debug, thiserror::Error)]
 pub enum WorkerError {
     /// The coordinator refused this worker (another renderer version): retrying cannot help.
     #[error("the coordinator refused this worker: {0}")]
     Refused(String),
-    /// The coordinator URL is malformed: retrying cannot help either.
-    #[error("{url:?} is not a coordinator URL: {reason}")]
-    BadUrl {
-        /// The URL given.
-        url: String,
-        /// Why it is not one.
-        reason: String,
-    },
-    /// The connection could not be made or broke.
-    #[error("cannot reach the coordinator at {url}: {reason}")]
-    Unreachable {
-        /// The coordinator's URL.
-        url: String,
-        /// The transport's reason.
-        reason: String,
-    },
+    /// The coordinator could not be dialled: a malformed URL or TLS settings (permanent), or no answer.
+    #[error("{0}")]
+    Dial(#[from] DialError),
     /// A call failed.
     #[error("{call}: {} ({:?})", status.message(), status.code())]
     Call {
@@ -36,9 +26,18 @@ pub enum WorkerError {
 }
 
 impl WorkerError {
-    /// Whether reconnecting may help.
+    /// Whether reconnecting cannot help: a refusal, a malformed URL or TLS setting, and the answers that say
+    /// the worker itself is wrong (a refused token, a bad request, an exceeded limit). Those are reported at
+    /// once, and the worker exits non-zero, instead of retrying for ever.
     pub fn is_permanent(&self) -> bool {
-        matches!(self, WorkerError::Refused(_) | WorkerError::BadUrl { .. })
+        match self {
+            WorkerError::Refused(_) => true,
+            WorkerError::Dial(error) => !matches!(error, DialError::Unreachable { .. }),
+            WorkerError::Call { status, .. } => {
+                matches!(status.code(), Code::Unauthenticated | Code::InvalidArgument | Code::ResourceExhausted)
+            }
+            WorkerError::Protocol(_) => false,
+        }
     }
 
     /// A failed call's error.

@@ -5,10 +5,12 @@
 //! tiles from a local queue that the connection keeps topped up to `threads + prefetch`, so no thread waits for
 //! a round trip; finished tiles go back in batches, each batch asking for as many new leases as it returns.
 //! Prepared scenes are downloaded once by hash, in chunks, and kept in a small cache; the octree is never
-//! rebuilt here.
+//! rebuilt here. Every call carries the farm's token, over TLS when the URL is `https`; SIGTERM or SIGINT
+//! stops it gracefully (see [`session`]).
 //!
 //! # Layout
 //! - [`config`]: the worker's options.
+//! - [`health`]: the standard health service of `--health-listen`, SERVING while joined.
 //! - [`session`]: one connection's life: join, heartbeats, leases and results, events; and [`run`], which
 //!   reconnects until shutdown.
 //! - [`scene_cache`]: prepared scenes by hash, downloaded on first use, bounded.
@@ -18,6 +20,7 @@
 
 pub mod config;
 pub mod error;
+pub mod health;
 pub mod queue;
 pub mod render;
 pub mod scene_cache;

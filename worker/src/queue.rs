@@ -154,6 +154,11 @@ impl WorkQueue {
         self.lock().waiting.clear();
     }
 
+    /// Removes every waiting lease and returns them, for a stopping worker to give back.
+    pub fn take_waiting(&self) -> Vec<LeaseRef> {
+        self.lock().waiting.drain(..).map(|assignment| assignment.lease_ref()).collect()
+    }
+
     /// Every lease held: waiting and running, for the heartbeat.
     pub fn held(&self) -> Vec<LeaseRef> {
         let state = self.lock();

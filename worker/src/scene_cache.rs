@@ -7,9 +7,9 @@ use std::time::Instant;
 
 use farm_core::render::PreparedScene;
 use farm_proto::blob::{short_hex, BlobError, SceneBlob, SceneHash};
+use farm_proto::dial::AuthChannel;
 use farm_proto::pb::worker_client::WorkerClient;
 use farm_proto::pb::FetchSceneRequest;
-use tonic::transport::Channel;
 
 use crate::error::WorkerError;
 
@@ -36,7 +36,7 @@ impl SceneCache {
     /// one says the download arrived but does not decode, which the caller reports as the job's failure.
     pub async fn get(
         &mut self,
-        client: &mut WorkerClient<Channel>,
+        client: &mut WorkerClient<AuthChannel>,
         worker_id: u64,
         hash: &SceneHash,
         size: u64,
@@ -85,7 +85,7 @@ impl SceneCache {
 
 /// Downloads a blob in chunks, resuming where a broken stream stopped.
 async fn download(
-    client: &mut WorkerClient<Channel>,
+    client: &mut WorkerClient<AuthChannel>,
     worker_id: u64,
     hash: &SceneHash,
     size: u64,

@@ -1,5 +1,10 @@
 //! [`run`]: a worker's life. Render threads start once; connections to the coordinator come and go (each a
-//! [`Session`]), with a growing pause between attempts, until shutdown or a refusal that retrying cannot fix.
+//! [`Session`]), with a growing pause between attempts, until shutdown or a refusal that retrying cannot fix
+//! (another renderer version, a wrong token, a bad request: reported at once, never retried).
+//!
+//! Shutdown is graceful: the worker stops leasing, gives back the leases no thread has started (the
+//! coordinator hands them out again at once), lets the running tiles finish within
+//! [`WorkerConfig::STOP_GRACE`], returns them, and closes the connection, which releases anything left.
 //!
 //! Within a session the connection task does all the talking: it tops the local queue up to
 //! `threads + prefetch` leases, sends finished tiles back in batches (each batch asking for as many new leases
@@ -12,6 +17,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use farm_proto::blob::{parse_hash, BLOB_FORMAT};
+use farm_proto::dial::AuthChannel;
 use farm_proto::pb::worker_client::WorkerClient;
 use farm_proto::pb::{
     worker_event, CompleteRequest, HeartbeatRequest, JobInfo, JoinRequest, LeaseRequest, LeaseResponse, OutputFormat,
@@ -24,7 +30,6 @@ use farm_proto::CHUNK_BYTES;
 use tokio::sync::mpsc::{self, UnboundedReceiver};
 use tokio::sync::watch;
 use tokio::task::JoinHandle;
-use tonic::transport::{Channel, Endpoint};
 use tonic::{Code, Streaming};
 
 use crate::config::WorkerConfig;
@@ -45,8 +50,13 @@ const IDLE_POLL: Duration = Duration::from_secs(2);
 const MAX_BACKOFF: Duration = Duration::from_secs(5);
 
 /// Works for the coordinator until `shutdown` completes. Returns an error only for what retrying cannot fix
-/// (a refusal, a malformed URL); a coordinator that is away is waited for.
-pub async fn run(config: WorkerConfig, shutdown: impl Future<Output = ()> + Send + 'static) -> Result<(), WorkerError> {
+/// (a refusal, a malformed URL, a wrong token); a coordinator that is away is waited for. `joined` is kept
+/// `true` while the worker is joined to a coordinator, `false` while it (re)connects, for the health service.
+pub async fn run(
+    config: WorkerConfig,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+    joined: watch::Sender<bool>,
+) -> Result<(), WorkerError> {
     let (stop, stopped) = watch::channel(false);
     tokio::spawn(async move {
         shutdown.await;
@@ -62,7 +72,9 @@ pub async fn run(config: WorkerConfig, shutdown: impl Future<Output = ()> + Send
     let outcome = loop {
         let mut session = Session { config: &config, queue: &queue, scenes: &mut scenes, jobs: HashMap::new() };
         let mut stop_signal = stopped.clone();
-        match session.run(&mut finished, &mut stop_signal, &mut backoff).await {
+        let outcome = session.run(&mut finished, &mut stop_signal, &mut backoff, &joined).await;
+        joined.send_replace(false);
+        match outcome {
             Ok(()) => break Ok(()),
             Err(error) if error.is_permanent() => break Err(error),
             Err(error) => {
@@ -77,7 +89,9 @@ pub async fn run(config: WorkerConfig, shutdown: impl Future<Output = ()> + Send
         }
     };
     queue.close();
-    for thread in threads {
+    // A thread still rendering (past the stop grace, or when the connection was given up) is left to the
+    // process's exit: waiting for its tile would only delay the exit, and the coordinator has its lease back.
+    for thread in threads.into_iter().filter(|thread| thread.is_finished()) {
         let _ = thread.join();
     }
     outcome
@@ -114,15 +128,10 @@ impl Session<'_> {
         finished: &mut UnboundedReceiver<TileResult>,
         stop: &mut watch::Receiver<bool>,
         backoff: &mut Duration,
+        joined: &watch::Sender<bool>,
     ) -> Result<(), WorkerError> {
-        let url = &self.config.coordinator;
-        let endpoint = Endpoint::from_shared(url.clone())
-            .map_err(|error| WorkerError::BadUrl { url: url.clone(), reason: error.to_string() })?;
-        let channel = endpoint
-            .connect()
-            .await
-            .map_err(|error| WorkerError::Unreachable { url: url.clone(), reason: error_chain(&error) })?;
-        let mut client = WorkerClient::new(channel);
+        let url = &self.config.coordinator.url;
+        let mut client = WorkerClient::new(self.config.coordinator.connect().await?);
         let join = JoinRequest {
             renderer_version: RENDERER_VERSION.to_owned(),
             blob_format: BLOB_FORMAT,
@@ -139,6 +148,7 @@ impl Session<'_> {
             _ => return Err(WorkerError::Protocol("the first event was not a welcome".into())),
         };
         *backoff = Duration::from_millis(100);
+        joined.send_replace(true);
         let worker_id = welcome.worker_id;
         tracing::info!(worker_id, coordinator = %url, threads = self.config.threads, lease_timeout_ms = welcome.lease_timeout_ms, "joined");
         let interval = Duration::from_millis(u64::from(welcome.heartbeat_interval_ms.max(10)));
@@ -152,7 +162,7 @@ impl Session<'_> {
     /// one round trip per batch instead of one or two per tile.
     async fn work(
         &mut self,
-        client: &mut WorkerClient<Channel>,
+        client: &mut WorkerClient<AuthChannel>,
         worker_id: u64,
         events: &mut Streaming<WorkerEvent>,
         finished: &mut UnboundedReceiver<TileResult>,
@@ -165,6 +175,9 @@ impl Session<'_> {
         let mut pending: Vec<TileResult> = Vec::new();
         let mut oldest = Instant::now();
         loop {
+            if *stop.borrow() {
+                return self.stop(client, worker_id, finished, pending).await;
+            }
             while let Ok(result) = finished.try_recv() {
                 if pending.is_empty() {
                     oldest = Instant::now();
@@ -180,7 +193,7 @@ impl Session<'_> {
             if !pending.is_empty() && due {
                 let results = take_batch(&mut pending);
                 let response = client
-                    .complete(CompleteRequest { worker_id, results, want: want as u32 })
+                    .complete(CompleteRequest { worker_id, results, want: want as u32, released: Vec::new() })
                     .await
                     .map_err(WorkerError::call("returning tiles"))?
                     .into_inner();
@@ -201,7 +214,7 @@ impl Session<'_> {
             }
             tokio::select! {
                 biased;
-                _ = stop.wait_for(|stop| *stop) => return Ok(()),
+                _ = stop.wait_for(|stop| *stop) => return self.stop(client, worker_id, finished, pending).await,
                 event = events.message() => match event.map_err(WorkerError::call("the event stream"))? {
                     None => return Err(WorkerError::Protocol("the coordinator closed the event stream".into())),
                     Some(WorkerEvent { event: Some(worker_event::Event::Revoked(revoked)) }) => {
@@ -224,10 +237,59 @@ impl Session<'_> {
         }
     }
 
+    /// The graceful end of a session: gives back the leases no thread has started, in one call with the
+    /// results waiting to go; closes the queue so the threads stop after their current tile; returns those
+    /// tiles as they finish, for at most [`WorkerConfig::STOP_GRACE`].
+    async fn stop(
+        &mut self,
+        client: &mut WorkerClient<AuthChannel>,
+        worker_id: u64,
+        finished: &mut UnboundedReceiver<TileResult>,
+        mut pending: Vec<TileResult>,
+    ) -> Result<(), WorkerError> {
+        let released = self.queue.take_waiting();
+        self.queue.close();
+        tracing::info!(
+            released = released.len(),
+            running = self.queue.outstanding(),
+            "stopping: giving back the leases not started"
+        );
+        let mut first = Some(released);
+        let deadline = tokio::time::Instant::now() + WorkerConfig::STOP_GRACE;
+        loop {
+            while let Ok(result) = finished.try_recv() {
+                pending.push(result);
+            }
+            while !pending.is_empty() || first.is_some() {
+                let results = take_batch(&mut pending);
+                let released = first.take().unwrap_or_default();
+                client
+                    .complete(CompleteRequest { worker_id, results, want: 0, released })
+                    .await
+                    .map_err(WorkerError::call("returning tiles while stopping"))?;
+            }
+            // The channel closes when the last render thread, out of leases, has exited.
+            match tokio::time::timeout_at(deadline, finished.recv()).await {
+                Ok(Some(result)) => pending.push(result),
+                Ok(None) => break,
+                Err(_) => {
+                    tracing::warn!(
+                        running = self.queue.outstanding(),
+                        grace_s = WorkerConfig::STOP_GRACE.as_secs(),
+                        "stopping without the tiles still rendering; the coordinator hands them out again"
+                    );
+                    break;
+                }
+            }
+        }
+        tracing::info!("stopped");
+        Ok(())
+    }
+
     /// Queues a grant's leases, downloading the scenes of jobs new to this session first.
     async fn accept(
         &mut self,
-        client: &mut WorkerClient<Channel>,
+        client: &mut WorkerClient<AuthChannel>,
         worker_id: u64,
         grant: LeaseResponse,
     ) -> Result<(), WorkerError> {
@@ -267,7 +329,7 @@ impl Session<'_> {
         if !failures.is_empty() {
             // The job cannot be rendered here; saying so fails it with the reason, for the user to see.
             client
-                .complete(CompleteRequest { worker_id, results: failures, want: 0 })
+                .complete(CompleteRequest { worker_id, results: failures, want: 0, released: Vec::new() })
                 .await
                 .map_err(WorkerError::call("reporting a scene failure"))?;
         }
@@ -280,7 +342,7 @@ impl Session<'_> {
     /// the job cannot be rendered by this worker.
     async fn context(
         &mut self,
-        client: &mut WorkerClient<Channel>,
+        client: &mut WorkerClient<AuthChannel>,
         worker_id: u64,
         info: &JobInfo,
     ) -> Result<Result<JobContext, String>, WorkerError> {
@@ -316,7 +378,7 @@ fn take_batch(pending: &mut Vec<TileResult>) -> Vec<TileResult> {
 }
 
 /// Renews the leases every `interval`, and drops the ones the coordinator says this worker lost.
-async fn heartbeat(mut client: WorkerClient<Channel>, worker_id: u64, queue: Arc<WorkQueue>, interval: Duration) {
+async fn heartbeat(mut client: WorkerClient<AuthChannel>, worker_id: u64, queue: Arc<WorkQueue>, interval: Duration) {
     let mut ticks = tokio::time::interval(interval);
     ticks.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
@@ -332,19 +394,4 @@ async fn heartbeat(mut client: WorkerClient<Channel>, worker_id: u64, queue: Arc
             Err(status) => tracing::warn!(status = %status.message(), "heartbeat failed"),
         }
     }
-}
-
-/// An error and its causes on one line.
-fn error_chain(error: &dyn std::error::Error) -> String {
-    let mut text = error.to_string();
-    let mut source = error.source();
-    while let Some(cause) = source {
-        let cause_text = cause.to_string();
-        if !text.contains(&cause_text) {
-            text.push_str(": ");
-            text.push_str(&cause_text);
-        }
-        source = cause.source();
-    }
-    text
 }

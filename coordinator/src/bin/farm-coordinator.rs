@@ -1,18 +1,26 @@
 //! `farm-coordinator`: the render farm's coordinator. Listens for clients (`farm submit`, ...) and workers
-//! (`farm-worker`), prints the address it bound on its first line of stdout, and serves until SIGINT or SIGTERM.
-//! Logs go to stderr through `tracing` (`RUST_LOG`, default `info`).
+//! (`farm-worker`), prints the address it bound on its first line of stdout (and the metrics address on the
+//! second, with `--metrics`), and serves until SIGINT or SIGTERM. Logs go to stderr through `tracing`
+//! (`RUST_LOG`, default `info`). `farm-coordinator healthcheck [URL]` probes a running one.
 
+use std::path::PathBuf;
 use std::time::Duration;
 
-use anyhow::Context;
-use clap::Parser;
+use anyhow::{bail, Context};
+use clap::{Args, Parser, Subcommand};
 use farm_coordinator::config::CoordinatorConfig;
+use farm_coordinator::server::ServeOptions;
+use farm_proto::dial::{health_check, Dial, Token};
 use tokio::net::TcpListener;
+use tonic::transport::Identity;
 use tracing_subscriber::EnvFilter;
 
 #[derive(Parser)]
 #[command(name = "farm-coordinator", version, about = "tilefarm coordinator: hands out tiles, assembles images")]
+#[command(args_conflicts_with_subcommands = true)]
 struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
     /// The address to listen on; port 0 picks a free port (the bound address is printed).
     #[arg(long, default_value = "127.0.0.1:50051")]
     listen: String,
@@ -27,6 +35,45 @@ struct Cli {
     /// Prepared scenes kept for later jobs once no job uses them.
     #[arg(long, default_value_t = CoordinatorConfig::default().scene_cache_entries)]
     scene_cache: usize,
+    #[command(flatten)]
+    security: SecurityArgs,
+    /// Serve Prometheus metrics at http://ADDR/metrics (port 0 picks one; the address is printed).
+    #[arg(long, value_name = "ADDR")]
+    metrics: Option<String>,
+}
+
+/// Who may call, and over what.
+#[derive(Args)]
+struct SecurityArgs {
+    /// The farm's shared token, required on every call of clients and workers (visible to `ps`: prefer
+    /// --token-file or FARM_TOKEN).
+    #[arg(long, value_name = "TOKEN")]
+    token: Option<String>,
+    /// A file holding the token (trailing whitespace trimmed). Without --token or this, FARM_TOKEN is read.
+    #[arg(long, value_name = "PATH")]
+    token_file: Option<PathBuf>,
+    /// Allow listening on a non-loopback address without a token: anyone who reaches it may submit and join.
+    #[arg(long)]
+    insecure: bool,
+    /// Serve TLS with this certificate chain (PEM); needs --tls-key.
+    #[arg(long, value_name = "PEM", requires = "tls_key")]
+    tls_cert: Option<PathBuf>,
+    /// The certificate's private key (PEM); needs --tls-cert.
+    #[arg(long, value_name = "PEM", requires = "tls_cert")]
+    tls_key: Option<PathBuf>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Exits 0 if the coordinator at URL answers the standard health check SERVING, else 1 with one line.
+    Healthcheck {
+        /// The coordinator's URL.
+        #[arg(default_value = "http://127.0.0.1:50051")]
+        url: String,
+        /// The CA certificate (PEM) of an https coordinator.
+        #[arg(long, value_name = "PEM")]
+        tls_ca: Option<PathBuf>,
+    },
 }
 
 fn main() {
@@ -40,6 +87,9 @@ fn main() {
             std::process::exit(2);
         }
     };
+    if let Some(Command::Healthcheck { url, tls_ca }) = cli.command {
+        std::process::exit(healthcheck(url, tls_ca));
+    }
     tracing_subscriber::fmt()
         .with_env_filter(EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info")))
         .with_writer(std::io::stderr)
@@ -58,18 +108,70 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         default_tile_size: cli.tile_size,
         ..CoordinatorConfig::with_lease_timeout(Duration::from_millis(cli.lease_timeout_ms))
     };
+    let security = &cli.security;
+    let token = Token::resolve(security.token.as_deref(), security.token_file.as_deref())?;
+    let tls = match (&security.tls_cert, &security.tls_key) {
+        (Some(cert), Some(key)) => Some(Identity::from_pem(read_pem(cert, "--tls-cert")?, read_pem(key, "--tls-key")?)),
+        _ => None,
+    };
     let runtime = tokio::runtime::Runtime::new().context("starting the async runtime")?;
     runtime.block_on(async {
-        let listener =
-            TcpListener::bind(&cli.listen).await.with_context(|| format!("listening on {}", cli.listen))?;
+        let listener = TcpListener::bind(&cli.listen).await.with_context(|| format!("listening on {}", cli.listen))?;
         let address = listener.local_addr().context("reading the bound address")?;
-        // The first line of stdout, for scripts and tests that listen on port 0.
+        if token.is_none() && !address.ip().is_loopback() && !security.insecure {
+            bail!(
+                "refusing to listen on {address} without a token: anyone who reaches it could submit jobs and join \
+                 as a worker; set --token, --token-file or FARM_TOKEN (or pass --insecure on a trusted network)"
+            );
+        }
+        let metrics = match &cli.metrics {
+            Some(metrics) => {
+                Some(TcpListener::bind(metrics).await.with_context(|| format!("listening for metrics on {metrics}"))?)
+            }
+            None => None,
+        };
+        let metrics_address = metrics.as_ref().map(TcpListener::local_addr).transpose()?;
+        // The first line of stdout, for scripts and tests that listen on port 0; the metrics address second.
         println!("farm-coordinator listening on {address}");
-        tracing::info!(%address, lease_timeout_ms = cli.lease_timeout_ms, tile_size = cli.tile_size, "coordinator started");
-        farm_coordinator::server::run(listener, config, shutdown_signal()).await?;
+        if let Some(metrics_address) = metrics_address {
+            println!("farm-coordinator metrics on http://{metrics_address}/metrics");
+        }
+        tracing::info!(
+            %address,
+            lease_timeout_ms = cli.lease_timeout_ms,
+            tile_size = cli.tile_size,
+            token = token.is_some(),
+            tls = tls.is_some(),
+            metrics = ?metrics_address,
+            "coordinator started"
+        );
+        let options = ServeOptions { token, tls, metrics };
+        farm_coordinator::server::run(listener, config, options, shutdown_signal()).await?;
         tracing::info!("coordinator stopped");
         Ok(())
     })
+}
+
+/// A PEM file's bytes.
+fn read_pem(path: &std::path::Path, flag: &str) -> anyhow::Result<Vec<u8>> {
+    std::fs::read(path).with_context(|| format!("reading {flag} {}", path.display()))
+}
+
+/// `farm-coordinator healthcheck`: 0 if SERVING, else 1 after one line on stderr.
+fn healthcheck(url: String, tls_ca: Option<PathBuf>) -> i32 {
+    let probe = || -> anyhow::Result<()> {
+        let tls_ca = tls_ca.as_deref().map(|path| read_pem(path, "--tls-ca")).transpose()?;
+        let dial = Dial { url, token: None, tls_ca };
+        let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+        runtime.block_on(health_check(&dial, Duration::from_secs(5))).map_err(anyhow::Error::msg)
+    };
+    match probe() {
+        Ok(()) => 0,
+        Err(error) => {
+            eprintln!("farm-coordinator healthcheck: {error:#}");
+            1
+        }
+    }
 }
 
 /// Completes on SIGINT or SIGTERM.

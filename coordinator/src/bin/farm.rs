@@ -2,6 +2,7 @@
 
 use std::path::PathBuf;
 
+use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use farm_coordinator::client::connect::DEFAULT_COORDINATOR;
 use farm_coordinator::client::fetch::{self, FetchArgs};
@@ -13,6 +14,7 @@ use farm_coordinator::trace_rays::{self, TraceRaysArgs};
 use farm_core::geometry::TriangleTest;
 use farm_core::octree::{OctreeParams, Traversal};
 use farm_core::render::{LocalOptions, RenderOverrides};
+use farm_proto::dial::{Dial, Token};
 
 #[derive(Parser)]
 #[command(name = "farm", version, about = "tilefarm: a distributed Whitted-style tile-render farm")]
@@ -148,9 +150,30 @@ enum Command {
 /// Where the farm commands find the coordinator.
 #[derive(Args)]
 struct FarmArgs {
-    /// The coordinator's URL.
+    /// The coordinator's URL (https:// for TLS).
     #[arg(long, env = "FARM_COORDINATOR", default_value = DEFAULT_COORDINATOR)]
     coordinator: String,
+    /// The farm's shared token (visible to `ps`: prefer --token-file or FARM_TOKEN).
+    #[arg(long, value_name = "TOKEN")]
+    token: Option<String>,
+    /// A file holding the token (trailing whitespace trimmed). Without --token or this, FARM_TOKEN is read.
+    #[arg(long, value_name = "PATH")]
+    token_file: Option<PathBuf>,
+    /// The CA certificate (PEM) that signed an https coordinator's certificate.
+    #[arg(long, value_name = "PEM")]
+    tls_ca: Option<PathBuf>,
+}
+
+impl FarmArgs {
+    /// The coordinator and how to reach it.
+    fn dial(&self) -> anyhow::Result<Dial> {
+        let token = Token::resolve(self.token.as_deref(), self.token_file.as_deref())?;
+        let tls_ca = match &self.tls_ca {
+            Some(path) => Some(std::fs::read(path).with_context(|| format!("reading --tls-ca {}", path.display()))?),
+            None => None,
+        };
+        Ok(Dial { url: self.coordinator.clone(), token, tls_ca })
+    }
 }
 
 fn main() {
@@ -223,7 +246,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Submit { scene, output, width, height, spp, max_depth, tile, png16, priority, detach, farm } => {
             let args = SubmitArgs {
-                coordinator: farm.coordinator,
+                coordinator: farm.dial()?,
                 scene,
                 output,
                 overrides: RenderOverrides { width, height, spp, max_depth },
@@ -237,19 +260,19 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 SubmitOutcome::Written { summary, .. } => println!("{summary}"),
             }
         }
-        Command::Jobs { farm } => print!("{}", jobs::format_listing(&block_on(jobs::list(&farm.coordinator))?)),
+        Command::Jobs { farm } => print!("{}", jobs::format_listing(&block_on(jobs::list(&farm.dial()?))?)),
         Command::Watch { id, farm } => {
-            let status = block_on(jobs::watch(&farm.coordinator, id))?;
+            let status = block_on(jobs::watch(&farm.dial()?, id))?;
             println!("job {id}: {}, {}/{} tiles", state_name(status.state()), status.tiles_done, status.tiles_total);
             require_done(&status)?;
         }
         Command::Fetch { id, output, farm } => {
-            let args = FetchArgs { coordinator: farm.coordinator, job: id, output };
+            let args = FetchArgs { coordinator: farm.dial()?, job: id, output };
             let bytes = block_on(fetch::run(&args))?;
             println!("job {id}: wrote {} ({bytes} bytes)", args.output.display());
         }
         Command::Cancel { id, farm } => {
-            let state = block_on(jobs::cancel(&farm.coordinator, id))?;
+            let state = block_on(jobs::cancel(&farm.dial()?, id))?;
             match state {
                 farm_proto::pb::JobState::Cancelled => println!("job {id} cancelled"),
                 other => println!("job {id} had finished already: {}", state_name(other)),

@@ -1,20 +1,20 @@
-//! Dialling the coordinator, and gRPC failures as one line a user can act on.
+//! Dialling the coordinator (with the token and TLS of [`Dial`]), and gRPC failures as one line a user can
+//! act on.
 
-use anyhow::Context;
+use farm_proto::dial::{AuthChannel, Dial};
 use farm_proto::pb::farm_client::FarmClient;
-use tonic::transport::{Channel, Endpoint};
 use tonic::{Code, Status};
 
 /// Where `farm submit` and friends look for the coordinator unless told otherwise (`--coordinator` or the
 /// `FARM_COORDINATOR` environment variable).
 pub const DEFAULT_COORDINATOR: &str = "http://127.0.0.1:50051";
 
-/// A client of the coordinator at `url`, connected (so an unreachable coordinator is the first error).
-pub async fn connect(url: &str) -> anyhow::Result<FarmClient<Channel>> {
-    let endpoint = Endpoint::from_shared(url.to_owned())
-        .with_context(|| format!("{url:?} is not a coordinator URL (like {DEFAULT_COORDINATOR})"))?;
-    let channel = endpoint.connect().await.with_context(|| format!("cannot reach the coordinator at {url}"))?;
-    Ok(FarmClient::new(channel))
+/// A client of the coordinator, as the farm commands hold it: every call carries the token.
+pub type Client = FarmClient<AuthChannel>;
+
+/// A client of the coordinator `dial` names, connected (so an unreachable coordinator is the first error).
+pub async fn connect(dial: &Dial) -> anyhow::Result<Client> {
+    Ok(FarmClient::new(dial.connect().await?))
 }
 
 /// A failed call as an error whose text is the coordinator's message and the status in words, e.g.

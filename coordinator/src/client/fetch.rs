@@ -5,18 +5,17 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use farm_core::render::ImageFormat;
-use farm_proto::pb::farm_client::FarmClient;
+use farm_proto::dial::Dial;
 use farm_proto::pb::{FetchRequest, JobStatus, OutputFormat};
-use tonic::transport::Channel;
 
-use super::connect::{connect, status_error};
+use super::connect::{connect, status_error, Client};
 use super::progress::{follow, require_done};
 
 /// What `farm fetch` needs.
 #[derive(Debug, Clone)]
 pub struct FetchArgs {
-    /// The coordinator's URL.
-    pub coordinator: String,
+    /// The coordinator, and how to reach it.
+    pub coordinator: Dial,
     /// The job.
     pub job: u64,
     /// Where to write the image.
@@ -56,7 +55,7 @@ pub fn check_extension(path: &Path, status: Option<&JobStatus>) -> anyhow::Resul
 
 /// Downloads the finished job's file to `path` (through a temporary file beside it, so an interrupted download
 /// leaves no half image under the real name); returns its size.
-pub async fn download(client: &mut FarmClient<Channel>, job: u64, path: &Path) -> anyhow::Result<u64> {
+pub async fn download(client: &mut Client, job: u64, path: &Path) -> anyhow::Result<u64> {
     let mut stream = client.fetch(FetchRequest { job_id: job }).await.map_err(status_error)?.into_inner();
     let partial = path
         .with_extension(format!("{}.part", path.extension().and_then(|extension| extension.to_str()).unwrap_or("out")));

@@ -1,12 +1,13 @@
 //! `farm jobs`, `farm watch` and `farm cancel`.
 
+use farm_proto::dial::Dial;
 use farm_proto::pb::{CancelRequest, JobState, JobStatus, ListJobsRequest, ListJobsResponse};
 
 use super::connect::{connect, status_error};
 use super::progress::follow;
 
 /// The coordinator's jobs and counters.
-pub async fn list(coordinator: &str) -> anyhow::Result<ListJobsResponse> {
+pub async fn list(coordinator: &Dial) -> anyhow::Result<ListJobsResponse> {
     let mut client = connect(coordinator).await?;
     Ok(client.list_jobs(ListJobsRequest {}).await.map_err(status_error)?.into_inner())
 }
@@ -57,13 +58,13 @@ pub fn format_listing(listing: &ListJobsResponse) -> String {
 }
 
 /// Follows a job until it finishes, with a progress bar; returns its last status.
-pub async fn watch(coordinator: &str, job: u64) -> anyhow::Result<JobStatus> {
+pub async fn watch(coordinator: &Dial, job: u64) -> anyhow::Result<JobStatus> {
     let mut client = connect(coordinator).await?;
     follow(&mut client, job).await
 }
 
 /// Cancels a job; returns its state afterwards.
-pub async fn cancel(coordinator: &str, job: u64) -> anyhow::Result<JobState> {
+pub async fn cancel(coordinator: &Dial, job: u64) -> anyhow::Result<JobState> {
     let mut client = connect(coordinator).await?;
     let response = client.cancel(CancelRequest { job_id: job }).await.map_err(status_error)?.into_inner();
     Ok(response.state())

@@ -4,15 +4,13 @@
 use std::time::Duration;
 
 use anyhow::bail;
-use farm_proto::pb::farm_client::FarmClient;
 use farm_proto::pb::{JobState, JobStatus, WatchRequest};
 use indicatif::{ProgressBar, ProgressStyle};
-use tonic::transport::Channel;
 
-use super::connect::status_error;
+use super::connect::{status_error, Client};
 
 /// Follows job `id` until it finishes; returns its last status.
-pub async fn follow(client: &mut FarmClient<Channel>, id: u64) -> anyhow::Result<JobStatus> {
+pub async fn follow(client: &mut Client, id: u64) -> anyhow::Result<JobStatus> {
     let mut stream = client.watch(WatchRequest { job_id: id }).await.map_err(status_error)?.into_inner();
     let bar = ProgressBar::hidden();
     bar.set_draw_target(indicatif::ProgressDrawTarget::stderr());

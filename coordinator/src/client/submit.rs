@@ -10,6 +10,7 @@ use bytes::Bytes;
 use farm_core::render::default_scene::DEFAULT_SCENE_NAME;
 use farm_core::render::{default_scene_bundle, ImageFormat, RenderOverrides};
 use farm_core::scene::SceneBundle;
+use farm_proto::dial::Dial;
 use farm_proto::pb::{submit_request::Part, FileChunk, FileEntry, JobSpec, SubmitRequest};
 use farm_proto::samples::SampleFormat;
 use farm_proto::CHUNK_BYTES;
@@ -21,8 +22,8 @@ use super::progress::{follow, require_done};
 /// What `farm submit` was asked.
 #[derive(Debug, Clone)]
 pub struct SubmitArgs {
-    /// The coordinator's URL.
-    pub coordinator: String,
+    /// The coordinator, and how to reach it.
+    pub coordinator: Dial,
     /// The scene file; `None` submits the built-in default scene.
     pub scene: Option<PathBuf>,
     /// The image to write; its extension picks the format.
