@@ -91,23 +91,47 @@ pub async fn serve(
     if let Some(identity) = options.tls {
         builder = builder.tls_config(ServerTlsConfig::new().identity(identity))?;
     }
+    // Workers' event streams and clients' watches never end by themselves, and graceful shutdown waits for every
+    // open call: after SHUTDOWN_GRACE the server stops without them (their peers see the connection close and
+    // reconnect, or report it).
+    let (signalled, signal_seen) = tokio::sync::oneshot::channel::<()>();
+    let shutdown = async move {
+        shutdown.await;
+        let _ = signalled.send(());
+    };
+    let grace_over = async move {
+        if signal_seen.await.is_ok() {
+            tokio::time::sleep(SHUTDOWN_GRACE).await;
+        } else {
+            std::future::pending::<()>().await;
+        }
+    };
     let token = options.token.as_ref();
     let clients = Authenticator::new(token, "Farm", Arc::clone(&farm));
     let workers = Authenticator::new(token, "Worker", Arc::clone(&farm));
-    let served = builder
+    let serving = builder
         .add_service(health_service)
         .add_service(reflection_v1)
         .add_service(reflection_v1alpha)
         .add_service(InterceptedService::new(FarmServer::new(ClientService::new(Arc::clone(&farm))), clients))
         .add_service(InterceptedService::new(WorkerServer::new(WorkerService::new(Arc::clone(&farm))), workers))
-        .serve_with_incoming_shutdown(incoming, shutdown)
-        .await;
+        .serve_with_incoming_shutdown(incoming, shutdown);
+    let served = tokio::select! {
+        served = serving => served,
+        () = grace_over => {
+            tracing::info!(grace_ms = SHUTDOWN_GRACE.as_millis() as u64, "calls still open after the grace; closing them");
+            Ok(())
+        }
+    };
     sweep.abort();
     if let Some(metrics) = metrics {
         metrics.abort();
     }
     Ok(served?)
 }
+
+/// How long a stopping coordinator lets open calls finish before it closes their connections.
+const SHUTDOWN_GRACE: Duration = Duration::from_secs(2);
 
 /// Takes back expired leases, ten times per lease timeout (and at least every 100 ms), so a lease is handed
 /// out again within a tenth of the timeout after its deadline.

@@ -10,6 +10,7 @@
 //! - [`rpc`]: reading a live coordinator's jobs and counters over gRPC, and waiting for a condition.
 //! - [`scenes`]: the scenes the tests render, and `farm render`'s images of them to compare against.
 //! - [`temp`]: temporary directories.
+//! - [`tls`]: a CA and a coordinator certificate made for a test.
 
 pub mod bins;
 pub mod farm;
@@ -18,6 +19,7 @@ pub mod process;
 pub mod rpc;
 pub mod scenes;
 pub mod temp;
+pub mod tls;
 
 use std::path::PathBuf;
 

@@ -3,7 +3,7 @@
 //! on 127.0.0.1 ephemeral ports; every image must be `farm render`'s, byte for byte.
 
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
@@ -12,12 +12,13 @@ use farm_proto::pb::farm_client::FarmClient;
 use farm_proto::pb::worker_client::WorkerClient;
 use farm_proto::pb::{JoinRequest, LeaseRequest, ListJobsRequest};
 use farm_tests::bins::binary;
-use farm_tests::farm::{assert_success, Security, TestFarm, TlsFiles};
+use farm_tests::farm::{assert_success, Security, TestFarm};
 use farm_tests::metrics::{get, scrape};
 use farm_tests::process::Process;
 use farm_tests::rpc::block_on;
 use farm_tests::scenes::{quick_scene, reference_png};
 use farm_tests::temp::TempDir;
+use farm_tests::tls::make_certificates;
 use tonic::Code;
 
 /// Long enough for any of these jobs on a loaded two-core machine.
@@ -238,33 +239,6 @@ fn a_job_with_the_right_token_renders_the_same_bytes_and_the_metrics_move() {
     assert_eq!(shipped(&last), shipped(&after));
     // Other paths and methods get a plain error, not the metrics.
     assert!(get(&metrics_url.replace("/metrics", "/other")).0.starts_with("HTTP/1.1 404"));
-}
-
-/// A CA, and a coordinator certificate it signed for `localhost` and 127.0.0.1, as PEM files in `dir`.
-fn make_certificates(dir: &Path) -> TlsFiles {
-    use rcgen::{BasicConstraints, CertificateParams, DnType, IsCa, Issuer, KeyPair};
-    let fail = |error: rcgen::Error| -> ! { panic!("making the test certificates: {error}") };
-    let ca_key = KeyPair::generate().unwrap_or_else(|error| fail(error));
-    let mut ca_params = CertificateParams::new(Vec::new()).unwrap_or_else(|error| fail(error));
-    ca_params.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
-    ca_params.distinguished_name.push(DnType::CommonName, "tilefarm test CA");
-    let ca = ca_params.self_signed(&ca_key).unwrap_or_else(|error| fail(error));
-    let issuer = Issuer::new(ca_params, ca_key);
-    let key = KeyPair::generate().unwrap_or_else(|error| fail(error));
-    let names = vec!["localhost".to_owned(), "127.0.0.1".to_owned()];
-    let mut params = CertificateParams::new(names).unwrap_or_else(|error| fail(error));
-    params.distinguished_name.push(DnType::CommonName, "tilefarm coordinator");
-    let cert = params.signed_by(&key, &issuer).unwrap_or_else(|error| fail(error));
-    let write = |name: &str, text: String| -> PathBuf {
-        let path = dir.join(name);
-        std::fs::write(&path, text).unwrap_or_else(|error| panic!("writing {}: {error}", path.display()));
-        path
-    };
-    TlsFiles {
-        cert: write("coordinator.pem", cert.pem()),
-        key: write("coordinator-key.pem", key.serialize_pem()),
-        ca: write("ca.pem", ca.pem()),
-    }
 }
 
 #[test]
