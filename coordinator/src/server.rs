@@ -1,21 +1,37 @@
 //! [`run`]: the coordinator's gRPC server on a listener until a shutdown signal: the `Farm` service for
-//! clients, the `Worker` service for workers, the standard health service and server reflection (v1 and
-//! v1alpha), plus the sweep that takes back expired leases.
+//! clients, the `Worker` service for workers (both behind the token check of [`auth`](crate::auth)), the
+//! standard health service and server reflection (v1 and v1alpha, open without a token), plus the sweep that
+//! takes back expired leases and, when asked, the [`metrics`](crate::metrics) endpoint. TLS (rustls) and
+//! HTTP/2 keepalive are set here; [`ServeOptions`] carries what `farm-coordinator`'s security flags chose.
 
 use std::future::Future;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use farm_proto::dial::{Token, KEEPALIVE_INTERVAL, KEEPALIVE_TIMEOUT, TCP_KEEPALIVE};
 use farm_proto::pb::farm_server::FarmServer;
 use farm_proto::pb::worker_server::WorkerServer;
 use tokio::net::TcpListener;
+use tonic::service::interceptor::InterceptedService;
 use tonic::transport::server::TcpIncoming;
-use tonic::transport::Server;
+use tonic::transport::{Identity, Server, ServerTlsConfig};
 
+use crate::auth::Authenticator;
 use crate::client_service::ClientService;
 use crate::config::CoordinatorConfig;
 use crate::farm::Farm;
 use crate::worker_service::WorkerService;
+
+/// What `farm-coordinator`'s security and operations flags add to the server.
+#[derive(Debug, Default)]
+pub struct ServeOptions {
+    /// The shared token every `Farm` and `Worker` call must carry; `None` lets every call in.
+    pub token: Option<Token>,
+    /// The certificate chain and private key to serve TLS with; `None` serves plain-text HTTP/2.
+    pub tls: Option<Identity>,
+    /// Where to serve the Prometheus metrics, if anywhere.
+    pub metrics: Option<TcpListener>,
+}
 
 /// Why the server stopped with an error.
 #[derive(Debug, thiserror::Error)]
@@ -31,31 +47,23 @@ pub enum ServerError {
     Store(#[from] crate::store::StoreError),
 }
 
-/// How long a graceful stop waits for open calls to end before the coordinator exits anyway.
-const STOP_GRACE: Duration = Duration::from_secs(10);
-
 /// Serves a coordinator with `config` on `listener` until `shutdown` completes. Its store is opened (and the
 /// stored jobs resumed) before it serves; at shutdown it stops handing out work and commits what it has.
 pub async fn run(
     listener: TcpListener,
     config: CoordinatorConfig,
+    options: ServeOptions,
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<(), ServerError> {
     let farm = Farm::open(config)?;
     farm.resume();
-    let (stopping, stopped) = (Arc::clone(&farm), tokio::sync::Notify::new());
-    let shutdown = async {
+    let stopping = Arc::clone(&farm);
+    let shutdown = async move {
         shutdown.await;
+        // No more work goes out from here; open calls then have `serve`'s grace to end.
         stopping.stop();
-        stopped.notify_one();
     };
-    let served = tokio::select! {
-        served = serve(Arc::clone(&farm), listener, shutdown) => served,
-        () = async { stopped.notified().await; tokio::time::sleep(STOP_GRACE).await } => {
-            tracing::warn!("calls still open {STOP_GRACE:?} after the stop; exiting anyway");
-            Ok(())
-        }
-    };
+    let served = serve(Arc::clone(&farm), listener, options, shutdown).await;
     farm.close();
     served
 }
@@ -64,6 +72,7 @@ pub async fn run(
 pub async fn serve(
     farm: Arc<Farm>,
     listener: TcpListener,
+    options: ServeOptions,
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<(), ServerError> {
     let (health, health_service) = tonic_health::server::health_reporter();
@@ -84,19 +93,59 @@ pub async fn serve(
     let (reflection_v1, reflection_v1alpha) = (v1.build_v1()?, v1alpha.build_v1alpha()?);
 
     let sweep = tokio::spawn(sweep_leases(Arc::clone(&farm)));
-    // Small unary calls must not wait for Nagle's algorithm.
-    let incoming = TcpIncoming::from(listener).with_nodelay(Some(true));
-    let served = Server::builder()
+    let metrics = options.metrics.map(|listener| tokio::spawn(crate::metrics::serve(Arc::clone(&farm), listener)));
+    // Small unary calls must not wait for Nagle's algorithm; TCP keepalive is the backstop for a peer whose
+    // host vanished while HTTP/2 was idle.
+    let incoming = TcpIncoming::from(listener).with_nodelay(Some(true)).with_keepalive(Some(TCP_KEEPALIVE));
+    // HTTP/2 PINGs close a connection whose peer stopped answering (a frozen or cut-off worker) within
+    // KEEPALIVE_INTERVAL + KEEPALIVE_TIMEOUT; closing a worker's connection hands its tiles out again at once.
+    let mut builder = Server::builder()
+        .http2_keepalive_interval(Some(KEEPALIVE_INTERVAL))
+        .http2_keepalive_timeout(Some(KEEPALIVE_TIMEOUT));
+    if let Some(identity) = options.tls {
+        builder = builder.tls_config(ServerTlsConfig::new().identity(identity))?;
+    }
+    // Workers' event streams and clients' watches never end by themselves, and graceful shutdown waits for every
+    // open call: after SHUTDOWN_GRACE the server stops without them (their peers see the connection close and
+    // reconnect, or report it).
+    let (signalled, signal_seen) = tokio::sync::oneshot::channel::<()>();
+    let shutdown = async move {
+        shutdown.await;
+        let _ = signalled.send(());
+    };
+    let grace_over = async move {
+        if signal_seen.await.is_ok() {
+            tokio::time::sleep(SHUTDOWN_GRACE).await;
+        } else {
+            std::future::pending::<()>().await;
+        }
+    };
+    let token = options.token.as_ref();
+    let clients = Authenticator::new(token, "Farm", Arc::clone(&farm));
+    let workers = Authenticator::new(token, "Worker", Arc::clone(&farm));
+    let serving = builder
         .add_service(health_service)
         .add_service(reflection_v1)
         .add_service(reflection_v1alpha)
-        .add_service(FarmServer::new(ClientService::new(Arc::clone(&farm))))
-        .add_service(WorkerServer::new(WorkerService::new(Arc::clone(&farm))))
-        .serve_with_incoming_shutdown(incoming, shutdown)
-        .await;
+        .add_service(InterceptedService::new(FarmServer::new(ClientService::new(Arc::clone(&farm))), clients))
+        .add_service(InterceptedService::new(WorkerServer::new(WorkerService::new(Arc::clone(&farm))), workers))
+        .serve_with_incoming_shutdown(incoming, shutdown);
+    let served = tokio::select! {
+        served = serving => served,
+        () = grace_over => {
+            tracing::info!(grace_ms = SHUTDOWN_GRACE.as_millis() as u64, "calls still open after the grace; closing them");
+            Ok(())
+        }
+    };
     sweep.abort();
+    if let Some(metrics) = metrics {
+        metrics.abort();
+    }
     Ok(served?)
 }
+
+/// How long a stopping coordinator lets open calls finish before it closes their connections.
+const SHUTDOWN_GRACE: Duration = Duration::from_secs(2);
 
 /// Takes back expired leases, ten times per lease timeout (and at least every 100 ms), so a lease is handed
 /// out again within a tenth of the timeout after its deadline.

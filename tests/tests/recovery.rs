@@ -12,7 +12,7 @@ use farm_proto::pb::{
     worker_event, CompleteRequest, JobState, JoinRequest, LeaseRequest, ListJobsResponse, TileResult,
 };
 use farm_proto::version::RENDERER_VERSION;
-use farm_tests::farm::{assert_success, free_port, TestFarm};
+use farm_tests::farm::{assert_success, free_port, Security, TestFarm};
 use farm_tests::rpc::{block_on, channel, list, wait_for};
 use farm_tests::scenes::{quick_scene, reference_png};
 use farm_tests::temp::TempDir;
@@ -41,8 +41,8 @@ fn progress(listing: &ListJobsResponse) -> (u32, u32) {
 fn recovers_after(stop: Stop, name: &str) {
     let data = TempDir::new(&format!("{name}-data"));
     let listen = format!("127.0.0.1:{}", free_port());
-    let extra = ["--data-dir".to_owned(), data.path().display().to_string()];
-    let mut farm = TestFarm::start_with(name, 10_000, &listen, &extra);
+    let data_dir = data.path().display().to_string();
+    let mut farm = TestFarm::start_on(name, 10_000, &listen, Security::default(), &["--data-dir", &data_dir]);
     farm.add_worker(1);
     farm.add_worker(1);
     let output = farm.dir.join("resumed.png");
@@ -105,8 +105,8 @@ fn a_coordinator_stopped_with_sigterm_exits_zero_and_resumes_the_job() {
 fn a_finished_jobs_result_is_fetched_after_a_restart() {
     let data = TempDir::new("refetch-data");
     let listen = format!("127.0.0.1:{}", free_port());
-    let extra = ["--data-dir".to_owned(), data.path().display().to_string()];
-    let mut farm = TestFarm::start_with("refetch", 10_000, &listen, &extra);
+    let data_dir = data.path().display().to_string();
+    let mut farm = TestFarm::start_on("refetch", 10_000, &listen, Security::default(), &["--data-dir", &data_dir]);
     farm.add_worker(1);
     let scene = quick_scene().display().to_string();
     let first = farm.dir.join("first.png");

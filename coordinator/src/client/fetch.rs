@@ -11,12 +11,11 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
 use farm_core::render::ImageFormat;
-use farm_proto::pb::farm_client::FarmClient;
+use farm_proto::dial::Dial;
 use farm_proto::pb::{FetchRequest, JobState, JobStatus, OutputFormat, WatchRequest};
-use tonic::transport::Channel;
 use tonic::{Code, Status};
 
-use super::connect::{connect, status_error};
+use super::connect::{connect, status_error, Client};
 use super::progress::{follow, require_done};
 
 /// How long the client waits for an unavailable coordinator to come back.
@@ -31,8 +30,8 @@ const BREAKS_WHILE_ANSWERING: u32 = 5;
 /// What `farm fetch` needs.
 #[derive(Debug, Clone)]
 pub struct FetchArgs {
-    /// The coordinator's URL.
-    pub coordinator: String,
+    /// The coordinator, and how to reach it.
+    pub coordinator: Dial,
     /// The job.
     pub job: u64,
     /// Where to write the image.
@@ -73,7 +72,7 @@ fn coordinator_away(status: &Status) -> bool {
 }
 
 /// Asks for the job's first status once.
-async fn probe(client: &mut FarmClient<Channel>, id: u64) -> Probe {
+async fn probe(client: &mut Client, id: u64) -> Probe {
     let classify =
         |status: Status| if coordinator_away(&status) { Probe::Unavailable(status) } else { Probe::Refused(status) };
     let mut stream = match client.watch(WatchRequest { job_id: id }).await {
@@ -127,7 +126,7 @@ impl Outage {
 
 /// Follows job `id` until it finishes, like [`follow`], riding out a coordinator that goes away and comes
 /// back (UNAVAILABLE); any other error is reported at once.
-pub async fn follow_reconnecting(client: &mut FarmClient<Channel>, id: u64) -> anyhow::Result<JobStatus> {
+pub async fn follow_reconnecting(client: &mut Client, id: u64) -> anyhow::Result<JobStatus> {
     let mut outage = Outage::new();
     let mut breaks = 0;
     loop {
@@ -178,7 +177,7 @@ pub fn check_extension(path: &Path, status: Option<&JobStatus>) -> anyhow::Resul
 /// Downloads the finished job's file to `path` (through a temporary file beside it, so an interrupted download
 /// leaves no half image under the real name); returns its size. A download the coordinator's going away broke
 /// is started again once it is back.
-pub async fn download(client: &mut FarmClient<Channel>, job: u64, path: &Path) -> anyhow::Result<u64> {
+pub async fn download(client: &mut Client, job: u64, path: &Path) -> anyhow::Result<u64> {
     let mut outage = Outage::new();
     loop {
         match download_once(client, job, path).await {
@@ -205,7 +204,7 @@ impl From<anyhow::Error> for Failure {
 }
 
 /// One download attempt.
-async fn download_once(client: &mut FarmClient<Channel>, job: u64, path: &Path) -> Result<u64, Failure> {
+async fn download_once(client: &mut Client, job: u64, path: &Path) -> Result<u64, Failure> {
     let mut stream = client.fetch(FetchRequest { job_id: job }).await.map_err(Failure::Status)?.into_inner();
     let partial = path
         .with_extension(format!("{}.part", path.extension().and_then(|extension| extension.to_str()).unwrap_or("out")));
