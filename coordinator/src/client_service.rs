@@ -14,6 +14,7 @@ use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
 
 use crate::farm::Farm;
+use crate::limits::unfinished_jobs;
 use crate::status::wire_state;
 use crate::upload::receive;
 
@@ -40,7 +41,16 @@ impl FarmApi for ClientService {
     type FetchStream = tokio_stream::Iter<std::vec::IntoIter<Result<ResultChunk, Status>>>;
 
     async fn submit(&self, request: Request<Streaming<SubmitRequest>>) -> Result<Response<SubmitResponse>, Status> {
-        let (spec, bundle) = receive(request.into_inner()).await?;
+        let limits = &self.farm.config.limits;
+        // A full queue refuses the upload before it is read (and again when the job would be added).
+        limits.check_queue(unfinished_jobs(&self.farm.lock()))?;
+        let (spec, bundle) = match receive(request.into_inner(), limits).await {
+            Ok(upload) => upload,
+            Err(error) => {
+                tracing::info!(%error, "upload refused");
+                return Err(error.into());
+            }
+        };
         match self.farm.submit(spec, bundle).await {
             Ok(response) => Ok(Response::new(response)),
             Err(error) => {

@@ -2,6 +2,8 @@
 
 use std::time::Duration;
 
+use crate::limits::Limits;
+
 /// How the coordinator hands out work and keeps scenes.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct CoordinatorConfig {
@@ -15,6 +17,8 @@ pub struct CoordinatorConfig {
     pub default_tile_size: u32,
     /// How many prepared scenes are kept for later jobs once no job uses them.
     pub scene_cache_entries: usize,
+    /// How much one request may make the coordinator hold or do.
+    pub limits: Limits,
 }
 
 impl CoordinatorConfig {
@@ -43,6 +47,7 @@ impl Default for CoordinatorConfig {
             heartbeat_interval: Self::DEFAULT_LEASE_TIMEOUT / 4,
             default_tile_size: Self::DEFAULT_TILE_SIZE,
             scene_cache_entries: 8,
+            limits: Limits::default(),
         }
     }
 }

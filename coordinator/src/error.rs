@@ -26,6 +26,9 @@ pub enum FarmError {
     /// The upload exceeds a limit, which the message names.
     #[error("scene upload: {0}")]
     TooLarge(String),
+    /// A limit of the coordinator's (`--max-...`) is crossed; the message names the flag and its value.
+    #[error("{0}")]
+    Limit(String),
     /// No job has this id.
     #[error("no job {0}")]
     NoJob(JobId),
@@ -51,7 +54,7 @@ impl From<FarmError> for Status {
         let message = error.to_string();
         match error {
             FarmError::Scene(_) | FarmError::Settings(_) | FarmError::Upload(_) => Status::invalid_argument(message),
-            FarmError::TooLarge(_) => Status::resource_exhausted(message),
+            FarmError::TooLarge(_) | FarmError::Limit(_) => Status::resource_exhausted(message),
             FarmError::NoJob(_) | FarmError::NoWorker(_) => Status::not_found(message),
             FarmError::WrongState(_) | FarmError::Refused(_) => Status::failed_precondition(message),
             FarmError::Blob(_) | FarmError::Internal(_) => Status::internal(message),

@@ -25,6 +25,7 @@ use crate::error::FarmError;
 use crate::image_file::encode_samples;
 use crate::jobs::{Job, JobId, JobRequest, JobState};
 use crate::leases::LeaseTable;
+use crate::limits::unfinished_jobs;
 use crate::prepare::{bundle_hash, prepare};
 use crate::scene_cache::SceneCache;
 use crate::stats::FarmCounters;
@@ -119,8 +120,8 @@ impl Farm {
                 scene
             }
             None => {
-                let preparing = Arc::clone(&bundle);
-                let scene = tokio::task::spawn_blocking(move || prepare(&preparing))
+                let (preparing, limits) = (Arc::clone(&bundle), self.config.limits);
+                let scene = tokio::task::spawn_blocking(move || prepare(&preparing, &limits))
                     .await
                     .map_err(|error| FarmError::Internal(format!("preparing the scene: {error}")))??;
                 FarmCounters::bump(&self.counters.scenes_prepared);
@@ -133,6 +134,7 @@ impl Farm {
         let overrides =
             RenderOverrides { width: spec.width, height: spec.height, spp: spec.spp, max_depth: spec.max_depth };
         let settings = overrides.apply(&scene.base_settings)?;
+        self.config.limits.check_settings(&settings)?;
         let tile_size = match spec.tile_size {
             0 => self.config.default_tile_size,
             size if size > CoordinatorConfig::MAX_TILE_SIZE => {
@@ -157,6 +159,7 @@ impl Farm {
         };
         let warnings = scene.warnings.clone();
         let mut state = self.lock();
+        self.config.limits.check_queue(unfinished_jobs(&state))?;
         state.last_job += 1;
         let id = state.last_job;
         let job = Job::new(id, request);

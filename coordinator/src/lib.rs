@@ -7,7 +7,7 @@
 //!
 //! The coordinator (`farm-coordinator`):
 //! - [`server`]: [`server::run`], the gRPC server on a listener until shutdown (both services, health,
-//!   reflection, the lease sweep); [`config`]: its tunables.
+//!   reflection, the lease sweep); [`config`]: its tunables; [`limits`]: what one request may make it hold.
 //! - [`client_service`], [`worker_service`]: the two gRPC services, thin layers over [`farm::Farm`].
 //! - [`farm`]: the shared state and the job side (submit, cancel, status, encode, fetch); [`dispatch`]: the
 //!   worker side (join, lease, results, heartbeats, expiry).
@@ -29,6 +29,7 @@ pub mod farm;
 pub mod image_file;
 pub mod jobs;
 pub mod leases;
+pub mod limits;
 pub mod prepare;
 pub mod render_cmd;
 pub mod scene_cache;

@@ -8,6 +8,7 @@ use farm_core::scene::{Scene, SceneBundle};
 use farm_proto::blob::{short_hex, SceneBlob};
 
 use crate::error::FarmError;
+use crate::limits::Limits;
 use crate::scene_cache::{BundleHash, PreparedEntry};
 
 /// A hash of the bundle's main name and every file's name and bytes, lengths included so that no two bundles
@@ -26,10 +27,10 @@ pub fn bundle_hash(bundle: &SceneBundle) -> BundleHash {
     *hasher.finalize().as_bytes()
 }
 
-/// Loads, prepares and serializes the scene.
-pub fn prepare(bundle: &SceneBundle) -> Result<PreparedEntry, FarmError> {
+/// Loads, prepares and serializes the scene; parsing stops at `--max-triangles`.
+pub fn prepare(bundle: &SceneBundle, limits: &Limits) -> Result<PreparedEntry, FarmError> {
     let started = Instant::now();
-    let scene = Scene::load(bundle)?;
+    let scene = Scene::load_limited(bundle, limits.max_triangles).map_err(|error| limits.scene_error(error))?;
     let loaded = started.elapsed();
     let base_settings = scene.render;
     let warnings = scene.warnings.clone();

@@ -60,6 +60,7 @@ pub async fn serve(
     }
     let (reflection_v1, reflection_v1alpha) = (v1.build_v1()?, v1alpha.build_v1alpha()?);
 
+    let message_bytes = farm.config.limits.max_message_bytes;
     let sweep = tokio::spawn(sweep_leases(Arc::clone(&farm)));
     // Small unary calls must not wait for Nagle's algorithm.
     let incoming = TcpIncoming::from(listener).with_nodelay(Some(true));
@@ -67,8 +68,16 @@ pub async fn serve(
         .add_service(health_service)
         .add_service(reflection_v1)
         .add_service(reflection_v1alpha)
-        .add_service(FarmServer::new(ClientService::new(Arc::clone(&farm))))
-        .add_service(WorkerServer::new(WorkerService::new(Arc::clone(&farm))))
+        .add_service(
+            FarmServer::new(ClientService::new(Arc::clone(&farm)))
+                .max_decoding_message_size(message_bytes)
+                .max_encoding_message_size(message_bytes),
+        )
+        .add_service(
+            WorkerServer::new(WorkerService::new(Arc::clone(&farm)))
+                .max_decoding_message_size(message_bytes)
+                .max_encoding_message_size(message_bytes),
+        )
         .serve_with_incoming_shutdown(incoming, shutdown)
         .await;
     sweep.abort();

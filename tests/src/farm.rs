@@ -31,10 +31,16 @@ impl TestFarm {
     /// Starts a coordinator on 127.0.0.1 port 0 with the given lease timeout, and reads the bound address from
     /// its first line of stdout.
     pub fn start(name: &str, lease_timeout_ms: u64) -> TestFarm {
+        TestFarm::start_with_args(name, lease_timeout_ms, &[])
+    }
+
+    /// [`TestFarm::start`] with more `farm-coordinator` flags, e.g. lowered `--max-*` limits.
+    pub fn start_with_args(name: &str, lease_timeout_ms: u64, args: &[&str]) -> TestFarm {
         let dir = TempDir::new(name);
         let mut command = Command::new(binary("farm-coordinator"));
         command
             .args(["--listen", "127.0.0.1:0", "--lease-timeout-ms", &lease_timeout_ms.to_string()])
+            .args(args)
             .env("RUST_LOG", "info")
             .stdout(Stdio::piped());
         let mut coordinator = Process::spawn("farm-coordinator", command, &dir.join("coordinator.log"));
@@ -88,6 +94,11 @@ impl TestFarm {
     /// A worker the test added.
     pub fn worker(&mut self, index: usize) -> &mut Process {
         &mut self.workers[index]
+    }
+
+    /// The coordinator's process id, e.g. to read its memory from /proc.
+    pub fn coordinator_pid(&self) -> i32 {
+        self.coordinator.pid()
     }
 
     /// The coordinator's log so far.

@@ -90,8 +90,9 @@ async fn download(
     hash: &SceneHash,
     size: u64,
 ) -> Result<Vec<u8>, WorkerError> {
-    // The size is only a hint for the first allocation; the chunks' own total is what counts.
-    let mut bytes = Vec::with_capacity(usize::try_from(size.min(1 << 32)).unwrap_or(0));
+    // The job's declared size bounds the download: no chunk may go past it, so a coordinator that keeps
+    // sending cannot fill the worker's memory. Only part of it is reserved up front.
+    let mut bytes = Vec::with_capacity(usize::try_from(size.min(1 << 26)).unwrap_or(0));
     let mut tries = 0;
     loop {
         tries += 1;
@@ -102,6 +103,13 @@ async fn download(
             while let Some(chunk) = stream.message().await? {
                 if chunk.offset != bytes.len() as u64 {
                     return Ok(Err(format!("chunk at offset {} after {} bytes", chunk.offset, bytes.len())));
+                }
+                let end = bytes.len() as u64 + chunk.data.len() as u64;
+                if chunk.total_size != size || end > size {
+                    return Ok(Err(format!(
+                        "the scene is {size} bytes, but a chunk says {} and reaches {end}",
+                        chunk.total_size
+                    )));
                 }
                 total = Some(chunk.total_size);
                 bytes.extend_from_slice(&chunk.data);

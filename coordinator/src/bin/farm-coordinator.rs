@@ -7,6 +7,8 @@ use std::time::Duration;
 use anyhow::Context;
 use clap::Parser;
 use farm_coordinator::config::CoordinatorConfig;
+use farm_coordinator::limits::Limits;
+use farm_core::scene::{SceneBundle, MAX_TRIANGLES};
 use tokio::net::TcpListener;
 use tracing_subscriber::EnvFilter;
 
@@ -27,6 +29,54 @@ struct Cli {
     /// Prepared scenes kept for later jobs once no job uses them.
     #[arg(long, default_value_t = CoordinatorConfig::default().scene_cache_entries)]
     scene_cache: usize,
+    #[command(flatten)]
+    limits: LimitFlags,
+}
+
+/// The `--max-*` flags: what one request may make the coordinator hold or do (see README, "Limits and bad input").
+#[derive(clap::Args)]
+struct LimitFlags {
+    /// The most bytes one scene upload may declare, all its files together.
+    #[arg(long, default_value_t = Limits::DEFAULT_MAX_UPLOAD_BYTES)]
+    #[arg(value_parser = clap::value_parser!(u64).range(1..=SceneBundle::MAX_TOTAL_BYTES))]
+    max_upload_bytes: u64,
+    /// The most triangles a scene may have.
+    #[arg(long, default_value_t = Limits::DEFAULT_MAX_TRIANGLES as u64)]
+    #[arg(value_parser = clap::value_parser!(u64).range(1..=MAX_TRIANGLES as u64))]
+    max_triangles: u64,
+    /// The most pixels (width x height) a job's image may have.
+    #[arg(long, default_value_t = Limits::DEFAULT_MAX_PIXELS, value_parser = clap::value_parser!(u64).range(1..))]
+    max_pixels: u64,
+    /// The most samples per pixel a job may ask for.
+    #[arg(long, default_value_t = Limits::DEFAULT_MAX_SPP, value_parser = clap::value_parser!(u32).range(1..))]
+    max_spp: u32,
+    /// The deepest reflection and refraction a job may ask for.
+    #[arg(long, default_value_t = Limits::DEFAULT_MAX_DEPTH)]
+    max_depth: u32,
+    /// The most unfinished jobs (queued, running, encoding) at once.
+    #[arg(long, default_value_t = Limits::DEFAULT_MAX_QUEUED_JOBS as u64)]
+    #[arg(value_parser = clap::value_parser!(u64).range(1..=1 << 20))]
+    max_queued_jobs: u64,
+    /// The largest gRPC message the coordinator decodes or encodes, in bytes.
+    #[arg(long, default_value_t = Limits::DEFAULT_MAX_MESSAGE_BYTES as u64)]
+    #[arg(value_parser = clap::value_parser!(u64).range(Limits::MIN_MESSAGE_BYTES as u64..=1 << 30))]
+    max_message_bytes: u64,
+}
+
+impl LimitFlags {
+    /// The limits the flags set (every range is checked by clap, and fits a `usize` on 64-bit targets).
+    fn limits(&self) -> Limits {
+        let size = |value: u64| usize::try_from(value).unwrap_or(usize::MAX);
+        Limits {
+            max_upload_bytes: self.max_upload_bytes,
+            max_triangles: size(self.max_triangles),
+            max_pixels: self.max_pixels,
+            max_spp: self.max_spp,
+            max_depth: self.max_depth,
+            max_queued_jobs: size(self.max_queued_jobs),
+            max_message_bytes: size(self.max_message_bytes),
+        }
+    }
 }
 
 fn main() {
@@ -56,6 +106,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     let config = CoordinatorConfig {
         scene_cache_entries: cli.scene_cache,
         default_tile_size: cli.tile_size,
+        limits: cli.limits.limits(),
         ..CoordinatorConfig::with_lease_timeout(Duration::from_millis(cli.lease_timeout_ms))
     };
     let runtime = tokio::runtime::Runtime::new().context("starting the async runtime")?;

@@ -25,6 +25,8 @@ pub(super) fn degenerate_warning(file: &str, count: usize) -> String {
 pub(super) struct Builder<'a> {
     /// Where files come from.
     bundle: &'a SceneBundle,
+    /// The most triangles the scene may have: the caller's limit, at most [`MAX_TRIANGLES`].
+    max_triangles: usize,
     /// The scene's materials so far.
     pub(super) materials: Vec<Material>,
     /// Each material's index, by its exact content.
@@ -57,9 +59,10 @@ fn material_key(material: &Material) -> MaterialKey {
 
 impl<'a> Builder<'a> {
     /// An empty scene that reads files from `bundle`.
-    pub(super) fn new(bundle: &'a SceneBundle) -> Builder<'a> {
+    pub(super) fn new(bundle: &'a SceneBundle, max_triangles: usize) -> Builder<'a> {
         Builder {
             bundle,
+            max_triangles,
             materials: Vec::new(),
             material_index: HashMap::new(),
             triangles: Vec::new(),
@@ -86,7 +89,15 @@ impl<'a> Builder<'a> {
                     what: "mesh".into(),
                     name: obj_name.to_owned(),
                 })?;
-                let mesh = parse_obj(obj_name, bytes, MAX_TRIANGLES)?;
+                // Parsing stops where this file would take the scene over its limit, and the error names the
+                // scene's limit, not what was left of it.
+                let remaining = self.max_triangles.saturating_sub(self.triangles.len());
+                let mesh = parse_obj(obj_name, bytes, remaining).map_err(|error| match error {
+                    SceneError::TooManyTriangles { file, .. } => {
+                        SceneError::TooManyTriangles { file, limit: self.max_triangles }
+                    }
+                    error => error,
+                })?;
                 self.warnings.extend(mesh.warnings.iter().cloned());
                 mesh
             }
@@ -105,8 +116,8 @@ impl<'a> Builder<'a> {
         transform: &Transform,
         assigned: Option<&Material>,
     ) -> Result<(), SceneError> {
-        if self.triangles.len().saturating_add(mesh.triangles.len()) > MAX_TRIANGLES {
-            return Err(SceneError::TooManyTriangles { file: obj_name.to_owned(), limit: MAX_TRIANGLES });
+        if self.triangles.len().saturating_add(mesh.triangles.len()) > self.max_triangles {
+            return Err(SceneError::TooManyTriangles { file: obj_name.to_owned(), limit: self.max_triangles });
         }
         let default = assigned.cloned().unwrap_or_else(Material::default_diffuse);
         let by_usemtl = match assigned {

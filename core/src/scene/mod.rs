@@ -103,6 +103,12 @@ pub struct MeshTriangles {
 impl Scene {
     /// Builds a scene from a bundle; only the bundle is read, never the file system.
     pub fn load(bundle: &SceneBundle) -> Result<Scene, SceneError> {
+        Scene::load_limited(bundle, MAX_TRIANGLES)
+    }
+
+    /// [`Scene::load`] with at most `max_triangles` triangles (capped at [`MAX_TRIANGLES`]): OBJ parsing stops
+    /// as soon as the scene would cross it, so a coordinator spends no memory on a scene it will refuse.
+    pub fn load_limited(bundle: &SceneBundle, max_triangles: usize) -> Result<Scene, SceneError> {
         bundle.validate()?;
         let file = bundle.scene_name.as_str();
         let scene_file = main_file(bundle)?;
@@ -122,7 +128,7 @@ impl Scene {
             return Err(SceneError::invalid(file, "[[mesh]]", "the scene has no [[mesh]]; it needs at least one"));
         }
 
-        let mut builder = Builder::new(bundle);
+        let mut builder = Builder::new(bundle, max_triangles.min(MAX_TRIANGLES));
         for (index, mesh) in scene_file.meshes.iter().enumerate() {
             let number = index + 1;
             let transform = Transform::from_section(file, number, mesh)?;

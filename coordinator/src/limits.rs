@@ -1,0 +1,220 @@
+//! [`Limits`]: how much one request may make the coordinator hold or do, each with its `farm-coordinator` flag.
+//!
+//! Every limit is checked before the memory it guards is spent: the upload's declared sizes before a byte of it
+//! is read, the triangles while the OBJ files are parsed, the settings and the queue before a job (and its image
+//! buffer) exists. A refusal names the flag and its value, so the user knows what to ask the operator for:
+//! RESOURCE_EXHAUSTED for sizes, counts and the queue, INVALID_ARGUMENT for settings out of range.
+
+use farm_core::render::RenderError;
+use farm_core::scene::{RenderSettings, SceneError};
+use farm_proto::pb::JobSpec;
+
+use crate::error::FarmError;
+use crate::farm::FarmState;
+
+/// The coordinator's limits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Limits {
+    /// The most bytes one scene upload may declare (all its files together): what a submission can make the
+    /// coordinator buffer before the scene is even parsed.
+    pub max_upload_bytes: u64,
+    /// The most triangles a scene may have: the triangles, their octree and the blob grow with them.
+    pub max_triangles: usize,
+    /// The most pixels (width x height) a job's image may have: the coordinator keeps the whole image.
+    pub max_pixels: u64,
+    /// The most samples per pixel a job may ask for: the work grows with them.
+    pub max_spp: u32,
+    /// The deepest reflection and refraction a job may ask for: with glass, rays fan out as 2^depth.
+    pub max_depth: u32,
+    /// The most unfinished jobs (queued, running or encoding) at once: each holds its image buffer.
+    pub max_queued_jobs: usize,
+    /// The largest gRPC message the coordinator decodes or encodes: bulk data moves in chunks of
+    /// [`farm_proto::CHUNK_BYTES`] and the largest tile result is 3 MiB, so nothing legitimate comes near it.
+    pub max_message_bytes: usize,
+}
+
+impl Limits {
+    /// 256 MiB: several times the 1.1-million-triangle bunnies scene (bench/farm-scenes/bunnies.toml).
+    pub const DEFAULT_MAX_UPLOAD_BYTES: u64 = 256 << 20;
+    /// 2^22 (4,194,304): twice a 2-million-triangle scene.
+    pub const DEFAULT_MAX_TRIANGLES: usize = 1 << 22;
+    /// 16384 x 16384, the largest image the project renders (805 MB as an 8-bit PNG's samples).
+    pub const DEFAULT_MAX_PIXELS: u64 = 16384 * 16384;
+    /// 1024 (a 32 x 32 grid): 64 times the spp16 of the project's big runs.
+    pub const DEFAULT_MAX_SPP: u32 = 1024;
+    /// 16 bounces: more than any scene of the project uses; glass can fan a ray out 2^16 times already.
+    pub const DEFAULT_MAX_DEPTH: u32 = 16;
+    /// 64 unfinished jobs.
+    pub const DEFAULT_MAX_QUEUED_JOBS: usize = 64;
+    /// 4 MiB, tonic's own default: four 1 MiB chunks, and more than the 3 MiB of a 512 x 512 float tile.
+    pub const DEFAULT_MAX_MESSAGE_BYTES: usize = 4 << 20;
+    /// The smallest `--max-message-bytes` that still carries a 512 x 512 float tile (3 MiB) and its framing.
+    pub const MIN_MESSAGE_BYTES: usize = (3 << 20) + (64 << 10);
+
+    /// Refuses an upload whose declared files add up to more than the limit, before any of it is read.
+    pub fn check_declared_upload(&self, declared: u64) -> Result<(), FarmError> {
+        if declared > self.max_upload_bytes {
+            return Err(FarmError::Limit(format!(
+                "scene upload exceeds --max-upload-bytes ({}): {declared} bytes declared",
+                self.max_upload_bytes
+            )));
+        }
+        Ok(())
+    }
+
+    /// Refuses the overrides of a job spec that are out of range on their own, before its scene is read.
+    pub fn check_overrides(&self, spec: &JobSpec) -> Result<(), FarmError> {
+        if let (Some(width), Some(height)) = (spec.width, spec.height) {
+            self.check_pixels(width, height)?;
+        }
+        if let Some(spp) = spec.spp {
+            self.check_spp(spp)?;
+        }
+        if let Some(depth) = spec.max_depth {
+            self.check_depth(depth)?;
+        }
+        Ok(())
+    }
+
+    /// Refuses a job's final settings (the scene file's, overridden) beyond the limits.
+    pub fn check_settings(&self, settings: &RenderSettings) -> Result<(), FarmError> {
+        self.check_pixels(settings.width, settings.height)?;
+        self.check_spp(settings.spp)?;
+        self.check_depth(settings.max_depth)
+    }
+
+    /// Refuses one more job when `unfinished` jobs are already queued, running or encoding.
+    pub fn check_queue(&self, unfinished: usize) -> Result<(), FarmError> {
+        if unfinished >= self.max_queued_jobs {
+            return Err(FarmError::Limit(format!(
+                "the job queue is full: {unfinished} unfinished jobs, --max-queued-jobs ({}); try again later",
+                self.max_queued_jobs
+            )));
+        }
+        Ok(())
+    }
+
+    /// A scene loading error, with the triangle limit named by its flag (and RESOURCE_EXHAUSTED) when it is
+    /// the one crossed.
+    pub fn scene_error(&self, error: SceneError) -> FarmError {
+        match error {
+            SceneError::TooManyTriangles { file, limit } if limit == self.max_triangles => FarmError::Limit(format!(
+                "{file}: the scene has more triangles than --max-triangles ({})",
+                self.max_triangles
+            )),
+            SceneError::TooManyTriangles { .. } => FarmError::Limit(error.to_string()),
+            error => FarmError::Scene(error),
+        }
+    }
+
+    /// The image size against `--max-pixels`.
+    fn check_pixels(&self, width: u32, height: u32) -> Result<(), FarmError> {
+        let pixels = u64::from(width) * u64::from(height);
+        if pixels > self.max_pixels {
+            return Err(FarmError::Limit(format!(
+                "a {width}x{height} image has {pixels} pixels, more than --max-pixels ({})",
+                self.max_pixels
+            )));
+        }
+        Ok(())
+    }
+
+    /// The samples per pixel against `--max-spp`.
+    fn check_spp(&self, spp: u32) -> Result<(), FarmError> {
+        if spp > self.max_spp {
+            let message = format!("{spp} is more than --max-spp ({})", self.max_spp);
+            return Err(RenderError::InvalidSetting { setting: "spp", message }.into());
+        }
+        Ok(())
+    }
+
+    /// The bounce limit against `--max-depth`.
+    fn check_depth(&self, depth: u32) -> Result<(), FarmError> {
+        if depth > self.max_depth {
+            let message = format!("{depth} is more than --max-depth ({})", self.max_depth);
+            return Err(RenderError::InvalidSetting { setting: "max_depth", message }.into());
+        }
+        Ok(())
+    }
+}
+
+/// The jobs that count against `--max-queued-jobs`: every one not finished.
+pub(crate) fn unfinished_jobs(state: &FarmState) -> usize {
+    state.jobs.values().filter(|job| !job.state.is_finished()).count()
+}
+
+impl Default for Limits {
+    fn default() -> Limits {
+        Limits {
+            max_upload_bytes: Self::DEFAULT_MAX_UPLOAD_BYTES,
+            max_triangles: Self::DEFAULT_MAX_TRIANGLES,
+            max_pixels: Self::DEFAULT_MAX_PIXELS,
+            max_spp: Self::DEFAULT_MAX_SPP,
+            max_depth: Self::DEFAULT_MAX_DEPTH,
+            max_queued_jobs: Self::DEFAULT_MAX_QUEUED_JOBS,
+            max_message_bytes: Self::DEFAULT_MAX_MESSAGE_BYTES,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use farm_core::scene::{CausticsMode, Falloff, RenderSettings};
+    use glam::Vec3;
+    use tonic::{Code, Status};
+
+    use super::Limits;
+
+    /// The status a check's error travels as, and its message.
+    fn status(result: Result<(), crate::error::FarmError>) -> (Code, String) {
+        let status = Status::from(result.err().unwrap_or_else(|| panic!("the check passed")));
+        (status.code(), status.message().to_owned())
+    }
+
+    /// Settings with this size, samples and depth.
+    fn settings(width: u32, height: u32, spp: u32, max_depth: u32) -> RenderSettings {
+        RenderSettings {
+            width,
+            height,
+            spp,
+            max_depth,
+            ambient: Vec3::ZERO,
+            background: Vec3::ZERO,
+            falloff: Falloff::None,
+            caustics: CausticsMode::Off,
+        }
+    }
+
+    #[test]
+    fn the_defaults_admit_the_projects_big_runs() {
+        let limits = Limits::default();
+        assert!(limits.check_settings(&settings(16384, 16384, 16, 5)).is_ok());
+        assert!(limits.max_triangles >= 2_000_000);
+        assert!(limits.check_declared_upload(64 << 20).is_ok());
+    }
+
+    #[test]
+    fn each_refusal_names_its_flag_and_value_with_the_right_code() {
+        let limits = Limits { max_pixels: 100, max_spp: 4, max_depth: 3, max_queued_jobs: 2, ..Limits::default() };
+        assert_eq!(
+            status(limits.check_settings(&settings(11, 10, 1, 1))),
+            (Code::ResourceExhausted, "a 11x10 image has 110 pixels, more than --max-pixels (100)".into())
+        );
+        assert!(limits.check_settings(&settings(10, 10, 4, 3)).is_ok(), "the limits themselves are allowed");
+        assert_eq!(
+            status(limits.check_settings(&settings(1, 1, 9, 1))),
+            (Code::InvalidArgument, "spp: 9 is more than --max-spp (4)".into())
+        );
+        assert_eq!(
+            status(limits.check_settings(&settings(1, 1, 1, 4))),
+            (Code::InvalidArgument, "max_depth: 4 is more than --max-depth (3)".into())
+        );
+        let (code, message) = status(limits.check_queue(2));
+        assert_eq!(code, Code::ResourceExhausted);
+        assert!(message.contains("--max-queued-jobs (2)"), "{message}");
+        assert!(limits.check_queue(1).is_ok());
+        let (code, message) = status(limits.check_declared_upload(limits.max_upload_bytes + 1));
+        assert_eq!(code, Code::ResourceExhausted);
+        assert!(message.contains("exceeds --max-upload-bytes (268435456)"), "{message}");
+    }
+}
