@@ -3,6 +3,8 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
+use crate::limits::Limits;
+
 /// How the coordinator hands out work and keeps scenes.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct CoordinatorConfig {
@@ -22,6 +24,8 @@ pub struct CoordinatorConfig {
     /// How many finished jobs' image files stay in memory; older ones are read from the store, or are gone
     /// without one.
     pub keep_results: usize,
+    /// How much one request may make the coordinator hold or do.
+    pub limits: Limits,
 }
 
 impl CoordinatorConfig {
@@ -52,6 +56,7 @@ impl Default for CoordinatorConfig {
             scene_cache_entries: 8,
             data_dir: None,
             keep_results: 16,
+            limits: Limits::default(),
         }
     }
 }

@@ -30,6 +30,7 @@ use crate::error::FarmError;
 use crate::image_file::encode_samples;
 use crate::jobs::{Job, JobId, JobRequest, JobState};
 use crate::leases::LeaseTable;
+use crate::limits::unfinished_jobs;
 use crate::prepare::{bundle_hash, prepare};
 use crate::scene_cache::{BundleHash, PreparedEntry, SceneCache};
 use crate::stats::FarmCounters;
@@ -189,6 +190,7 @@ impl Farm {
         let overrides =
             RenderOverrides { width: spec.width, height: spec.height, spp: spec.spp, max_depth: spec.max_depth };
         let settings = overrides.apply(&scene.base_settings)?;
+        self.config.limits.check_settings(&settings)?;
         let tile_size = match spec.tile_size {
             0 => self.config.default_tile_size,
             size if size > CoordinatorConfig::MAX_TILE_SIZE => {
@@ -215,6 +217,7 @@ impl Farm {
         let warnings = scene.warnings.clone();
         let id = {
             let mut state = self.lock();
+            self.config.limits.check_queue(unfinished_jobs(&state))?;
             state.last_job += 1;
             state.last_job
         };
@@ -258,7 +261,8 @@ impl Farm {
             FarmCounters::bump(&self.counters.scene_cache_hits);
             return Ok((scene, true));
         }
-        let scene = tokio::task::spawn_blocking(move || prepare(&bundle))
+        let limits = self.config.limits;
+        let scene = tokio::task::spawn_blocking(move || prepare(&bundle, &limits))
             .await
             .map_err(|error| FarmError::Internal(format!("preparing the scene: {error}")))??;
         FarmCounters::bump(&self.counters.scenes_prepared);

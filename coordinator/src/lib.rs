@@ -7,7 +7,8 @@
 //!
 //! The coordinator (`farm-coordinator`):
 //! - [`server`]: [`server::run`], the gRPC server on a listener until shutdown (both services, health,
-//!   reflection, the lease sweep, TLS, keepalive); [`config`]: its tunables.
+//!   reflection, the lease sweep, TLS, keepalive); [`config`]: its tunables; [`limits`]: what one request may
+//!   make it hold.
 //! - [`auth`]: the shared token's check on the `Farm` and `Worker` services; [`metrics`]: the Prometheus
 //!   endpoint (`--metrics`).
 //! - [`client_service`], [`worker_service`]: the two gRPC services, thin layers over [`farm::Farm`].
@@ -33,6 +34,7 @@ pub mod farm;
 pub mod image_file;
 pub mod jobs;
 pub mod leases;
+pub mod limits;
 pub mod metrics;
 pub mod prepare;
 pub mod render_cmd;

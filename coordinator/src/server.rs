@@ -92,6 +92,7 @@ pub async fn serve(
     }
     let (reflection_v1, reflection_v1alpha) = (v1.build_v1()?, v1alpha.build_v1alpha()?);
 
+    let message_bytes = farm.config.limits.max_message_bytes;
     let sweep = tokio::spawn(sweep_leases(Arc::clone(&farm)));
     let metrics = options.metrics.map(|listener| tokio::spawn(crate::metrics::serve(Arc::clone(&farm), listener)));
     // Small unary calls must not wait for Nagle's algorithm; TCP keepalive is the backstop for a peer whose
@@ -127,8 +128,18 @@ pub async fn serve(
         .add_service(health_service)
         .add_service(reflection_v1)
         .add_service(reflection_v1alpha)
-        .add_service(InterceptedService::new(FarmServer::new(ClientService::new(Arc::clone(&farm))), clients))
-        .add_service(InterceptedService::new(WorkerServer::new(WorkerService::new(Arc::clone(&farm))), workers))
+        .add_service(InterceptedService::new(
+            FarmServer::new(ClientService::new(Arc::clone(&farm)))
+                .max_decoding_message_size(message_bytes)
+                .max_encoding_message_size(message_bytes),
+            clients,
+        ))
+        .add_service(InterceptedService::new(
+            WorkerServer::new(WorkerService::new(Arc::clone(&farm)))
+                .max_decoding_message_size(message_bytes)
+                .max_encoding_message_size(message_bytes),
+            workers,
+        ))
         .serve_with_incoming_shutdown(incoming, shutdown);
     let served = tokio::select! {
         served = serving => served,

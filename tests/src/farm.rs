@@ -115,6 +115,11 @@ impl TestFarm {
         TestFarm::start_on(name, lease_timeout_ms, "127.0.0.1:0", security, args)
     }
 
+    /// [`TestFarm::start`] with more `farm-coordinator` flags, e.g. lowered `--max-*` limits.
+    pub fn start_with_args(name: &str, lease_timeout_ms: u64, args: &[&str]) -> TestFarm {
+        TestFarm::start_with(name, lease_timeout_ms, Security::default(), args)
+    }
+
     /// [`TestFarm::start_with`] listening on `listen`: a fixed port for a coordinator that must come back on the
     /// same address after a restart (with `--data-dir` among `args`).
     pub fn start_on(name: &str, lease_timeout_ms: u64, listen: &str, security: Security, args: &[&str]) -> TestFarm {
@@ -251,6 +256,11 @@ impl TestFarm {
     /// The coordinator's process, e.g. to signal it.
     pub fn coordinator_process(&mut self) -> &mut Process {
         &mut self.coordinator
+    }
+
+    /// The coordinator's process id, e.g. to read its memory from /proc.
+    pub fn coordinator_pid(&self) -> i32 {
+        self.coordinator.pid()
     }
 
     /// The coordinator's log so far.

@@ -11,6 +11,8 @@ use clap::{Args, Parser, Subcommand};
 use farm_coordinator::config::CoordinatorConfig;
 use farm_coordinator::server::ServeOptions;
 use farm_proto::dial::{health_check, Dial, Token};
+use farm_coordinator::limits::Limits;
+use farm_core::scene::{SceneBundle, MAX_TRIANGLES};
 use tokio::net::TcpListener;
 use tonic::transport::Identity;
 use tracing_subscriber::EnvFilter;
@@ -47,6 +49,8 @@ struct Cli {
     /// Serve Prometheus metrics at http://ADDR/metrics (port 0 picks one; the address is printed).
     #[arg(long, value_name = "ADDR")]
     metrics: Option<String>,
+    #[command(flatten)]
+    limits: LimitFlags,
 }
 
 /// Who may call, and over what.
@@ -83,6 +87,52 @@ enum Command {
     },
 }
 
+/// The `--max-*` flags: what one request may make the coordinator hold or do (see README, "Limits and bad input").
+#[derive(clap::Args)]
+struct LimitFlags {
+    /// The most bytes one scene upload may declare, all its files together.
+    #[arg(long, default_value_t = Limits::DEFAULT_MAX_UPLOAD_BYTES)]
+    #[arg(value_parser = clap::value_parser!(u64).range(1..=SceneBundle::MAX_TOTAL_BYTES))]
+    max_upload_bytes: u64,
+    /// The most triangles a scene may have.
+    #[arg(long, default_value_t = Limits::DEFAULT_MAX_TRIANGLES as u64)]
+    #[arg(value_parser = clap::value_parser!(u64).range(1..=MAX_TRIANGLES as u64))]
+    max_triangles: u64,
+    /// The most pixels (width x height) a job's image may have.
+    #[arg(long, default_value_t = Limits::DEFAULT_MAX_PIXELS, value_parser = clap::value_parser!(u64).range(1..))]
+    max_pixels: u64,
+    /// The most samples per pixel a job may ask for.
+    #[arg(long, default_value_t = Limits::DEFAULT_MAX_SPP, value_parser = clap::value_parser!(u32).range(1..))]
+    max_spp: u32,
+    /// The deepest reflection and refraction a job may ask for.
+    #[arg(long, default_value_t = Limits::DEFAULT_MAX_DEPTH)]
+    max_depth: u32,
+    /// The most unfinished jobs (queued, running, encoding) at once.
+    #[arg(long, default_value_t = Limits::DEFAULT_MAX_QUEUED_JOBS as u64)]
+    #[arg(value_parser = clap::value_parser!(u64).range(1..=1 << 20))]
+    max_queued_jobs: u64,
+    /// The largest gRPC message the coordinator decodes or encodes, in bytes.
+    #[arg(long, default_value_t = Limits::DEFAULT_MAX_MESSAGE_BYTES as u64)]
+    #[arg(value_parser = clap::value_parser!(u64).range(Limits::MIN_MESSAGE_BYTES as u64..=1 << 30))]
+    max_message_bytes: u64,
+}
+
+impl LimitFlags {
+    /// The limits the flags set (every range is checked by clap, and fits a `usize` on 64-bit targets).
+    fn limits(&self) -> Limits {
+        let size = |value: u64| usize::try_from(value).unwrap_or(usize::MAX);
+        Limits {
+            max_upload_bytes: self.max_upload_bytes,
+            max_triangles: size(self.max_triangles),
+            max_pixels: self.max_pixels,
+            max_spp: self.max_spp,
+            max_depth: self.max_depth,
+            max_queued_jobs: size(self.max_queued_jobs),
+            max_message_bytes: size(self.max_message_bytes),
+        }
+    }
+}
+
 fn main() {
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
@@ -115,6 +165,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         default_tile_size: cli.tile_size,
         data_dir: cli.data_dir,
         keep_results: cli.keep_results as usize,
+        limits: cli.limits.limits(),
         ..CoordinatorConfig::with_lease_timeout(Duration::from_millis(cli.lease_timeout_ms))
     };
     let security = &cli.security;
