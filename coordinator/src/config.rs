@@ -14,7 +14,7 @@ pub struct CoordinatorConfig {
     /// How often workers are asked to send a heartbeat; a quarter of the lease timeout, so three heartbeats
     /// can be lost before a lease expires.
     pub heartbeat_interval: Duration,
-    /// The tile side a job gets when it does not name one (see `bench/farm.md` for the measurement).
+    /// The tile side a job gets when it does not name one (BENCHMARKS.md, the farm section, has the measurement).
     pub default_tile_size: u32,
     /// How many prepared scenes are kept for later jobs once no job uses them.
     pub scene_cache_entries: usize,
@@ -32,7 +32,7 @@ impl CoordinatorConfig {
     /// The default lease timeout.
     pub const DEFAULT_LEASE_TIMEOUT: Duration = Duration::from_secs(10);
     /// The default tile side: per-tile overhead is below 1% from 32 up, and smaller tiles balance the end of a
-    /// job better (bench/farm.md).
+    /// job better (BENCHMARKS.md, the farm section).
     pub const DEFAULT_TILE_SIZE: u32 = 32;
     /// The largest tile side: a 512 x 512 tile of floats (3 MiB) still fits in one gRPC message.
     pub const MAX_TILE_SIZE: u32 = 512;

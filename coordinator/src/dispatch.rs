@@ -51,6 +51,9 @@ struct Outcome {
     changed: bool,
 }
 
+/// The samples of the jobs whose last tile came in, by job, for the encoder.
+type FinishedSamples = Vec<(JobId, Vec<u8>)>;
+
 impl Farm {
     /// Registers a worker whose renderer matched; returns its id.
     pub fn join(&self, name: String, threads: u32, events: EventSender) -> WorkerId {
@@ -131,7 +134,7 @@ impl Farm {
         results: Vec<TileResult>,
         want: u32,
         outcome: &mut Outcome,
-    ) -> Result<(LeaseResponse, Vec<(JobId, Vec<u8>)>), FarmError> {
+    ) -> Result<(LeaseResponse, FinishedSamples), FarmError> {
         let mut state = self.lock();
         self.heard_from(&mut state, worker)?;
         for result in results {

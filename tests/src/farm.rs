@@ -167,7 +167,11 @@ impl TestFarm {
         let log = self.dir.join(&format!("coordinator-{}.log", self.coordinators_started));
         let (coordinator, address, _) = spawn_coordinator(&self.coordinator_args, &log);
         let scheme = if self.security.tls.is_some() { "https" } else { "http" };
-        assert_eq!(format!("{scheme}://{address}"), self.url, "the restarted coordinator listens where the first one did");
+        assert_eq!(
+            format!("{scheme}://{address}"),
+            self.url,
+            "the restarted coordinator listens where the first one did"
+        );
         self.coordinator = coordinator;
     }
 

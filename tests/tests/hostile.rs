@@ -290,7 +290,7 @@ fn hostile_worker_calls(url: &str) {
         let unknown = FetchSceneRequest { worker_id: 1, scene_hash: vec![7; 32].into(), offset: 0 };
         assert_status(client.fetch_scene(unknown).await.map(|_| ()), Code::NotFound, &["no scene 070707070707"]);
         assert_status(client.lease(LeaseRequest { worker_id: 4242, want: 8 }).await, Code::NotFound, &["4242"]);
-        let complete = CompleteRequest { worker_id: 4242, results: vec![], want: 1 };
+        let complete = CompleteRequest { worker_id: 4242, results: vec![], want: 1, released: Vec::new() };
         assert_status(client.complete(complete).await, Code::NotFound, &["unknown worker 4242"]);
         let join = JoinRequest {
             renderer_version: "someone else's renderer".into(),
@@ -316,7 +316,7 @@ fn hostile_worker_calls(url: &str) {
         };
         let result =
             TileResult { job_id: 1, tile: 0, attempt: 1, samples: vec![0; 5 << 20].into(), ..TileResult::default() };
-        let oversized = CompleteRequest { worker_id, results: vec![result], want: 0 };
+        let oversized = CompleteRequest { worker_id, results: vec![result], want: 0, released: Vec::new() };
         assert_status(client.complete(oversized).await, Code::OutOfRange, &["too large"]);
     });
 }

@@ -156,7 +156,7 @@ fn results_the_worker_does_not_hold_are_refused_and_the_good_ones_kept() {
             ..Default::default()
         };
         let forged = TileResult { tile: lease.tile + 1, ..good.clone() };
-        let request = CompleteRequest { worker_id, results: vec![good, forged], want: 1 };
+        let request = CompleteRequest { worker_id, results: vec![good, forged], want: 1, released: Vec::new() };
         let status = match client.complete(request).await {
             Ok(response) => panic!("a forged result was accepted: {response:?}"),
             Err(status) => status,
@@ -164,7 +164,7 @@ fn results_the_worker_does_not_hold_are_refused_and_the_good_ones_kept() {
         assert_eq!(status.code(), Code::FailedPrecondition, "{status:?}");
         assert!(status.message().contains("1 of 2 tile results refused"), "{}", status.message());
         let wrong_job = TileResult { job_id: 77, tile: 0, attempt: 1, samples: samples.into(), ..Default::default() };
-        let request = CompleteRequest { worker_id, results: vec![wrong_job], want: 1 };
+        let request = CompleteRequest { worker_id, results: vec![wrong_job], want: 1, released: Vec::new() };
         let status = client.complete(request).await.err().unwrap_or_else(|| panic!("job 77 accepted"));
         assert_eq!(status.code(), Code::FailedPrecondition, "{status:?}");
     });

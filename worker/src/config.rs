@@ -23,7 +23,7 @@ pub struct WorkerConfig {
 
 impl WorkerConfig {
     /// The default prefetch: finished tiles go back two at a time (half the prefetch), with two more queued
-    /// to cover the round trip (bench/farm.md measures 2, 4 and 8).
+    /// to cover the round trip (BENCHMARKS.md measures 2, 4 and 8).
     pub const DEFAULT_PREFETCH: usize = 4;
     /// The default scene cache size.
     pub const DEFAULT_SCENE_CACHE: usize = 4;

@@ -3,7 +3,7 @@
 //! WAL mode lets the reads (a fetch of an old result, a restart) run beside the writer, and makes a commit one
 //! append to the log. `synchronous = FULL` syncs the log at every commit, so a tile acknowledged to a worker
 //! survives a power cut as well as a crash of the coordinator; the [`Committer`](super::Committer) groups
-//! concurrent calls into one commit, which is what keeps that affordable (bench/farm.md).
+//! concurrent calls into one commit, which is what keeps that affordable (BENCHMARKS.md, the farm section).
 //!
 //! Bundle files are stored in chunks of [`FILE_CHUNK`] bytes: a file may be larger (2 GiB) than SQLite's
 //! largest value (1 GB).
