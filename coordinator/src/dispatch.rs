@@ -34,6 +34,9 @@ use crate::workers::{EventSender, WorkerId};
 /// The most refused results a FAILED_PRECONDITION message names one by one.
 const NAMED_REFUSALS: usize = 4;
 
+/// A job whose last tile came in, with the image's samples for the encoder.
+type Finished = (JobId, Vec<u8>);
+
 /// What one call's results did, gathered under the lock and acted on once it is released.
 #[derive(Debug, Default)]
 struct Outcome {
@@ -131,7 +134,7 @@ impl Farm {
         results: Vec<TileResult>,
         want: u32,
         outcome: &mut Outcome,
-    ) -> Result<(LeaseResponse, Vec<(JobId, Vec<u8>)>), FarmError> {
+    ) -> Result<(LeaseResponse, Vec<Finished>), FarmError> {
         let mut state = self.lock();
         self.heard_from(&mut state, worker)?;
         for result in results {
