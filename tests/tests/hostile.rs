@@ -13,7 +13,7 @@ use farm_proto::pb::{
     FileEntry, JobSpec, JoinRequest, LeaseRequest, SubmitRequest, SubmitResponse, TileResult, WatchRequest,
 };
 use farm_tests::farm::{assert_success, TestFarm};
-use farm_tests::rpc::{block_on, channel, list};
+use farm_tests::rpc::{block_on, channel, list, wait_for};
 use farm_tests::scenes::{quick_scene, reference_png};
 use tokio_stream::StreamExt;
 use tonic::codegen::Bytes;
@@ -271,7 +271,9 @@ fn malformed_uploads_get_clear_statuses_and_the_coordinator_still_renders() {
     // The worker service, called by something that is not a worker, or a confused one.
     hostile_worker_calls(&url);
 
-    // After all of it, a normal job renders to the end, byte for byte as `farm render` makes it.
+    // After all of it, a normal job renders to the end, byte for byte as `farm render` makes it (once the
+    // fake worker's leaving is counted, so the harness counts the real one).
+    wait_for(&url, "the fake worker to leave", Duration::from_secs(10), |listing| listing.workers.is_empty());
     farm.add_worker(2);
     let output = farm.dir.join("after.png");
     let submitted = farm.farm(&["submit", &quick_scene().display().to_string(), "-o", &output.display().to_string()]);
