@@ -203,16 +203,18 @@ fn a_job_with_the_right_token_renders_the_same_bytes_and_the_metrics_move() {
     farm.add_worker(1);
     assert_eq!(metric(&scrape(&metrics_url), "tilefarm_workers_connected"), 2.0);
     let output = farm.dir.join("token.png");
-    let mut submit = farm.spawn_farm("submit", &strs(&submit_args(Some(quick_scene()), &output, &LONG_JOB)));
-    farm.wait_for("a third of the tiles", JOB_TIMEOUT, |listing| {
-        listing.jobs.first().is_some_and(|job| job.tiles_done * 3 >= job.tiles_total)
+    // Four times the long job's samples, so the scrape below falls well inside it.
+    let job = ["--width", "320", "--height", "240", "--spp", "64", "--tile", "16"];
+    let mut submit = farm.spawn_farm("submit", &strs(&submit_args(Some(quick_scene()), &output, &job)));
+    farm.wait_for("a tenth of the tiles", JOB_TIMEOUT, |listing| {
+        listing.jobs.first().is_some_and(|job| job.tiles_done * 10 >= job.tiles_total)
     });
-    // The rate is sampled every second: wait for two samples inside the job.
-    std::thread::sleep(Duration::from_millis(2_100));
+    // The ray counter is sampled every second: wait for a sample taken inside the job.
+    std::thread::sleep(Duration::from_millis(1_100));
     let during = scrape(&metrics_url);
     let status = submit.wait_timeout(JOB_TIMEOUT).unwrap_or_else(|| panic!("farm submit did not finish"));
     assert!(status.success(), "farm submit: {status:?}\n{}", submit.log());
-    assert_same_png(&read(&output), &reference_png(Some(quick_scene()), &LONG_JOB), "with the token");
+    assert_same_png(&read(&output), &reference_png(Some(quick_scene()), &job), "with the token");
     let after = scrape(&metrics_url);
     let tiles = f64::from(progress(&farm).1);
     assert!(metric(&during, "tilefarm_jobs{state=\"running\"}") == 1.0, "{during:?}");
