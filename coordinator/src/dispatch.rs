@@ -34,9 +34,6 @@ use crate::workers::{EventSender, WorkerId};
 /// The most refused results a FAILED_PRECONDITION message names one by one.
 const NAMED_REFUSALS: usize = 4;
 
-/// A job whose last tile came in, with the image's samples for the encoder.
-type Finished = (JobId, Vec<u8>);
-
 /// What one call's results did, gathered under the lock and acted on once it is released.
 #[derive(Debug, Default)]
 struct Outcome {
@@ -53,6 +50,9 @@ struct Outcome {
     /// Whether a job changed state, for the watchers.
     changed: bool,
 }
+
+/// The samples of the jobs whose last tile came in, by job, for the encoder.
+type FinishedSamples = Vec<(JobId, Vec<u8>)>;
 
 impl Farm {
     /// Registers a worker whose renderer matched; returns its id.
@@ -134,7 +134,7 @@ impl Farm {
         results: Vec<TileResult>,
         want: u32,
         outcome: &mut Outcome,
-    ) -> Result<(LeaseResponse, Vec<Finished>), FarmError> {
+    ) -> Result<(LeaseResponse, FinishedSamples), FarmError> {
         let mut state = self.lock();
         self.heard_from(&mut state, worker)?;
         for result in results {
@@ -168,6 +168,31 @@ impl Farm {
             })
             .collect();
         Ok(lost)
+    }
+
+    /// A stopping worker gives back leases it will not render: their tiles go to the others at once. Leases it
+    /// no longer holds (expired, done elsewhere) are skipped.
+    pub fn release(&self, worker: WorkerId, leases: Vec<LeaseRef>) -> Result<(), FarmError> {
+        let mut state = self.lock();
+        self.heard_from(&mut state, worker)?;
+        let mut released = 0;
+        for lease in leases {
+            let key = TileKey { job: lease.job_id, tile: lease.tile };
+            if !state.leases.holds(worker, &key, lease.attempt) {
+                continue;
+            }
+            let _ = state.leases.release(&key);
+            if let Some(job) = state.jobs.get_mut(&key.job) {
+                job.requeue(key.tile);
+            }
+            released += 1;
+        }
+        if released > 0 {
+            FarmCounters::add(&self.counters.leases_released, released);
+            state.workers.announce_work();
+            tracing::info!(worker = %state.workers.name(worker), released, "leases given back by a stopping worker");
+        }
+        Ok(())
     }
 
     /// Takes back every lease whose deadline has passed.
@@ -230,6 +255,7 @@ impl Farm {
                 let Some((tile, attempt)) = job.next_tile_for(worker) else { break };
                 let Some(rect) = job.tiles.get(tile as usize) else { continue };
                 state.leases.grant(TileKey { job: id, tile }, Lease { attempt, worker, deadline });
+                FarmCounters::bump(&self.counters.tiles_leased);
                 response.leases.push(TileLease {
                     job_id: id,
                     tile,
@@ -317,6 +343,7 @@ impl Farm {
         job.rays += result.rays;
         let _ = state.leases.release(&key);
         FarmCounters::bump(&self.counters.tiles_done);
+        FarmCounters::add(&self.counters.rays, result.rays);
         if let Some(entry) = state.workers.get_mut(worker) {
             entry.tiles_done += 1;
         }
