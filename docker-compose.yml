@@ -1,0 +1,59 @@
+# tilefarm in containers: one coordinator and two workers on a private network (README: "Running the farm in
+# containers"). Build the images first with docker/build.sh; nothing here is pulled from a registry.
+#
+# No `version:` key: this is a Compose Specification file, read by `docker compose` (v2) and by
+# docker-compose 1.27 and later (Debian's 1.29.2 among them), which is what `condition: service_healthy` needs.
+#
+# Settings from the environment (or a .env file beside this one):
+#   FARM_TOKEN             the shared token. The default below is for a farm on your own machine only: anyone
+#                          who knows it can use the farm, so set your own before the port is reachable by others.
+#   FARM_PORT              the host port the coordinator is published on, on 127.0.0.1 only (default 50051).
+#   FARM_LEASE_TIMEOUT_MS  how long a silent worker keeps its tiles (default 10000; the compose test uses less).
+
+x-worker: &worker
+  image: tilefarm/worker:latest
+  environment:
+    FARM_COORDINATOR: http://coordinator:50051
+    FARM_TOKEN: ${FARM_TOKEN:-local-dev-token}
+  networks: [farm]
+  depends_on:
+    coordinator:
+      condition: service_healthy
+  restart: on-failure
+  stop_signal: SIGTERM
+  stop_grace_period: 10s
+
+services:
+  coordinator:
+    image: tilefarm/coordinator:latest
+    command: ["--listen", "0.0.0.0:50051", "--lease-timeout-ms", "${FARM_LEASE_TIMEOUT_MS:-10000}"]
+    environment:
+      FARM_TOKEN: ${FARM_TOKEN:-local-dev-token}
+    ports:
+      - "127.0.0.1:${FARM_PORT:-50051}:50051"
+    volumes:
+      - coordinator-data:/data
+    networks: [farm]
+    # Exec form: the image has no shell. `farm jobs` answers once the coordinator serves clients.
+    healthcheck:
+      test: ["CMD", "/farm", "jobs", "--coordinator", "http://127.0.0.1:50051"]
+      interval: 3s
+      timeout: 3s
+      retries: 3
+    restart: on-failure
+    stop_signal: SIGTERM
+    stop_grace_period: 10s
+
+  worker-1:
+    <<: *worker
+    command: ["--name", "worker-1"]
+
+  worker-2:
+    <<: *worker
+    command: ["--name", "worker-2"]
+
+networks:
+  farm: {}
+
+volumes:
+  coordinator-data: {}
