@@ -3,7 +3,8 @@
 
 From a clean state it builds the images (docker/build.sh) and the host's `farm`, starts the farm, and checks:
   1. `farm submit` of the default scene against the published port writes the PNG `farm render` writes;
-  2. a worker killed (`docker kill`) during a job: the job completes byte-identical; restarted, it rejoins;
+  2. a worker killed (`docker kill`) during a job: the job completes byte-identical; restarted, it rejoins; a
+     worker that crashes is restarted by docker (`restart: on-failure`) and rejoins;
   3. a worker cut off the network for longer than a lease during a job: the coordinator takes its tiles back,
      the job completes byte-identical, the worker's late results do no harm (no mismatching duplicate) and it
      works again once reconnected;
@@ -93,8 +94,8 @@ def compose(*args, **kwargs):
 
 
 def container(service):
-    """The id of a service's container."""
-    ids = compose("ps", "-q", service).split()
+    """The id of a service's container (`-a`: stopped ones too, which `docker compose ps` leaves out)."""
+    ids = compose("ps", "-a", "-q", service).split()
     if len(ids) != 1:
         raise Failure(f"service {service} has {len(ids)} containers, expected 1")
     return ids[0]
@@ -271,6 +272,22 @@ def test(work):
     run(["docker", "start", container("worker-1")])
     wait_healthy(["worker-1"])
     log("worker-1 restarted and rejoined")
+
+    # 2b. A worker that crashes (here SIGKILL from outside docker, as the OOM killer would) is started again by
+    # docker itself (`restart: on-failure`; `docker kill` counts as a deliberate stop, so it is not).
+    worker2 = container("worker-2")
+    pid = int(run(["docker", "inspect", "--format", "{{.State.Pid}}", worker2]))
+    if Path(f"/proc/{pid}/cmdline").exists() and b"farm-worker" in Path(f"/proc/{pid}/cmdline").read_bytes():
+        def restarts():
+            return int(run(["docker", "inspect", "--format", "{{.RestartCount}}", worker2]))
+
+        before = restarts()
+        os.kill(pid, signal.SIGKILL)
+        wait_for("docker to restart the crashed worker-2", lambda: restarts() > before, 30)
+        wait_healthy(["worker-2"])
+        log("worker-2 crashed (SIGKILL), docker restarted it, it rejoined")
+    else:
+        log(f"skipped the crash of worker-2: its process ({pid}) is not visible from here (another pid namespace)")
 
     # 3. A worker cut off the network for longer than a lease, mid-job.
     cut = Submission(work / "cut.png")
