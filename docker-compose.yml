@@ -15,12 +15,21 @@ x-worker: &worker
   environment:
     FARM_COORDINATOR: http://coordinator:50051
     FARM_TOKEN: ${FARM_TOKEN:-local-dev-token}
+    # The health service, on the container's own loopback: only the health check below talks to it.
+    FARM_WORKER_HEALTH_LISTEN: 127.0.0.1:50052
   networks: [farm]
   depends_on:
     coordinator:
       condition: service_healthy
+  # Exec form: the image has no shell. Healthy while the worker is joined to the coordinator.
+  healthcheck:
+    test: ["CMD", "/farm-worker", "healthcheck", "http://127.0.0.1:50052"]
+    interval: 3s
+    timeout: 6s
+    retries: 3
   restart: on-failure
   stop_signal: SIGTERM
+  # On SIGTERM a worker hands back its leases and exits 0 at once.
   stop_grace_period: 10s
 
 services:
@@ -29,20 +38,24 @@ services:
     command: ["--listen", "0.0.0.0:50051", "--lease-timeout-ms", "${FARM_LEASE_TIMEOUT_MS:-10000}"]
     environment:
       FARM_TOKEN: ${FARM_TOKEN:-local-dev-token}
+      # The volume below: jobs, scenes and finished tiles survive a restart (the coordinator's --data-dir).
+      FARM_DATA_DIR: /data
     ports:
       - "127.0.0.1:${FARM_PORT:-50051}:50051"
     volumes:
       - coordinator-data:/data
     networks: [farm]
-    # Exec form: the image has no shell. `farm jobs` answers once the coordinator serves clients.
+    # Exec form: the image has no shell. The health service answers without the token.
     healthcheck:
-      test: ["CMD", "/farm", "jobs", "--coordinator", "http://127.0.0.1:50051"]
+      test: ["CMD", "/farm-coordinator", "healthcheck", "http://127.0.0.1:50051"]
       interval: 3s
-      timeout: 3s
+      timeout: 6s
       retries: 3
     restart: on-failure
     stop_signal: SIGTERM
-    stop_grace_period: 10s
+    # On SIGTERM it stops taking work and exits 0 (with a data dir, once what is in flight is committed: 10 s
+    # at most).
+    stop_grace_period: 15s
 
   worker-1:
     <<: *worker

@@ -2,14 +2,17 @@
 """The compose test (issue 7): the farm of docker-compose.yml, in real containers on a real bridge network.
 
 From a clean state it builds the images (docker/build.sh) and the host's `farm`, starts the farm, and checks:
+  0. every container turns healthy; `farm jobs` without the token, or with a wrong one, is refused;
   1. `farm submit` of the default scene against the published port writes the PNG `farm render` writes;
   2. a worker killed (`docker kill`) during a job: the job completes byte-identical; restarted, it rejoins; a
      worker that crashes is restarted by docker (`restart: on-failure`) and rejoins;
   3. a worker cut off the network for longer than a lease during a job: the coordinator takes its tiles back,
-     the job completes byte-identical, the worker's late results do no harm (no mismatching duplicate) and it
-     works again once reconnected;
-  4. SIGTERM (`compose stop`) stops every container cleanly (exit status 0, within the grace period);
-  5. `compose down -v` leaves no container, network or volume of the project behind.
+     the job completes byte-identical, the worker's late results do no harm (duplicates or refused, never a
+     mismatch) and it works again once reconnected;
+  4. the coordinator killed mid-job and started again resumes the job from its volume: byte-identical (only
+     if farm-coordinator has --data-dir, from issue 6's store; the test says when it skips this);
+  5. SIGTERM (`compose stop`) stops every container cleanly (exit status 0, within the grace period);
+  6. `compose down -v` leaves no container, network or volume of the project behind.
 It tears the farm down whatever happens (also on SIGINT/SIGTERM), printing the containers' logs on a failure.
 Usage: tests/compose/run.py (Python 3's standard library only).
 """
@@ -31,12 +34,14 @@ COMPOSE_FILE = ROOT / "docker-compose.yml"
 PROJECT = "tilefarm-compose-test"
 NETWORK = f"{PROJECT}_farm"
 FARM = ROOT / "target" / "release" / "farm"
+# What docker/build.sh puts in the images.
+STATIC_BIN = ROOT / "target" / "static" / "x86_64-unknown-linux-gnu" / "release"
 # A job of ~20 s on two cores shared by two workers (measured: 20 s with the machine busy): long enough to kill or cut off a worker in the middle.
 SETTINGS = ["--width", "1280", "--height", "960", "--spp", "16"]
 # Short leases, so the cut-off worker loses its tiles after 2 s instead of the default 10.
 LEASE_TIMEOUT_MS = 2000
-# The stop grace period of docker-compose.yml: a clean stop takes less.
-STOP_GRACE_S = 10
+# The coordinator's stop grace period in docker-compose.yml: a clean stop takes less.
+STOP_GRACE_S = 15
 
 
 class Failure(Exception):
@@ -242,6 +247,28 @@ def teardown():
     compose("down", "-v", "--remove-orphans", "--timeout", str(STOP_GRACE_S), check=False, quiet=True)
 
 
+def coordinator_restart(work, reference):
+    """The coordinator killed mid-job (`docker kill`: no restart policy applies) and started again."""
+    resumed = Submission(work / "resumed.png")
+    job, done, total, _ = resumed.running_past(0.3, "worker-1")
+    coordinator = container("coordinator")
+    run(["docker", "kill", coordinator])
+    log(f"job {job}: killed the coordinator at {done}/{total} tiles")
+    run(["docker", "start", coordinator])
+    wait_healthy(["coordinator"])
+    jobs, _, _ = listing()
+    if job not in jobs:
+        raise Failure(f"the restarted coordinator does not know job {job}: its data dir was not kept")
+    kept = jobs[job][1]
+    # Tiles are counted when they arrive and committed a moment later: at most the leases both workers hold
+    # (2 threads + 4 prefetched each) can be counted and not yet committed.
+    if kept < done - 12:
+        raise Failure(f"job {job} had {done} tiles done before the coordinator was killed, {kept} after")
+    log(f"coordinator restarted: job {job} resumed with {kept}/{total} tiles from its data dir")
+    resumed.wait()
+    compare(resumed.output, reference, "job with the coordinator killed and restarted")
+
+
 def test(work):
     log(f"compose: {' '.join(compose_command())} ({run(compose_command() + ['version', '--short']).strip()})")
     log("building the host's farm and the images (docker/build.sh)")
@@ -255,6 +282,14 @@ def test(work):
     compose("up", "-d")
     wait_healthy(["coordinator", "worker-1", "worker-2"])
     log("coordinator and both workers healthy and joined")
+    for token in [None, "not-" + ENV["FARM_TOKEN"]]:
+        env = {key: value for key, value in ENV.items() if key != "FARM_TOKEN"}
+        if token is not None:
+            env["FARM_TOKEN"] = token
+        refused = subprocess.run([FARM, "jobs", "--coordinator", URL], env=env, capture_output=True, text=True)
+        if refused.returncode == 0 or "unauthenticated" not in refused.stderr:
+            raise Failure(f"farm jobs with token {token!r} was not refused: {refused.stderr.strip()}")
+    log("farm jobs without the token, or with a wrong one: refused (unauthenticated)")
 
     # 1. A plain submission.
     first = Submission(work / "first.png")
@@ -326,7 +361,13 @@ def test(work):
         "mismatches 0"
     )
 
-    # 4. SIGTERM stops every container cleanly.
+    # 4. The coordinator killed mid-job and started again: it resumes the job from its volume (/data).
+    if "--data-dir" not in run([STATIC_BIN / "farm-coordinator", "--help"]):
+        log("SKIPPED the coordinator restart: this farm-coordinator has no --data-dir (issue 6's store)")
+    else:
+        coordinator_restart(work, reference)
+
+    # 5. SIGTERM stops every container cleanly.
     stopping = time.monotonic()
     compose("stop", "--timeout", str(STOP_GRACE_S))
     took = time.monotonic() - stopping
@@ -336,7 +377,7 @@ def test(work):
             raise Failure(f"{service} exited {code} on SIGTERM (137: killed at the end of the grace period)")
     log(f"compose stop: every container exited 0 on SIGTERM, in {took:.1f} s")
 
-    # 5. Nothing left behind.
+    # 6. Nothing left behind.
     compose("down", "-v", "--timeout", str(STOP_GRACE_S))
     if left := leftovers():
         raise Failure(f"compose down -v left behind: {', '.join(left)}")
