@@ -40,6 +40,8 @@ STATIC_BIN = ROOT / "target" / "static" / "x86_64-unknown-linux-gnu" / "release"
 SETTINGS = ["--width", "1280", "--height", "960", "--spp", "16"]
 # Short leases, so the cut-off worker loses its tiles after 2 s instead of the default 10.
 LEASE_TIMEOUT_MS = 2000
+# The time the test may take once the binaries are built.
+TEST_BUDGET_S = 600
 # The coordinator's stop grace period in docker-compose.yml: a clean stop takes less.
 STOP_GRACE_S = 15
 
@@ -184,6 +186,9 @@ def compare(path, reference, what):
 class Submission:
     """`farm submit` running in the background, against the published port."""
 
+    # Every one started, so a failed test leaves none behind (farm submit waits out a coordinator that is gone).
+    started = []
+
     def __init__(self, output):
         self.output = output
         self.stderr = open(f"{output}.stderr", "w+")
@@ -191,6 +196,7 @@ class Submission:
             [str(FARM), "submit", "-o", str(output), *SETTINGS, "--coordinator", URL],
             env=ENV, stdout=subprocess.PIPE, stderr=self.stderr, text=True,
         )
+        Submission.started.append(self.process)
 
     def job(self):
         """The job id, once `farm submit` has printed it."""
@@ -243,6 +249,10 @@ def leftovers():
     return sorted(set(found))
 
 
+def overtime(*_):
+    raise Failure(f"the compose test took longer than {TEST_BUDGET_S} s (builds not counted)")
+
+
 def teardown():
     compose("down", "-v", "--remove-orphans", "--timeout", str(STOP_GRACE_S), check=False, quiet=True)
 
@@ -275,6 +285,9 @@ def test(work):
     run(["cargo", "build", "--release", "--locked", "-p", "farm-coordinator", "--bin", "farm"])
     subprocess.run([ROOT / "docker" / "build.sh"], check=True, cwd=ROOT)
     log("building done; rendering the reference with farm render")
+    # From here the test proper has 10 minutes (it takes about 3.5 here); then it fails and tears down.
+    signal.signal(signal.SIGALRM, overtime)
+    signal.alarm(TEST_BUDGET_S)
     reference = work / "reference.png"
     run([FARM, "render", "-o", reference, *SETTINGS])
 
@@ -402,6 +415,11 @@ def main():
         print(f"compose-test: FAILED: {failure}", file=sys.stderr)
         subprocess.run(COMPOSE + ["logs", "--no-color", "--tail", "40"], env=ENV, cwd=ROOT)
     finally:
+        signal.alarm(0)
+        for process in Submission.started:
+            if process.poll() is None:
+                process.kill()
+                process.wait()
         teardown()
     log("passed" if ok else "failed")
     return 0 if ok else 1
