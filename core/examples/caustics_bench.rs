@@ -12,6 +12,8 @@
 //!   slab of issue 4 against the mirror's or slab's mesh, the subdivision limit and the irradiance mode.
 //! - `render`: one image with chosen parameters, to look at them: `--limit N`, `--mode constant|interpolated`,
 //!   `--solid-angle S` (steradians; 0 for none), `--min-weight W`, `--threads T`, `--off`.
+//! - `--json` with `passes` or `errors`: one JSON object per row instead of the markdown table (bench/run.py
+//!   reads these).
 //!
 //! Times are wall times on however many cores the machine lends; every figure is printed with what it was run
 //! with.
@@ -28,16 +30,20 @@ use farm_core::shading::normal::SurfaceNormals;
 use glam::Vec3;
 
 fn main() {
-    let args: Vec<String> = std::env::args().skip(1).collect();
+    let mut args: Vec<String> = std::env::args().skip(1).collect();
+    // `--json`: one JSON object per row instead of the markdown table, for bench/run.py.
+    let json = args.iter().any(|arg| arg == "--json");
+    args.retain(|arg| arg != "--json");
     let result = match args.first().map(String::as_str) {
-        Some("passes") => passes(&args[1..]),
+        Some("passes") => passes(&args[1..], json),
         Some("errors") => {
-            errors();
+            errors(json);
             Ok(())
         }
         Some("render") => render(&args[1..]),
         _ => Err(
-            "usage: caustics_bench passes [--spp N] [SCENE.toml ...] | errors | render SCENE.toml OUT.png [OPTIONS]"
+            "usage: caustics_bench passes [--spp N] [SCENE.toml ...] | errors | render SCENE.toml OUT.png [OPTIONS] \
+             (--json: JSON rows)"
                 .into(),
         ),
     };
@@ -80,9 +86,26 @@ fn row(name: &str, params: &CausticParams, stats: &CausticStats, render_s: f64) 
     )
 }
 
+/// The same figures as [`row`], as one JSON object.
+fn row_json(name: &str, params: &CausticParams, stats: &CausticStats, render_s: f64) -> String {
+    format!(
+        "{{\"scene\": {name:?}, \"limit\": {}, \"irradiance\": \"{:?}\", \"min_weight\": {}, \"pass_s\": {:.4}, \
+         \"render_s\": {:.4}, \"beams\": {}, \"subdivisions\": {}, \"caustic_triangles\": {}, \"lost_fraction\": {:.6}}}",
+        params.subdivision_limit,
+        params.irradiance,
+        params.min_weight,
+        stats.pass_seconds,
+        render_s,
+        stats.beams,
+        stats.subdivisions,
+        stats.caustic_triangles,
+        stats.lost_fraction(),
+    )
+}
+
 /// The caustic pass against the main pass, for the default scene or the given scene files; `--spp N` renders
 /// with `N` samples per pixel instead of the scene's.
-fn passes(args: &[String]) -> Result<(), String> {
+fn passes(args: &[String], json: bool) -> Result<(), String> {
     let mut spp = None;
     let mut files = Vec::new();
     let mut args = args.iter();
@@ -96,12 +119,14 @@ fn passes(args: &[String]) -> Result<(), String> {
     let scenes: Vec<Option<&str>> = if files.is_empty() { vec![None] } else { files.into_iter().map(Some).collect() };
     let threads = cores();
     let samples = spp.map_or("the scene's samples".to_owned(), |n| format!("{n} samples per pixel"));
-    println!("{threads} threads for the caustic pass and the render; renders at 640x480 with {samples}");
-    println!(
-        "| scene | limit | irradiance | min weight | caustic pass s | render s | pass / render | beams | subdivisions \
-         | caustic triangles | lost flux |"
-    );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    if !json {
+        println!("{threads} threads for the caustic pass and the render; renders at 640x480 with {samples}");
+        println!(
+            "| scene | limit | irradiance | min weight | caustic pass s | render s | pass / render | beams | \
+             subdivisions | caustic triangles | lost flux |"
+        );
+        println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    }
     for path in scenes {
         let name = path.unwrap_or("default scene");
         let variants = [
@@ -123,7 +148,11 @@ fn passes(args: &[String]) -> Result<(), String> {
             let started = Instant::now();
             render_image(&prepared, &settings, options, &|_| {}).map_err(|error| error.to_string())?;
             let render_s = started.elapsed().as_secs_f64();
-            println!("{}", row(name, &params, prepared.caustics().stats(), render_s));
+            let stats = prepared.caustics().stats();
+            println!(
+                "{}",
+                if json { row_json(name, &params, stats, render_s) } else { row(name, &params, stats, render_s) }
+            );
         }
     }
     Ok(())
@@ -265,14 +294,16 @@ fn slab_scene(n: u32) -> Scene {
 }
 
 /// The speed against error tables of the mirror and the slab.
-fn errors() {
+fn errors(json: bool) {
     let mirror_exact = |x: f64, y: f64| 10.0 / ((x + 2.0).powi(2) + y * y + 1.0).powf(1.5);
     let mirror_points = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (2.0, 0.5)];
     let slab_points = [(0.0, 1.6927), (0.5, 1.5933), (1.0, 1.3442), (2.0, 0.7713)];
     let threads = cores();
-    println!("{threads} threads; errors are (caustic - closed form) / closed form at each check point");
-    println!("| case | mesh | limit | irradiance | pass s | beams | caustic triangles | lost flux | errors at the check points | worst |");
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    if !json {
+        println!("{threads} threads; errors are (caustic - closed form) / closed form at each check point");
+        println!("| case | mesh | limit | irradiance | pass s | beams | caustic triangles | lost flux | errors at the check points | worst |");
+        println!("|---|---|---|---|---|---|---|---|---|---|");
+    }
     let case = |name: &str,
                 mesh: String,
                 scene: Scene,
@@ -290,6 +321,20 @@ fn errors() {
         let stats = prepared.caustics().stats();
         let errors = check(&prepared);
         let worst = errors.iter().map(|e| e.abs()).fold(0.0, f64::max);
+        if json {
+            let listed: Vec<String> = errors.iter().map(|e| format!("{e:.6e}")).collect();
+            println!(
+                "{{\"case\": {name:?}, \"mesh\": {mesh:?}, \"limit\": {limit}, \"irradiance\": \"{mode:?}\", \
+                 \"pass_s\": {:.4}, \"beams\": {}, \"caustic_triangles\": {}, \"lost_fraction\": {:.6}, \
+                 \"errors\": [{}], \"worst\": {worst:.6e}, \"threads\": {threads}}}",
+                stats.pass_seconds,
+                stats.beams,
+                stats.caustic_triangles,
+                stats.lost_fraction(),
+                listed.join(", "),
+            );
+            return;
+        }
         let listed: Vec<String> = errors.iter().map(|e| format!("{:+.2}%", 100.0 * e)).collect();
         println!(
             "| {name} | {mesh} | {limit} | {mode:?} | {:.3} | {} | {} | {:.3}% | {} | {:.2}% |",

@@ -1,0 +1,101 @@
+"""The PNG plots of BENCHMARKS.md, from the results bench/run.py wrote. Needs matplotlib (the peer's venv:
+`python3 -m venv .peers && .peers/bin/pip install embreex numpy matplotlib`); run.py calls it as
+`.peers/bin/python bench/plots.py bench-out/results.json bench/plots`.
+"""
+import json
+import os
+import sys
+
+import matplotlib
+import matplotlib.ticker
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+plt.rcParams.update({"font.family": "DejaVu Sans", "font.size": 11, "axes.grid": True, "grid.alpha": 0.3,
+                     "savefig.dpi": 110})
+
+
+def anti_aliasing(table, path):
+    rows = table["rows"]
+    fig, ax = plt.subplots(figsize=(7, 5))
+    x = [r["render_s"] for r in rows]
+    ax.loglog(x, [r["rmse"] for r in rows], "o-", label="RMSE")
+    ax.loglog(x, [r["max"] for r in rows], "s--", label="largest pixel error")
+    for r in rows:
+        ax.annotate(f"{r['spp']} spp", (r["render_s"], r["rmse"]), textcoords="offset points", xytext=(6, -12))
+    ax.set_xlabel("render time, s (2 threads)")
+    ax.set_ylabel("error against 256 spp (linear radiance)")
+    ax.set_title(f"Anti-aliasing, default scene at {table['width']}x{table['height']}")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def caustics(table, path):
+    rows = table["rows"]
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5.2))
+    for ax, case in zip(axes, ["mirror", "slab"]):
+        for mode, marker, colour in [("Interpolated", "o", "tab:blue"), ("Constant", "s", "tab:red")]:
+            series = [r for r in rows if r["case"] == case and r["irradiance"] == mode and r["limit"] == 4]
+            ax.loglog([max(r["pass_s"], 1e-4) for r in series], [100 * r["worst"] for r in series], marker=marker,
+                      color=colour, linewidth=2, label=f"{mode.lower()}, limit 4" + (" (the defaults)" if mode == "Interpolated" else ""))
+            for r in series:
+                ax.annotate(r["mesh"], (max(r["pass_s"], 1e-4), 100 * r["worst"]), fontsize=9,
+                            textcoords="offset points", xytext=(6, 4), color=colour)
+            others = [r for r in rows if r["case"] == case and r["irradiance"] == mode and r["limit"] != 4]
+            ax.loglog([max(r["pass_s"], 1e-4) for r in others], [100 * r["worst"] for r in others], marker=marker,
+                      color=colour, linestyle="none", alpha=0.35, markersize=5,
+                      label=f"{mode.lower()}, limits 2 and 6")
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.set_xlabel(f"caustic pass time, s ({table['threads']} threads)")
+        ax.set_ylabel("worst relative error at the 4 check points, %")
+        ax.set_title(f"Caustics: {case} (labels: mesh cells)")
+        ax.legend(fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def farm(table, path):
+    est = table["estimate"]
+    fig, ax = plt.subplots(figsize=(7.5, 5))
+    measured = [r for r in table["throughput"] if r["tile"] == 32 and r["threads"] == 1]
+    ax.loglog([r["workers"] for r in measured], [r["tiles"] / r["farm_s"] for r in measured], "o", markersize=9,
+              color="black", label="measured, workers of 1 thread, tile 32, spp 4", zorder=5)
+    workers = [1, 2, 5, 10, 20, 50, 100, 200, 500, 1000]
+    cap = est["capacity_tiles_per_s"]
+    for threads, spp_factor, style in [(1, 1, "-"), (8, 1, "--"), (8, 16, "-.")]:
+        demand = [w * threads * est["per_thread_tiles_per_s"] / spp_factor for w in workers]
+        ax.loglog(workers, [min(d, cap) for d in demand], style,
+                  label=f"estimate, workers of {threads} thread{'s' if threads > 1 else ''}, spp {4 * spp_factor}")
+    ax.axhline(cap, color="grey", linewidth=1)
+    ax.annotate(f"one coordinator core: {cap:,.0f} tiles/s", (1, cap), textcoords="offset points", xytext=(2, 5),
+                fontsize=9, color="grey")
+    ax.set_xlabel("workers\n(measured: wall time on 2 shared, busy cores; estimates: from CPU time per tile)")
+    ax.set_ylabel("tiles of 32 px per second")
+    ax.set_title("Farm throughput against worker count (default scene, 1920x1080)")
+    ax.legend(fontsize=9, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def main():
+    results, out = sys.argv[1], sys.argv[2]
+    with open(results) as file:
+        tables = json.load(file)["data"]
+    os.makedirs(out, exist_ok=True)
+    written = []
+    for key, draw, name in [("anti_aliasing", anti_aliasing, "anti-aliasing.png"),
+                            ("caustic_errors", caustics, "caustics.png"), ("farm", farm, "farm.png")]:
+        if key in tables:
+            draw(tables[key], os.path.join(out, name))
+            written.append(name)
+    print(json.dumps({"plots": written}))
+
+
+if __name__ == "__main__":
+    main()

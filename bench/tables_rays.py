@@ -1,0 +1,234 @@
+"""Tables 1, 2, 3 and 6 of BENCHMARKS.md: triangle tests (against Embree 4), the two octree traversals against
+brute force, the octree's parameters, and the precision of hit points. All on one thread, on the shared models.
+"""
+import os
+
+from common import (EXAMPLES, FARM, OUT, PY, RAYKIT, Table, code, embree_available, model, numpy_available,
+                    run_json)
+
+RAYS = os.path.join(OUT, "rays")
+HITS = os.path.join(OUT, "hits")
+
+
+def ray_file(name, kind):
+    """raykit's rays for a model, made once (they are seeded, so the same on every run)."""
+    os.makedirs(RAYS, exist_ok=True)
+    path = os.path.join(RAYS, f"{name}.{kind}.rays")
+    cmd = [PY, RAYKIT, "make-rays", model(name), path, "--kind", kind]
+    if not os.path.exists(path):
+        run_json(cmd)
+    return path, cmd
+
+
+def farm_trace(name, rays, tag, *flags):
+    os.makedirs(HITS, exist_ok=True)
+    hits = os.path.join(HITS, f"{os.path.basename(rays)}.{tag}.hits")
+    cmd = [FARM, "trace-rays", model(name), rays, hits, "--threads", "1", *flags]
+    return run_json(cmd), hits, cmd
+
+
+def embree_trace(name, rays, robust):
+    hits = os.path.join(HITS, f"{os.path.basename(rays)}.embree{'-robust' if robust else ''}.hits")
+    cmd = [PY, RAYKIT, "trace", model(name), rays, hits] + (["--robust"] if robust else [])
+    return run_json(cmd), hits, cmd
+
+
+def compare(name, rays, a, b):
+    return run_json([PY, RAYKIT, "compare", model(name), rays, a, b])
+
+
+def triangle_tests():
+    """Table 1: Glassner against watertight, and Embree's two modes when the peer's venv has it."""
+    embree = embree_available()
+    t = Table("triangle_tests", "1. Triangle tests: speed on primary and random rays, cracks on watertight rays",
+              ["measured", "model", "rays", "watertight (default)", "Glassner (seed's)", "Embree 4 fast",
+               "Embree 4 robust", "watertight / Embree fast", "agreement with Embree fast", "command (watertight; "
+               "`--test glassner` for Glassner; `$K trace ... [--robust]` for Embree)"])
+    t.intro = ["One thread each, robust traversal, default octree (threshold 8, depth 10). Rays from `raykit.py "
+               "make-rays`: primary 1024 x 1024 from a camera on +z, random 10^6 (origins in the bounds grown by 20% "
+               "of the diagonal, uniform directions), watertight 10^6 from inside the closed mesh aimed exactly at "
+               "edges and vertices (a miss is a crack). Mrays/s is tracing alone (`trace_s`; no loading or build)."
+               " Agreement is `raykit.py compare` of the default against Embree's fast mode."]
+    if not embree:
+        t.notes.append("Embree columns skipped: the peer's venv is missing (`python3 -m venv .peers && "
+                       ".peers/bin/pip install embreex numpy matplotlib`).")
+    data = []
+    for name in ["stanford-bunny", "nefertiti"]:
+        for kind in ["primary", "random"]:
+            rays, _ = ray_file(name, kind)
+            wt, wt_hits, cmd = farm_trace(name, rays, "watertight")
+            gl, _, _ = farm_trace(name, rays, "glassner", "--test", "glassner")
+            row = {"model": name, "kind": kind, "rays": wt["rays"], "watertight": wt["mrays_per_s"],
+                   "glassner": gl["mrays_per_s"]}
+            cells = ["-", "-", "-", "-"]
+            if embree:
+                fast, fast_hits, _ = embree_trace(name, rays, False)
+                robust, _, _ = embree_trace(name, rays, True)
+                agree = compare(name, rays, wt_hits, fast_hits)
+                row.update(embree_fast=fast["mrays_per_s"], embree_robust=robust["mrays_per_s"],
+                           agreement=agree["agree_frac"])
+                cells = [f"{fast['mrays_per_s']:.2f}", f"{robust['mrays_per_s']:.2f}",
+                         f"{wt['mrays_per_s'] / fast['mrays_per_s']:.2f}x", f"{agree['agree_frac']:.6f}"]
+            data.append(row)
+            t.row("Mrays/s", name, f"{kind} {wt['rays']}", f"{wt['mrays_per_s']:.2f}", f"{gl['mrays_per_s']:.2f}",
+                  cells[0], cells[1], cells[2], cells[3], code(cmd))
+    for name in ["nefertiti", "fandisk", "spot", "cow"]:
+        rays, _ = ray_file(name, "watertight")
+        _, wt_hits, cmd = farm_trace(name, rays, "watertight")
+        _, gl_hits, _ = farm_trace(name, rays, "glassner", "--test", "glassner")
+        ours = compare(name, rays, wt_hits, gl_hits)
+        row = {"model": name, "kind": "watertight", "watertight_cracks": ours["cracks_a"],
+               "glassner_cracks": ours["cracks_b"]}
+        cells = ["-", "-"]
+        if embree:
+            _, robust_hits, _ = embree_trace(name, rays, True)
+            _, fast_hits, _ = embree_trace(name, rays, False)
+            theirs = compare(name, rays, robust_hits, fast_hits)
+            row.update(embree_robust_cracks=theirs["cracks_a"], embree_fast_cracks=theirs["cracks_b"])
+            cells = [str(theirs["cracks_b"]), str(theirs["cracks_a"])]
+        data.append(row)
+        t.row("misses per 10^6", name, f"watertight {ours['rays']}", ours["cracks_a"], ours["cracks_b"], cells[0],
+              cells[1], "", "", code(cmd))
+    speed = [r for r in data if "glassner" in r]
+    ratios = [r["watertight"] / r["glassner"] for r in speed]
+    cracks = [r for r in data if "watertight_cracks" in r]
+    median = sorted(ratios)[len(ratios) // 2]
+    t.notes.append(f"The watertight test ran at {min(ratios):.2f}x to {max(ratios):.2f}x the Glassner test's speed "
+                   f"on these sets in this run, and had {sum(r['watertight_cracks'] for r in cracks)} cracks in all "
+                   f"where Glassner had {sum(r['glassner_cracks'] for r in cracks):,}. Under a load average near "
+                   "the core count single-thread ratios move by tens of percent from row to row; the cracks do not.")
+    if embree:
+        fast = [r["watertight"] / r["embree_fast"] for r in speed]
+        reached = all(f >= 1.0 for f in fast)
+        t.notes.append(f"Against Embree's fast mode, one thread: {min(fast):.2f}x to {max(fast):.2f}x. "
+                       + ("The issue's target of 1.0x is reached on every set." if reached else
+                          "**The issue's target of 1.0x is not reached on every set.**"))
+    t.data["median_watertight_over_glassner"] = median
+    t.data.update(rows=data, embree=embree)
+    return t.done()
+
+
+def traversals():
+    """Table 2: the seed's stepping traversal and the robust one against brute force."""
+    t = Table("traversals", "2. Octree traversal: the seed's stepping method against the robust one, both against "
+              "brute force",
+              ["measured", "model", "rays", "robust Mrays/s", "seed Mrays/s", "brute force Mrays/s",
+               "robust: wrong / missed", "seed: wrong / missed", "command"])
+    t.intro = ["`core/examples/traversal_bench.rs`, one thread: the default octree (watertight test) traced with "
+               "the robust traversal, the seed's, and brute force (every triangle whose slightly grown bounding box "
+               "the ray meets, the reference of `core/tests/octree_exact.rs`). Random rays as raykit's (seed 1), "
+               "primary rays as raykit's camera; \"wrong\" is another triangle or another `t` bit pattern than brute "
+               "force's, \"missed\" no hit where brute force has one. The translated rows move the model by (1.5e5, "
+               "1.5e5, 1.5e5): there the culling boxes cover the whole mesh, so brute force is slow."]
+    runs = [("fandisk", "random", 100_000, 0), ("fandisk", "primary", 99_856, 0), ("suzanne", "random", 100_000, 0),
+            ("stanford-bunny", "random", 10_000, 0), ("fandisk", "random", 5_000, 150_000),
+            ("fandisk", "primary", 4_900, 150_000)]
+    data = []
+    for name, kind, n, offset in runs:
+        cmd = [os.path.join(EXAMPLES, "traversal_bench"), model(name), "--kind", kind, "--rays", n,
+               "--offset", offset]
+        r = run_json(cmd)
+        data.append(r)
+        where = name if offset == 0 else f"{name} moved by {offset:g}"
+        t.row("Mrays/s; rays differing from brute force", where, f"{kind} {r['rays']} ({r['brute_hits']} hit)",
+              f"{r['robust_mrays_per_s']:.3g}", f"{r['seed_mrays_per_s']:.3g}", f"{r['brute_mrays_per_s']:.3g}",
+              f"{r['robust_wrong']} / {r['robust_missed']}", f"{r['seed_wrong']} / {r['seed_missed']}", code(cmd))
+    ratio = [r["seed_mrays_per_s"] / r["robust_mrays_per_s"] for r in data]
+    seed_errors = sum(r["seed_wrong"] + r["seed_missed"] for r in data)
+    robust_errors = sum(r["robust_wrong"] + r["robust_missed"] + r["robust_extra"] for r in data)
+    t.notes.append(f"The robust traversal differs from brute force on {robust_errors} rays in all; the seed's on "
+                   f"{seed_errors}, at {min(ratio):.2f}x to {max(ratio):.2f}x the robust one's speed (it descends "
+                   "from the root after every step). The robust traversal is the default: never wrong, and faster.")
+    far = [r for r in data if r["offset"] != 0]
+    near = [r for r in data if r["offset"] == 0 and r["model"] == "fandisk"]
+    if far and near:
+        slow = near[0]["robust_mrays_per_s"] / far[0]["robust_mrays_per_s"]
+        t.notes.append(f"**Far from the origin the octree stops paying**: fandisk moved by 1.5e5 traces {slow:.0f}x "
+                       f"slower than at the origin, the robust traversal only {far[0]['robust_mrays_per_s'] / far[0]['brute_mrays_per_s']:.1f}x "
+                       f"faster than brute force and the seed's {far[0]['seed_mrays_per_s'] / far[0]['brute_mrays_per_s']:.2f}x. "
+                       "The likely cause (not profiled): voxels are grown by a rounding-error margin of 2^-17 of the "
+                       "largest coordinate (octree/build.rs), about 1.1 units at 1.5e5, wider than the leaves of this "
+                       "5-unit mesh, so each leaf holds a large share of its triangles.")
+    t.data = {"rows": data}
+    return t.done()
+
+
+def octree_parameters():
+    """Table 3: leaf threshold by maximum depth on the bunny."""
+    t = Table("octree_parameters", "3. Octree parameters: leaf threshold by maximum depth (stanford-bunny)",
+              ["measured", "leaf threshold", "max depth", "build s", "nodes", "references", "memory MB",
+               "primary Mrays/s", "random Mrays/s", "command (primary; random.rays for random)"])
+    t.intro = ["`farm trace-rays` on one thread, robust traversal, watertight test, on the bunny's raykit rays "
+               "(primary 1024 x 1024, random 10^6). Build time is the octree alone; memory is the nodes and leaf "
+               "data as `octree_memory_bytes` reports them."]
+    primary, _ = ray_file("stanford-bunny", "primary")
+    random, _ = ray_file("stanford-bunny", "random")
+    data = []
+    for threshold in [4, 8, 16, 32]:
+        for depth in [8, 10, 12]:
+            flags = ["--leaf-threshold", str(threshold), "--max-depth", str(depth)]
+            p, _, cmd = farm_trace("stanford-bunny", primary, "params", *flags)
+            r, _, _ = farm_trace("stanford-bunny", random, "params", *flags)
+            data.append({"threshold": threshold, "depth": depth, "build_s": p["build_s"],
+                         "memory_bytes": p["octree_memory_bytes"], "primary": p["mrays_per_s"],
+                         "random": r["mrays_per_s"]})
+            t.row("build, memory, Mrays/s", threshold, depth, f"{p['build_s']:.3f}", p["octree_nodes"],
+                  p["octree_references"], f"{p['octree_memory_bytes'] / 1e6:.1f}", f"{p['mrays_per_s']:.2f}",
+                  f"{r['mrays_per_s']:.2f}", code(cmd))
+    best = max(data, key=lambda r: r["primary"] + r["random"])
+    default = next(r for r in data if (r["threshold"], r["depth"]) == (8, 10))
+    t.notes.append(f"Fastest on both kinds together here: threshold {best['threshold']}, depth {best['depth']} "
+                   f"({best['primary']:.2f} and {best['random']:.2f} Mrays/s, {best['memory_bytes'] / 1e6:.1f} MB); "
+                   f"the default 8 / 10: {default['primary']:.2f} and {default['random']:.2f} Mrays/s, "
+                   f"{default['memory_bytes'] / 1e6:.1f} MB. Differences under about 10% are within this machine's "
+                   "noise.")
+    t.data = {"rows": data, "best": best, "default": default}
+    return t.done()
+
+
+def precision():
+    """Table 6: f32 hit points against an f64 recomputation, near and far from the origin."""
+    t = Table("precision", "6. Precision: f32 hit points against an f64 recomputation",
+              ["measured", "scene", "hits", "point", "error median / p99 / max (ulps)",
+               "off the plane median / p99 / max (ulps)", "largest off-plane / shader offset", "cost ns per hit",
+               "command"])
+    t.intro = ["`core/examples/precision_bench.rs`, one thread, random rays (raykit's kind; 2*10^5, or 2*10^4 far from the origin, where tracing is slow: table 2). For each hit the "
+               "plane's `t` and the point `origin + t * direction` are recomputed in f64 from the same f32 triangle "
+               "and ray (exact at f32's scale). Errors are in ulps of the point's largest coordinate; \"off the "
+               "plane\" is the distance from the triangle's plane, what decides self-intersection; the shader's "
+               "offset is 256 ulps of the triangle's largest corner coordinate (shading/offset.rs). Costs are per "
+               "hit, against the traversal's time per ray in the last column's row."]
+    data = []
+    for name, offset, n in [("fandisk", 0, 200_000), ("stanford-bunny", 0, 200_000), ("fandisk", 150_000, 20_000)]:
+        cmd = [os.path.join(EXAMPLES, "precision_bench"), model(name), "--rays", n, "--offset", offset]
+        r = run_json(cmd)
+        data.append(r)
+        where = name if offset == 0 else f"{name} moved by {offset:g}"
+        for key, label, cost in [("barycentric", "f32, barycentric (the shader's)", r["barycentric_ns_per_hit"]),
+                                 ("along_ray", "f32, origin + t * direction", None),
+                                 ("f32_reprojection", "f32 re-projected onto the plane", r["f32_reprojection_ns_per_hit"]),
+                                 ("f64_refinement", "f64 recomputed, rounded to f32", r["f64_refinement_ns_per_hit"])]:
+            e = r[key]
+            t.row("hit point error", where, r["hits"], label,
+                  f"{e['point_median_ulps']:.2f} / {e['point_p99_ulps']:.1f} / {e['point_max_ulps']:.1f}",
+                  f"{e['plane_median_ulps']:.2f} / {e['plane_p99_ulps']:.1f} / {e['plane_max_ulps']:.1f}",
+                  f"{e['plane_max_of_offset']:.4f}", "-" if cost is None else f"{cost:.1f} (trace {r['trace_ns_per_ray']:.0f} per ray)",
+                  code(cmd))
+    worst = max(r["barycentric"]["plane_max_of_offset"] for r in data)
+    refine = max(r["f64_refinement_ns_per_hit"] for r in data)
+    trace = min(r["trace_ns_per_ray"] for r in data)
+    point = max(r["barycentric"]["point_max_ulps"] for r in data)
+    t.notes.append(f"The shader's f32 points are at most {point:.1f} ulps from the exact point and lie off their "
+                   f"plane by at most {worst:.4f} of the ray offset (256 ulps), near the origin and at 1.5e5"
+                   + (": the offset covers the error many times over. " if worst < 0.1 else ". ")
+                   + f"Doing better costs at most {refine:.1f} ns per hit for the f64 recomputation (error 0.5 ulp, "
+                   f"the best an f32 can hold), against at least {trace:.0f} ns to trace a ray; the f32 re-projection "
+                   "is as dear and moves grazing points far along the ray. The renderer keeps its f32 points: the "
+                   "offset, not the point, is what keeps a secondary ray off its surface.")
+    t.data = {"rows": data}
+    return t.done()
+
+
+def ready():
+    """Whether raykit can make rays here (it needs numpy from the peer's venv)."""
+    return numpy_available()
