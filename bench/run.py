@@ -150,9 +150,10 @@ def main():
     if args.rewrite:
         return rewrite()
     started = time.time()
-    rays_before = os.path.exists(tables_rays.RAYS) and bool(os.listdir(tables_rays.RAYS))
+    info = machine()  # before the run rewrites its own outputs, which would count as uncommitted changes
     if args.fresh and os.path.exists(OUT):
         shutil.rmtree(OUT)
+    rays_before = os.path.exists(tables_rays.RAYS) and bool(os.listdir(tables_rays.RAYS))
     os.makedirs(OUT, exist_ok=True)
     if not args.no_build:
         build()
@@ -178,7 +179,6 @@ def main():
     measured = time.time()
 
     subprocess.run([PY, os.path.join(ROOT, "bench", "plots.py"), RESULTS, PLOTS], check=True)
-    info = machine()
     info.update(date=datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M"),
                 total=time.time() - started, measure=measured - built,
                 rays="the seeded ray files reused from bench-out/rays" if rays_before else
