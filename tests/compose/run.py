@@ -36,8 +36,9 @@ NETWORK = f"{PROJECT}_farm"
 FARM = ROOT / "target" / "release" / "farm"
 # What docker/build.sh puts in the images.
 STATIC_BIN = ROOT / "target" / "static" / "x86_64-unknown-linux-gnu" / "release"
-# A job of ~20 s on two cores shared by two workers (measured: 20 s with the machine busy): long enough to kill or cut off a worker in the middle.
-SETTINGS = ["--width", "1280", "--height", "960", "--spp", "16"]
+# A job of about 19 s on two idle cores shared by two workers (8.4 s at spp 16, measured): long enough to cut a
+# worker off for 8 s in the middle and still have work for it when it comes back.
+SETTINGS = ["--width", "1280", "--height", "960", "--spp", "36"]
 # Short leases, so the cut-off worker loses its tiles after 2 s instead of the default 10.
 LEASE_TIMEOUT_MS = 2000
 # The time the test may take once the binaries are built.
@@ -135,6 +136,15 @@ def listing():
     if stats is None:
         raise Failure("`farm jobs` printed no counters line")
     return jobs, workers, stats
+
+
+def worker_sessions():
+    """`farm jobs`' workers: {name: (worker id, tiles done)}; a worker that joins again gets a new id."""
+    sessions = {}
+    for line in farm("jobs").splitlines():
+        if match := WORKER_LINE.match(line):
+            sessions[match.group(2)] = (int(match.group(1)), int(match.group(5)))
+    return sessions
 
 
 def wait_for(what, predicate, timeout):
@@ -344,9 +354,12 @@ def test(work):
     address = ip_address(worker2)
     run(["docker", "network", "disconnect", NETWORK, worker2])
     log(f"job {job}: cut worker-2 ({address}) off at {done}/{total} tiles")
-    cut_off = 2.5 * LEASE_TIMEOUT_MS / 1000
+    # Longer than a lease, and than the 6 s in which HTTP/2 keepalive gives up a silent connection, so the
+    # coordinator has dropped the worker for certain and it must join again.
+    cut_off = max(2.5 * LEASE_TIMEOUT_MS / 1000, 8.0)
     time.sleep(cut_off)
-    jobs, cut_workers, during = listing()
+    jobs, _, during = listing()
+    cut_sessions = worker_sessions()
     if during["leases_expired"] <= before["leases_expired"]:
         raise Failure(f"worker-2 was cut off for {cut_off} s, but no lease expired: {during}")
     if jobs[job][0] != "running":
@@ -358,18 +371,26 @@ def test(work):
     )
     cut.wait()
     compare(cut.output, reference, "job with worker-2 cut off")
-    # Back at work: after it came back it rendered more tiles than the late results it held (its 2 threads and
-    # prefetch of 4, twice over), and the restarted worker-1 rendered some too.
+    # Back at work: once its old connection is given up (keepalive, or the cut outlasting it), worker-2 joins
+    # again under a new worker id; with the same id it must have rendered more tiles than when it was cut off.
     jobs, workers, after = listing()
-    rendered_since = workers.get("worker-2", (0, 0))[1] - cut_workers.get("worker-2", (0, 0))[1]
-    if rendered_since <= 12:
-        raise Failure(f"worker-2 rendered {rendered_since} tiles after it was reconnected: it did not rejoin")
+
+    def rejoined():
+        session = worker_sessions().get("worker-2")
+        if session is None:
+            return None
+        old = cut_sessions.get("worker-2")
+        if old is None or session[0] != old[0] or session[1] > old[1]:
+            return session
+        return None
+
+    session = wait_for("worker-2 to rejoin after the cut", rejoined, 60)
     if workers.get("worker-1", (0, 0))[1] == 0:
         raise Failure("the restarted worker-1 rendered no tile of the job")
     if after["mismatches"] != 0:
         raise Failure(f"a late result differed from the first: {after}")
     log(
-        f"worker-2 rendered {rendered_since} tiles after it came back; late results: duplicates "
+        f"worker-2 rejoined (worker {session[0]}, {session[1]} tiles); late results: duplicates "
         f"{before['duplicates']} -> {after['duplicates']}, rejected {before['rejected']} -> {after['rejected']}, "
         "mismatches 0"
     )

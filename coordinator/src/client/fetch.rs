@@ -60,12 +60,13 @@ enum Probe {
     Refused(Status),
 }
 
-/// Whether a failed call says the coordinator is away rather than refusing: UNAVAILABLE, or a transport
-/// failure on this side (a connection that broke mid-call, which tonic reports as UNKNOWN with the transport
-/// error as its source; a status the coordinator sent has no source).
+/// Whether a failed call says the coordinator is away rather than refusing: UNAVAILABLE; a transport failure on
+/// this side (a connection that broke mid-call, which tonic reports as UNKNOWN with the transport error as its
+/// source; a status the coordinator sent has no source); or CANCELLED, which the coordinator never sends and
+/// hyper reports for a stream whose connection was reset (a coordinator container killed behind Docker's proxy).
 fn coordinator_away(status: &Status) -> bool {
     match status.code() {
-        Code::Unavailable => true,
+        Code::Unavailable | Code::Cancelled => true,
         Code::Unknown => std::error::Error::source(status).is_some(),
         _ => false,
     }
