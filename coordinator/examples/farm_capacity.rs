@@ -157,7 +157,7 @@ async fn measure(args: &Args, url: &str, pid: u32) -> anyhow::Result<()> {
         (cpu1 - cpu0) / seconds,
         (self1 - self0) / accepted * 1e6,
     );
-    let _ = client.cancel(CancelRequest { job_id: job.job_id }).await;
+    let _ = client.cancel(CancelRequest { job_id: job.job_id, coordinator_instance: 0 }).await;
     for task in tasks {
         task.abort();
     }

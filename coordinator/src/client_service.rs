@@ -61,7 +61,9 @@ impl FarmApi for ClientService {
     }
 
     async fn watch(&self, request: Request<WatchRequest>) -> Result<Response<Self::WatchStream>, Status> {
-        let id = request.into_inner().job_id;
+        let request = request.into_inner();
+        let id = request.job_id;
+        self.farm.check_instance(id, request.coordinator_instance)?;
         let first = self.farm.status(id)?;
         let (sender, receiver) = mpsc::channel(4);
         let farm = Arc::clone(&self.farm);
@@ -86,7 +88,9 @@ impl FarmApi for ClientService {
     }
 
     async fn fetch(&self, request: Request<FetchRequest>) -> Result<Response<Self::FetchStream>, Status> {
-        let (file, format) = self.farm.result(request.into_inner().job_id)?;
+        let request = request.into_inner();
+        self.farm.check_instance(request.job_id, request.coordinator_instance)?;
+        let (file, format) = self.farm.result(request.job_id)?;
         let total_size = file.len() as u64;
         let chunks: Vec<Result<ResultChunk, Status>> = (0..file.len().max(1))
             .step_by(CHUNK_BYTES)
@@ -108,7 +112,9 @@ impl FarmApi for ClientService {
     }
 
     async fn cancel(&self, request: Request<CancelRequest>) -> Result<Response<CancelResponse>, Status> {
-        let state = self.farm.cancel(request.into_inner().job_id)?;
+        let request = request.into_inner();
+        self.farm.check_instance(request.job_id, request.coordinator_instance)?;
+        let state = self.farm.cancel(request.job_id)?;
         Ok(Response::new(CancelResponse { state: wire_state(state).into() }))
     }
 }

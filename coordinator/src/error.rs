@@ -33,6 +33,21 @@ pub enum FarmError {
     /// No job has this id.
     #[error("no job {0}")]
     NoJob(JobId),
+    /// The request names a job of another coordinator instance: this coordinator restarted without a job store
+    /// since the job was submitted, so the job is gone and its id may now name someone else's job.
+    #[error(
+        "job {job} is gone: it was submitted to coordinator instance {asked:016x}, which has since restarted \
+         as instance {ours:016x} without --data-dir and lost its jobs (a job {job} here now is another one); \
+         submit the scene again"
+    )]
+    OtherInstance {
+        /// The job id asked for.
+        job: JobId,
+        /// The instance the client's job reference names.
+        asked: u64,
+        /// This coordinator's instance.
+        ours: u64,
+    },
     /// A worker id the coordinator does not know (it restarted, or the worker was never joined).
     #[error("unknown worker {0}: join again")]
     NoWorker(u64),
@@ -65,7 +80,9 @@ impl From<FarmError> for Status {
         match error {
             FarmError::Scene(_) | FarmError::Settings(_) | FarmError::Upload(_) => Status::invalid_argument(message),
             FarmError::TooLarge(_) | FarmError::Limit(_) => Status::resource_exhausted(message),
-            FarmError::NoJob(_) | FarmError::NoWorker(_) | FarmError::Expired(_) => Status::not_found(message),
+            FarmError::NoJob(_) | FarmError::OtherInstance { .. } | FarmError::NoWorker(_) | FarmError::Expired(_) => {
+                Status::not_found(message)
+            }
             FarmError::Stopping => Status::unavailable(message),
             FarmError::WrongState(_) | FarmError::Refused(_) => Status::failed_precondition(message),
             FarmError::Blob(_) | FarmError::Store(_) | FarmError::Internal(_) => Status::internal(message),

@@ -36,7 +36,7 @@ use crate::scene_cache::{BundleHash, PreparedEntry, SceneCache};
 use crate::stats::FarmCounters;
 use crate::status::job_status;
 use crate::store::committer::Pending;
-use crate::store::{Change, Committer, JobStore, NullStore};
+use crate::store::{Change, Committer, InstanceId, JobStore, NullStore};
 use crate::workers::WorkerRegistry;
 
 /// Everything the lock guards.
@@ -84,7 +84,7 @@ pub struct Farm {
 impl Farm {
     /// A coordinator with no jobs and no workers, keeping nothing across restarts.
     pub fn new(config: CoordinatorConfig) -> Arc<Farm> {
-        Farm::with_store(config, Arc::new(NullStore))
+        Farm::with_store(config, Arc::new(NullStore::new()))
     }
 
     /// A coordinator with no jobs and no workers over `store`.
@@ -115,6 +115,20 @@ impl Farm {
     /// Whether the store keeps anything (`--data-dir`).
     pub fn durable(&self) -> bool {
         self.committer.is_some()
+    }
+
+    /// The instance this coordinator's job ids belong to (kept by the store with `--data-dir`, new otherwise).
+    pub fn instance(&self) -> InstanceId {
+        self.store.instance()
+    }
+
+    /// Refuses a request about job `job` that names another coordinator instance (0 names none).
+    pub fn check_instance(&self, job: JobId, asked: InstanceId) -> Result<(), FarmError> {
+        let ours = self.instance();
+        if asked != 0 && asked != ours {
+            return Err(FarmError::OtherInstance { job, asked, ours });
+        }
+        Ok(())
     }
 
     /// Queues changes for the store; the wait completes once they are committed.
@@ -246,7 +260,13 @@ impl Farm {
         state.workers.announce_work();
         drop(state);
         self.notify_changed();
-        Ok(SubmitResponse { job_id: id, status: Some(status), warnings, scene_cached })
+        Ok(SubmitResponse {
+            job_id: id,
+            status: Some(status),
+            warnings,
+            scene_cached,
+            coordinator_instance: self.instance(),
+        })
     }
 
     /// The prepared scene of a bundle: the cached one made from the same files, or a new one; and whether it
@@ -316,7 +336,13 @@ impl Farm {
             })
             .collect();
         workers.sort_by_key(|worker| worker.worker_id);
-        ListJobsResponse { jobs, stats: Some(self.counters.snapshot(state.workers.len())), workers }
+        ListJobsResponse {
+            jobs,
+            stats: Some(self.counters.snapshot(state.workers.len())),
+            workers,
+            coordinator_instance: self.instance(),
+            jobs_survive_restart: self.durable(),
+        }
     }
 
     /// A finished job's image file and format: from memory for the last `keep_results` done jobs, else from

@@ -56,6 +56,16 @@ pub async fn run(
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<(), ServerError> {
     let farm = Farm::open(config)?;
+    let instance = format!("{:016x}", farm.instance());
+    if farm.durable() {
+        tracing::info!(instance, "jobs survive a restart: they are kept in the job store (--data-dir)");
+    } else {
+        tracing::info!(
+            instance,
+            "jobs do not survive a restart: without --data-dir they are kept in memory only, and clients of this \
+             instance's jobs are told they are gone if it restarts"
+        );
+    }
     farm.resume();
     let stopping = Arc::clone(&farm);
     let shutdown = async move {

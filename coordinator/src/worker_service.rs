@@ -54,6 +54,7 @@ impl Worker for WorkerService {
             lease_timeout_ms: config.lease_timeout.as_millis().try_into().unwrap_or(u32::MAX),
             heartbeat_interval_ms: config.heartbeat_interval.as_millis().try_into().unwrap_or(u32::MAX),
             coordinator_version: RENDERER_VERSION.to_owned(),
+            coordinator_instance: self.farm.instance(),
         };
         let _ = events.send(Ok(WorkerEvent { event: Some(worker_event::Event::Welcome(welcome)) })).await;
         // The stream lives as long as the worker's connection: when the worker goes, its leases go back at once.

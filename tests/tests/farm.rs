@@ -167,7 +167,7 @@ fn a_cancelled_job_stops_and_frees_its_workers_within_a_second() {
     let queued = farm.farm(&huge);
     assert_success(&queued, "farm submit --detach");
     let id = String::from_utf8_lossy(&queued.stdout).trim().to_owned();
-    assert_eq!(id, "1", "--detach prints the job id");
+    assert!(id.starts_with("1@"), "--detach prints the job reference, ID@INSTANCE: {id}");
     wait_for(&farm.url, "the job to start", JOB_TIMEOUT, |listing| progress(listing, 1).0 > 0);
     let cancelled = farm.farm(&["cancel", &id]);
     assert_success(&cancelled, "farm cancel");

@@ -257,13 +257,13 @@ fn malformed_uploads_get_clear_statuses_and_the_coordinator_still_renders() {
     // Unknown job ids.
     block_on(async {
         let mut client = FarmClient::new(channel(&url).await);
-        let watched = client.watch(WatchRequest { job_id: 999 }).await;
+        let watched = client.watch(WatchRequest { job_id: 999, coordinator_instance: 0 }).await;
         assert_status(watched.map(|_| ()), Code::NotFound, &["no job 999"]);
-        let fetched = client.fetch(FetchRequest { job_id: 999 }).await;
+        let fetched = client.fetch(FetchRequest { job_id: 999, coordinator_instance: 0 }).await;
         assert_status(fetched.map(|_| ()), Code::NotFound, &["no job 999"]);
-        let cancelled = client.cancel(CancelRequest { job_id: 999 }).await;
+        let cancelled = client.cancel(CancelRequest { job_id: 999, coordinator_instance: 0 }).await;
         assert_status(cancelled, Code::NotFound, &["no job 999"]);
-        let zero = client.watch(WatchRequest { job_id: 0 }).await;
+        let zero = client.watch(WatchRequest { job_id: 0, coordinator_instance: 0 }).await;
         assert_status(zero.map(|_| ()), Code::NotFound, &["no job 0"]);
     });
     assert_eq!(list(&url).jobs.len(), jobs_before, "no refused upload made a job");
@@ -352,7 +352,12 @@ fn edge_case_outcomes(farm: &TestFarm, path: &Path, libraries: &[(String, Vec<u8
             assert!(local.status.success(), "{name}: the farm took it, farm render refused it: {local_error:?}");
             block_on(async {
                 let mut client = FarmClient::new(channel(&farm.url).await);
-                let cancelled = client.cancel(CancelRequest { job_id: response.job_id }).await;
+                let cancelled = client
+                    .cancel(CancelRequest {
+                        job_id: response.job_id,
+                        coordinator_instance: response.coordinator_instance,
+                    })
+                    .await;
                 assert!(cancelled.is_ok(), "{name}: {cancelled:?}");
             });
         }
@@ -404,7 +409,9 @@ fn a_full_queue_refuses_jobs_until_one_is_finished() {
     assert!(stderr.starts_with("farm: ") && stderr.contains("--max-queued-jobs (2)"), "{stderr}");
     block_on(async {
         let mut client = FarmClient::new(channel(&farm.url).await);
-        let cancelled = client.cancel(CancelRequest { job_id: first.job_id }).await;
+        let cancelled = client
+            .cancel(CancelRequest { job_id: first.job_id, coordinator_instance: first.coordinator_instance })
+            .await;
         assert!(cancelled.is_ok(), "{cancelled:?}");
     });
     assert!(submit(&farm.url, upload("scene.toml", &quick, |_| {})).is_ok(), "a finished job frees its place");

@@ -1,7 +1,9 @@
 //! Crash safety end to end: a coordinator with `--data-dir` killed (SIGKILL) or stopped (SIGTERM) in the middle
 //! of a job, restarted on the same address with the same data directory, finishes the job byte-identical to
 //! `farm render` without rendering a finished tile again, while `farm submit` rides out the restart and the
-//! workers rejoin. And results a worker does not hold, refused over gRPC without losing the good ones.
+//! workers rejoin. A coordinator restarted without one tells the clients of its lost jobs so, instead of handing
+//! them the new job that took the same id. And results a worker does not hold, refused over gRPC without losing
+//! the good ones.
 
 use std::path::Path;
 use std::time::Duration;
@@ -114,10 +116,61 @@ fn a_finished_jobs_result_is_fetched_after_a_restart() {
     farm.kill_coordinator();
     farm.restart_coordinator();
     let again = farm.dir.join("again.png");
-    assert_success(&farm.farm(&["fetch", "1", "-o", &again.display().to_string()]), "farm fetch after a restart");
+    // The job reference `farm submit --detach` prints (ID@INSTANCE) stays valid: the store keeps the instance.
+    let reference = format!("1@{:016x}", list(&farm.url).coordinator_instance);
+    assert_success(
+        &farm.farm(&["fetch", &reference, "-o", &again.display().to_string()]),
+        "farm fetch after a restart",
+    );
+    assert!(farm.coordinator_log().contains("jobs survive a restart"), "{}", farm.coordinator_log());
     let read = |path: &Path| std::fs::read(path).unwrap_or_else(|error| panic!("{}: {error}", path.display()));
     assert!(read(&first) == read(&again), "the stored file is the one written before");
     assert!(read(&first) == reference_png(Some(quick_scene()), &[]), "and farm render's");
+}
+
+#[test]
+fn a_client_whose_job_died_with_the_coordinator_is_told_so_and_never_gets_another_jobs_image() {
+    let listen = format!("127.0.0.1:{}", free_port());
+    let mut farm = TestFarm::start_on("lost-job", 10_000, &listen, Security::default(), &[]);
+    farm.add_worker(1);
+    let mine = farm.dir.join("mine.png");
+    let mut args = vec!["submit".to_owned(), "-o".to_owned(), mine.display().to_string()];
+    args.extend(JOB.iter().map(|arg| (*arg).to_owned()));
+    let mut submit = farm.spawn_farm("submit", &args.iter().map(String::as_str).collect::<Vec<_>>());
+    let before = wait_for(&farm.url, "the first tiles", JOB_TIMEOUT, |listing| progress(listing).0 > 0);
+    assert!(farm.coordinator_log().contains("jobs do not survive a restart"), "{}", farm.coordinator_log());
+    farm.kill_coordinator();
+    farm.restart_coordinator();
+    let after = list(&farm.url);
+    assert_ne!(after.coordinator_instance, before.coordinator_instance, "a restart without a store is a new instance");
+    assert!(!after.jobs_survive_restart);
+    // Someone else's small job takes id 1 on the new instance.
+    let small = ["--width", "64", "--height", "48", "--spp", "1"];
+    let mut detach = vec!["submit", "--detach"];
+    detach.extend(small);
+    let queued = farm.farm(&detach);
+    assert_success(&queued, "farm submit --detach");
+    let reference = String::from_utf8_lossy(&queued.stdout).trim().to_owned();
+    assert_eq!(reference, format!("1@{:016x}", after.coordinator_instance), "--detach prints the job reference");
+    let status = submit.wait_timeout(JOB_TIMEOUT).unwrap_or_else(|| panic!("farm submit did not finish"));
+    let log = submit.log();
+    assert!(!status.success(), "the first client must fail, not succeed: {log}");
+    assert!(log.contains("job 1 is gone") && log.contains("--data-dir"), "it says the job is gone and why: {log}");
+    assert!(!mine.exists(), "the first client wrote no image (the other job's would be wrong)");
+    // The new job, whose tile ids the worker's leftover tiles of the old one could collide with, is right.
+    let theirs = farm.dir.join("theirs.png");
+    assert_success(&farm.farm(&["fetch", &reference, "-o", &theirs.display().to_string()]), "farm fetch");
+    let image = std::fs::read(&theirs).unwrap_or_else(|error| panic!("reading {}: {error}", theirs.display()));
+    assert!(image == reference_png(None, &small), "the new job's image is farm render's");
+    // A reference to the old instance is refused on every call, not answered for the new job 1.
+    let old = format!("1@{:016x}", before.coordinator_instance);
+    for command in
+        [["fetch", &old, "-o", &theirs.display().to_string()].as_slice(), &["watch", &old], &["cancel", &old]]
+    {
+        let output = farm.farm(command);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(!output.status.success() && stderr.contains("job 1 is gone"), "{command:?}: {stderr}");
+    }
 }
 
 #[test]

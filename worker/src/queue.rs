@@ -3,6 +3,10 @@
 //! The connection pushes leases in; render threads pop them (blocking while it is empty). Cancelling a job
 //! removes its waiting tiles at once and marks it, so a thread rendering one of its tiles throws the result
 //! away; the heartbeat's list of lost leases removes single tiles the same way.
+//!
+//! Leases belong to one coordinator instance (its job ids are unique only within it): a rendered tile travels
+//! as [`Finished`], tagged with the instance that leased it, and a worker that joins another instance
+//! ([`WorkQueue::serve_instance`]) forgets the revoked jobs and lost leases it knew by id.
 
 use std::collections::{HashSet, VecDeque};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
@@ -10,7 +14,7 @@ use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
 use farm_core::render::PreparedScene;
 use farm_core::scene::RenderSettings;
 use farm_proto::blob::SceneHash;
-use farm_proto::pb::{LeaseRef, TileLease};
+use farm_proto::pb::{LeaseRef, TileLease, TileResult};
 use farm_proto::samples::SampleFormat;
 
 /// What every tile of one job needs.
@@ -18,6 +22,8 @@ use farm_proto::samples::SampleFormat;
 pub struct JobContext {
     /// The job's id.
     pub id: u64,
+    /// The coordinator instance that leased the job's tiles: the job id means this job only there.
+    pub instance: u64,
     /// Its prepared scene.
     pub scene: Arc<PreparedScene>,
     /// The scene's hash, so a thread knows when its scratch space belongs to another scene.
@@ -26,6 +32,17 @@ pub struct JobContext {
     pub settings: RenderSettings,
     /// The samples results carry.
     pub format: SampleFormat,
+}
+
+/// A rendered tile on its way back, with the coordinator instance whose lease it answers: a session joined to
+/// another instance (the coordinator restarted without its store) drops it, since there the same (job, tile,
+/// attempt) may name another job's tile.
+#[derive(Debug)]
+pub struct Finished {
+    /// The instance that leased the tile.
+    pub instance: u64,
+    /// The tile's result.
+    pub result: TileResult,
 }
 
 /// One leased tile with its job.
@@ -57,6 +74,8 @@ struct QueueState {
     lost: HashSet<(u64, u32, u32)>,
     /// Set at shutdown: threads stop once the queue is empty.
     closed: bool,
+    /// The coordinator instance `revoked` and `lost` speak of (0 before the first join).
+    instance: u64,
 }
 
 /// The queue, shared by the connection and the render threads.
@@ -147,6 +166,19 @@ impl WorkQueue {
             }
         }
         dropped
+    }
+
+    /// Records the coordinator instance a new session joined; another one than before makes the job ids known
+    /// so far meaningless, so the revoked jobs and lost leases are forgotten. Returns whether it changed.
+    pub fn serve_instance(&self, instance: u64) -> bool {
+        let mut state = self.lock();
+        if state.instance == instance {
+            return false;
+        }
+        state.instance = instance;
+        state.revoked.clear();
+        state.lost.clear();
+        true
     }
 
     /// Drops every waiting lease (the connection broke: the coordinator hands them to others).

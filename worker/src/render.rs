@@ -11,13 +11,13 @@ use farm_proto::blob::SceneHash;
 use farm_proto::pb::TileResult;
 use tokio::sync::mpsc::UnboundedSender;
 
-use crate::queue::{Assignment, WorkQueue};
+use crate::queue::{Assignment, Finished, WorkQueue};
 
 /// Starts `threads` render threads.
 pub fn spawn_threads(
     threads: usize,
     queue: &Arc<WorkQueue>,
-    results: &UnboundedSender<TileResult>,
+    results: &UnboundedSender<Finished>,
 ) -> std::io::Result<Vec<JoinHandle<()>>> {
     (0..threads.max(1))
         .map(|index| {
@@ -28,7 +28,7 @@ pub fn spawn_threads(
 }
 
 /// One thread's life: until the queue closes.
-fn render_loop(queue: &WorkQueue, results: &UnboundedSender<TileResult>) {
+fn render_loop(queue: &WorkQueue, results: &UnboundedSender<Finished>) {
     let mut scratch: Option<(SceneHash, RayScratch)> = None;
     while let Some(assignment) = queue.pop() {
         let lease = assignment.lease_ref();
@@ -37,7 +37,8 @@ fn render_loop(queue: &WorkQueue, results: &UnboundedSender<TileResult>) {
             continue;
         }
         let result = render(&assignment, &mut scratch);
-        if queue.finish(&lease) && results.send(result).is_err() {
+        let finished = Finished { instance: assignment.job.instance, result };
+        if queue.finish(&lease) && results.send(finished).is_err() {
             return;
         }
     }

@@ -34,7 +34,7 @@ use tonic::{Code, Streaming};
 
 use crate::config::WorkerConfig;
 use crate::error::WorkerError;
-use crate::queue::{Assignment, JobContext, WorkQueue};
+use crate::queue::{Assignment, Finished, JobContext, WorkQueue};
 use crate::render::spawn_threads;
 use crate::scene_cache::SceneCache;
 
@@ -70,7 +70,8 @@ pub async fn run(
     let mut scenes = SceneCache::new(config.scene_cache);
     let mut backoff = Duration::from_millis(100);
     let outcome = loop {
-        let mut session = Session { config: &config, queue: &queue, scenes: &mut scenes, jobs: HashMap::new() };
+        let mut session =
+            Session { config: &config, queue: &queue, scenes: &mut scenes, jobs: HashMap::new(), instance: 0 };
         let mut stop_signal = stopped.clone();
         let outcome = session.run(&mut finished, &mut stop_signal, &mut backoff, &joined).await;
         joined.send_replace(false);
@@ -107,6 +108,9 @@ struct Session<'a> {
     scenes: &'a mut SceneCache,
     /// The jobs this session has leases of.
     jobs: HashMap<u64, Arc<JobContext>>,
+    /// The coordinator instance this session joined (its welcome says): results of leases from another instance
+    /// are dropped, not sent.
+    instance: u64,
 }
 
 /// Aborts the heartbeat task when the session ends, however it ends.
@@ -125,7 +129,7 @@ impl Session<'_> {
     /// Connects, joins and works until the connection breaks (an error) or shutdown (`Ok`).
     async fn run(
         &mut self,
-        finished: &mut UnboundedReceiver<TileResult>,
+        finished: &mut UnboundedReceiver<Finished>,
         stop: &mut watch::Receiver<bool>,
         backoff: &mut Duration,
         joined: &watch::Sender<bool>,
@@ -150,6 +154,10 @@ impl Session<'_> {
         *backoff = Duration::from_millis(100);
         joined.send_replace(true);
         let worker_id = welcome.worker_id;
+        self.instance = welcome.coordinator_instance;
+        if self.queue.serve_instance(self.instance) && self.instance != 0 {
+            tracing::debug!(instance = %format!("{:016x}", self.instance), "serving a new coordinator instance");
+        }
         tracing::info!(worker_id, coordinator = %url, threads = self.config.threads, lease_timeout_ms = welcome.lease_timeout_ms, "joined");
         let interval = Duration::from_millis(u64::from(welcome.heartbeat_interval_ms.max(10)));
         let _heartbeat =
@@ -165,7 +173,7 @@ impl Session<'_> {
         client: &mut WorkerClient<AuthChannel>,
         worker_id: u64,
         events: &mut Streaming<WorkerEvent>,
-        finished: &mut UnboundedReceiver<TileResult>,
+        finished: &mut UnboundedReceiver<Finished>,
         stop: &mut watch::Receiver<bool>,
     ) -> Result<(), WorkerError> {
         let target = self.config.target_leases();
@@ -182,7 +190,7 @@ impl Session<'_> {
                 if pending.is_empty() {
                     oldest = Instant::now();
                 }
-                pending.push(result);
+                pending.extend(self.ours(result));
             }
             let want = target.saturating_sub(self.queue.outstanding());
             let bytes: usize = pending.iter().map(|result| result.samples.len()).sum();
@@ -236,7 +244,7 @@ impl Session<'_> {
                     if pending.is_empty() {
                         oldest = Instant::now();
                     }
-                    pending.push(result);
+                    pending.extend(self.ours(result));
                 }
                 _ = tokio::time::sleep_until((oldest + MAX_RESULT_DELAY).into()), if !pending.is_empty() => {}
                 _ = tokio::time::sleep(IDLE_POLL), if idle && pending.is_empty() => idle = false,
@@ -251,7 +259,7 @@ impl Session<'_> {
         &mut self,
         client: &mut WorkerClient<AuthChannel>,
         worker_id: u64,
-        finished: &mut UnboundedReceiver<TileResult>,
+        finished: &mut UnboundedReceiver<Finished>,
         mut pending: Vec<TileResult>,
     ) -> Result<(), WorkerError> {
         let released = self.queue.take_waiting();
@@ -265,7 +273,7 @@ impl Session<'_> {
         let deadline = tokio::time::Instant::now() + WorkerConfig::STOP_GRACE;
         loop {
             while let Ok(result) = finished.try_recv() {
-                pending.push(result);
+                pending.extend(self.ours(result));
             }
             while !pending.is_empty() || first.is_some() {
                 let results = take_batch(&mut pending);
@@ -277,7 +285,7 @@ impl Session<'_> {
             }
             // The channel closes when the last render thread, out of leases, has exited.
             match tokio::time::timeout_at(deadline, finished.recv()).await {
-                Ok(Some(result)) => pending.push(result),
+                Ok(Some(result)) => pending.extend(self.ours(result)),
                 Ok(None) => break,
                 Err(_) => {
                     tracing::warn!(
@@ -367,7 +375,22 @@ impl Session<'_> {
             Ok(scene) => scene,
             Err(error) => return Ok(Err(format!("the worker cannot decode the scene: {error}"))),
         };
-        Ok(Ok(JobContext { id: info.job_id, scene, scene_hash: hash, settings, format }))
+        Ok(Ok(JobContext { id: info.job_id, instance: self.instance, scene, scene_hash: hash, settings, format }))
+    }
+
+    /// A rendered tile's result if it answers a lease of this session's coordinator instance. One leased by an
+    /// instance that has since restarted without its store is dropped: there, its (job, tile, attempt) may name
+    /// another job's tile. A restart with the store keeps the instance, and so the result.
+    fn ours(&self, finished: Finished) -> Option<TileResult> {
+        if finished.instance == self.instance {
+            return Some(finished.result);
+        }
+        tracing::info!(
+            job = finished.result.job_id,
+            tile = finished.result.tile,
+            "dropping a tile rendered for a coordinator instance that has restarted without its job store"
+        );
+        None
     }
 }
 

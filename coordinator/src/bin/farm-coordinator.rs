@@ -163,7 +163,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     let config = CoordinatorConfig {
         scene_cache_entries: cli.scene_cache,
         default_tile_size: cli.tile_size,
-        data_dir: cli.data_dir,
+        data_dir: cli.data_dir.clone(),
         keep_results: cli.keep_results as usize,
         limits: cli.limits.limits(),
         ..CoordinatorConfig::with_lease_timeout(Duration::from_millis(cli.lease_timeout_ms))
@@ -203,6 +203,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             token = token.is_some(),
             tls = tls.is_some(),
             metrics = ?metrics_address,
+            jobs_survive_restart = cli.data_dir.is_some(),
             "coordinator started"
         );
         let options = ServeOptions { token, tls, metrics };

@@ -6,6 +6,7 @@ use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use farm_coordinator::client::connect::DEFAULT_COORDINATOR;
 use farm_coordinator::client::fetch::{self, FetchArgs};
+use farm_coordinator::client::job_ref::JobRef;
 use farm_coordinator::client::jobs::{self, state_name};
 use farm_coordinator::client::progress::require_done;
 use farm_coordinator::client::submit::{self, SubmitArgs, SubmitOutcome};
@@ -110,7 +111,7 @@ enum Command {
         /// Jobs with a higher priority get tiles first; equal priorities run in submission order.
         #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
         priority: i32,
-        /// Queue the job, print its id and return; collect it later with `farm fetch ID -o OUT`.
+        /// Queue the job, print its reference (ID@INSTANCE) and return; collect it later with `farm fetch JOB -o OUT`.
         #[arg(long)]
         detach: bool,
         #[command(flatten)]
@@ -123,15 +124,15 @@ enum Command {
     },
     /// Follows a job with a progress bar until it finishes.
     Watch {
-        /// The job's id.
-        id: u64,
+        /// The job: ID@INSTANCE as `farm submit --detach` prints it, or the ID `farm jobs` lists.
+        id: JobRef,
         #[command(flatten)]
         farm: FarmArgs,
     },
     /// Waits for a job to finish and writes its image.
     Fetch {
-        /// The job's id.
-        id: u64,
+        /// The job: ID@INSTANCE as `farm submit --detach` prints it, or the ID `farm jobs` lists.
+        id: JobRef,
         /// The image to write; its extension must match the job's format (.png or .exr).
         #[arg(short, long, default_value = "render.png")]
         output: PathBuf,
@@ -140,8 +141,8 @@ enum Command {
     },
     /// Cancels a job: its tiles are no longer handed out, and its workers drop them at once.
     Cancel {
-        /// The job's id.
-        id: u64,
+        /// The job: ID@INSTANCE as `farm submit --detach` prints it, or the ID `farm jobs` lists.
+        id: JobRef,
         #[command(flatten)]
         farm: FarmArgs,
     },
@@ -263,16 +264,18 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Jobs { farm } => print!("{}", jobs::format_listing(&block_on(jobs::list(&farm.dial()?))?)),
         Command::Watch { id, farm } => {
             let status = block_on(jobs::watch(&farm.dial()?, id))?;
+            let id = id.id;
             println!("job {id}: {}, {}/{} tiles", state_name(status.state()), status.tiles_done, status.tiles_total);
             require_done(&status)?;
         }
         Command::Fetch { id, output, farm } => {
             let args = FetchArgs { coordinator: farm.dial()?, job: id, output };
             let bytes = block_on(fetch::run(&args))?;
-            println!("job {id}: wrote {} ({bytes} bytes)", args.output.display());
+            println!("job {}: wrote {} ({bytes} bytes)", id.id, args.output.display());
         }
         Command::Cancel { id, farm } => {
             let state = block_on(jobs::cancel(&farm.dial()?, id))?;
+            let id = id.id;
             match state {
                 farm_proto::pb::JobState::Cancelled => println!("job {id} cancelled"),
                 other => println!("job {id} had finished already: {}", state_name(other)),

@@ -16,6 +16,7 @@ use farm_proto::pb::{FetchRequest, JobState, JobStatus, OutputFormat, WatchReque
 use tonic::{Code, Status};
 
 use super::connect::{connect, status_error, Client};
+use super::job_ref::JobRef;
 use super::progress::{follow, require_done};
 
 /// How long the client waits for an unavailable coordinator to come back.
@@ -33,7 +34,7 @@ pub struct FetchArgs {
     /// The coordinator, and how to reach it.
     pub coordinator: Dial,
     /// The job.
-    pub job: u64,
+    pub job: JobRef,
     /// Where to write the image.
     pub output: PathBuf,
 }
@@ -73,10 +74,10 @@ fn coordinator_away(status: &Status) -> bool {
 }
 
 /// Asks for the job's first status once.
-async fn probe(client: &mut Client, id: u64) -> Probe {
+async fn probe(client: &mut Client, job: JobRef) -> Probe {
     let classify =
         |status: Status| if coordinator_away(&status) { Probe::Unavailable(status) } else { Probe::Refused(status) };
-    let mut stream = match client.watch(WatchRequest { job_id: id }).await {
+    let mut stream = match client.watch(WatchRequest { job_id: job.id, coordinator_instance: job.instance }).await {
         Ok(response) => response.into_inner(),
         Err(status) => return classify(status),
     };
@@ -111,7 +112,7 @@ impl Outage {
     }
 
     /// The coordinator is unavailable: waits, or gives up with `status` once patience is spent.
-    async fn wait(&mut self, status: Status, job: u64) -> anyhow::Result<()> {
+    async fn wait(&mut self, status: Status, job: JobRef) -> anyhow::Result<()> {
         let since = *self.since.get_or_insert_with(|| {
             eprintln!("farm: lost the coordinator ({}); retrying, job {job} goes on", status.message());
             Instant::now()
@@ -125,25 +126,26 @@ impl Outage {
     }
 }
 
-/// Follows job `id` until it finishes, like [`follow`], riding out a coordinator that goes away and comes
-/// back (UNAVAILABLE); any other error is reported at once.
-pub async fn follow_reconnecting(client: &mut Client, id: u64) -> anyhow::Result<JobStatus> {
+/// Follows `job` until it finishes, like [`follow`], riding out a coordinator that goes away and comes back
+/// (UNAVAILABLE); any other error is reported at once, among them a coordinator that came back as another
+/// instance and so no longer has the job.
+pub async fn follow_reconnecting(client: &mut Client, job: JobRef) -> anyhow::Result<JobStatus> {
     let mut outage = Outage::new();
     let mut breaks = 0;
     loop {
-        let error = match follow(client, id).await {
+        let error = match follow(client, job).await {
             Ok(status) => return Ok(status),
             Err(error) => error,
         };
         // The error's text does not carry the status code: ask again, and look at the code.
         loop {
-            match probe(client, id).await {
+            match probe(client, job).await {
                 Probe::Finished(status) => return Ok(status),
                 Probe::Answering => {
                     outage.over();
                     break;
                 }
-                Probe::Unavailable(status) => outage.wait(status, id).await?,
+                Probe::Unavailable(status) => outage.wait(status, job).await?,
                 Probe::Refused(status) => return Err(status_error(status)),
             }
         }
@@ -178,7 +180,7 @@ pub fn check_extension(path: &Path, status: Option<&JobStatus>) -> anyhow::Resul
 /// Downloads the finished job's file to `path` (through a temporary file beside it, so an interrupted download
 /// leaves no half image under the real name); returns its size. A download the coordinator's going away broke
 /// is started again once it is back.
-pub async fn download(client: &mut Client, job: u64, path: &Path) -> anyhow::Result<u64> {
+pub async fn download(client: &mut Client, job: JobRef, path: &Path) -> anyhow::Result<u64> {
     let mut outage = Outage::new();
     loop {
         match download_once(client, job, path).await {
@@ -205,8 +207,9 @@ impl From<anyhow::Error> for Failure {
 }
 
 /// One download attempt.
-async fn download_once(client: &mut Client, job: u64, path: &Path) -> Result<u64, Failure> {
-    let mut stream = client.fetch(FetchRequest { job_id: job }).await.map_err(Failure::Status)?.into_inner();
+async fn download_once(client: &mut Client, job: JobRef, path: &Path) -> Result<u64, Failure> {
+    let request = FetchRequest { job_id: job.id, coordinator_instance: job.instance };
+    let mut stream = client.fetch(request).await.map_err(Failure::Status)?.into_inner();
     let partial = path
         .with_extension(format!("{}.part", path.extension().and_then(|extension| extension.to_str()).unwrap_or("out")));
     let mut file = std::fs::File::create(&partial).with_context(|| format!("creating {}", partial.display()))?;

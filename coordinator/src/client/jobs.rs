@@ -4,6 +4,7 @@ use farm_proto::dial::Dial;
 use farm_proto::pb::{CancelRequest, JobState, JobStatus, ListJobsRequest, ListJobsResponse};
 
 use super::connect::{connect, status_error};
+use super::job_ref::JobRef;
 use super::progress::follow;
 
 /// The coordinator's jobs and counters.
@@ -15,6 +16,15 @@ pub async fn list(coordinator: &Dial) -> anyhow::Result<ListJobsResponse> {
 /// The listing as `farm jobs` prints it: a table, then the counters on one line.
 pub fn format_listing(listing: &ListJobsResponse) -> String {
     let mut text = format!(
+        "coordinator instance {:016x}: jobs {}\n",
+        listing.coordinator_instance,
+        if listing.jobs_survive_restart {
+            "survive a restart (--data-dir)"
+        } else {
+            "are lost on a restart (no --data-dir)"
+        }
+    );
+    text += &format!(
         "{:>5}  {:<10} {:>15} {:>8} {:>12} {:>5} {:>8}  {}\n",
         "ID", "STATE", "TILES", "WORKERS", "SIZE", "SPP", "PRIORITY", "SCENE"
     );
@@ -58,15 +68,16 @@ pub fn format_listing(listing: &ListJobsResponse) -> String {
 }
 
 /// Follows a job until it finishes, with a progress bar; returns its last status.
-pub async fn watch(coordinator: &Dial, job: u64) -> anyhow::Result<JobStatus> {
+pub async fn watch(coordinator: &Dial, job: JobRef) -> anyhow::Result<JobStatus> {
     let mut client = connect(coordinator).await?;
     follow(&mut client, job).await
 }
 
 /// Cancels a job; returns its state afterwards.
-pub async fn cancel(coordinator: &Dial, job: u64) -> anyhow::Result<JobState> {
+pub async fn cancel(coordinator: &Dial, job: JobRef) -> anyhow::Result<JobState> {
     let mut client = connect(coordinator).await?;
-    let response = client.cancel(CancelRequest { job_id: job }).await.map_err(status_error)?.into_inner();
+    let request = CancelRequest { job_id: job.id, coordinator_instance: job.instance };
+    let response = client.cancel(request).await.map_err(status_error)?.into_inner();
     Ok(response.state())
 }
 

@@ -6,9 +6,11 @@
 //! - [`progress`]: following a job with a progress bar (tiles done, workers active, time left).
 //! - [`fetch`]: downloading a finished job's image file.
 //! - [`jobs`]: listing and cancelling jobs.
+//! - [`job_ref`]: how a client names a job (`ID@INSTANCE`), so a restarted coordinator cannot answer for another.
 
 pub mod connect;
 pub mod fetch;
+pub mod job_ref;
 pub mod jobs;
 pub mod progress;
 pub mod submit;

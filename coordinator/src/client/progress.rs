@@ -8,10 +8,12 @@ use farm_proto::pb::{JobState, JobStatus, WatchRequest};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::connect::{status_error, Client};
+use super::job_ref::JobRef;
 
-/// Follows job `id` until it finishes; returns its last status.
-pub async fn follow(client: &mut Client, id: u64) -> anyhow::Result<JobStatus> {
-    let mut stream = client.watch(WatchRequest { job_id: id }).await.map_err(status_error)?.into_inner();
+/// Follows `job` until it finishes; returns its last status.
+pub async fn follow(client: &mut Client, job: JobRef) -> anyhow::Result<JobStatus> {
+    let request = WatchRequest { job_id: job.id, coordinator_instance: job.instance };
+    let mut stream = client.watch(request).await.map_err(status_error)?.into_inner();
     let bar = ProgressBar::hidden();
     bar.set_draw_target(indicatif::ProgressDrawTarget::stderr());
     bar.set_style(
@@ -41,7 +43,7 @@ pub async fn follow(client: &mut Client, id: u64) -> anyhow::Result<JobStatus> {
     bar.finish_and_clear();
     match last {
         Some(status) => Ok(status),
-        None => bail!("the coordinator ended the watch of job {id} without a status"),
+        None => bail!("the coordinator ended the watch of job {} without a status", job.id),
     }
 }
 

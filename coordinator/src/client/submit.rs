@@ -17,6 +17,7 @@ use farm_proto::CHUNK_BYTES;
 
 use super::connect::{connect, status_error};
 use super::fetch::{download, follow_reconnecting};
+use super::job_ref::JobRef;
 use super::progress::require_done;
 
 /// What `farm submit` was asked.
@@ -43,12 +44,12 @@ pub struct SubmitArgs {
 /// What happened, for the summary line.
 #[derive(Debug, Clone)]
 pub enum SubmitOutcome {
-    /// `--detach`: the job's id.
-    Queued(u64),
+    /// `--detach`: the job, to name in later commands.
+    Queued(JobRef),
     /// The image was written.
     Written {
-        /// The job's id.
-        job: u64,
+        /// The job.
+        job: JobRef,
         /// The summary line.
         summary: String,
     },
@@ -90,6 +91,7 @@ pub async fn run(args: &SubmitArgs) -> anyhow::Result<SubmitOutcome> {
         eprintln!("farm: warning: {warning}");
     }
     let id = response.job_id;
+    let job = JobRef::new(id, response.coordinator_instance);
     if let Some(status) = &response.status {
         eprintln!(
             "farm: job {id} queued: {}x{} at {} spp, {} tiles of {} px; scene {} ({upload_bytes} bytes uploaded)",
@@ -102,17 +104,17 @@ pub async fn run(args: &SubmitArgs) -> anyhow::Result<SubmitOutcome> {
         );
     }
     if args.detach {
-        return Ok(SubmitOutcome::Queued(id));
+        return Ok(SubmitOutcome::Queued(job));
     }
     let followed = tokio::select! {
-        status = follow_reconnecting(&mut client, id) => status?,
+        status = follow_reconnecting(&mut client, job) => status?,
         _ = tokio::signal::ctrl_c() => bail!(
-            "interrupted; job {id} goes on: `farm fetch {id} -o {}` collects it, `farm cancel {id}` stops it",
+            "interrupted; job {id} goes on: `farm fetch {job} -o {}` collects it, `farm cancel {job}` stops it",
             args.output.display()
         ),
     };
     require_done(&followed)?;
-    let bytes = download(&mut client, id, &args.output).await?;
+    let bytes = download(&mut client, job, &args.output).await?;
     let seconds = followed.render_s.max(1e-9);
     let summary = format!(
         "job {id}: {}x{} at {} spp, {} tiles; {:.1} Mrays rendered in {:.3} s = {:.2} Mrays/s; job {:.3} s \
@@ -128,7 +130,7 @@ pub async fn run(args: &SubmitArgs) -> anyhow::Result<SubmitOutcome> {
         started.elapsed().as_secs_f64(),
         args.output.display(),
     );
-    Ok(SubmitOutcome::Written { job: id, summary })
+    Ok(SubmitOutcome::Written { job, summary })
 }
 
 /// The upload stream: the spec, then every file in the spec's order in chunks of at most [`CHUNK_BYTES`].

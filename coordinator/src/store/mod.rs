@@ -139,6 +139,10 @@ pub enum Change {
 pub trait JobStore: Send + Sync + Debug {
     /// Whether anything is kept: false for [`NullStore`], so callers can skip building changes.
     fn durable(&self) -> bool;
+    /// The coordinator instance whose job ids this store holds: job ids are unique only within an instance, and
+    /// clients name the instance with every call about a job (proto/farm.proto, `coordinator_instance`). A
+    /// durable store keeps it, so the ids it holds stay valid across restarts; [`NullStore`] draws a new one.
+    fn instance(&self) -> InstanceId;
     /// Applies `changes` in one transaction: all of them or none.
     fn apply(&self, changes: &[&Change]) -> Result<(), StoreError>;
     /// Every job, by id, with the finished tiles of the unfinished ones.
@@ -151,13 +155,47 @@ pub trait JobStore: Send + Sync + Debug {
     fn tile(&self, job: JobId, tile: u32) -> Result<Option<Vec<u8>>, StoreError>;
 }
 
+/// A coordinator instance's id: never 0, which on the wire names no instance.
+pub type InstanceId = u64;
+
+/// A new instance id, from the standard library's per-process random hash keys (seeded by the operating system)
+/// mixed with the time: unique across restarts and machines for all practical purposes.
+pub fn new_instance_id() -> InstanceId {
+    use std::hash::{BuildHasher, Hasher};
+    let mut hasher = std::collections::hash_map::RandomState::new().build_hasher();
+    let since_epoch = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap_or_default();
+    hasher.write_u128(since_epoch.as_nanos());
+    hasher.write_u32(std::process::id());
+    hasher.finish().max(1)
+}
+
 /// The store of a coordinator without `--data-dir`: nothing is kept, nothing is found.
-#[derive(Debug, Default)]
-pub struct NullStore;
+#[derive(Debug)]
+pub struct NullStore {
+    /// This process's instance id: jobs die with the process, so their ids must not be taken for the next one's.
+    instance: InstanceId,
+}
+
+impl NullStore {
+    /// A store for one run of the coordinator, with a new instance id.
+    pub fn new() -> NullStore {
+        NullStore { instance: new_instance_id() }
+    }
+}
+
+impl Default for NullStore {
+    fn default() -> NullStore {
+        NullStore::new()
+    }
+}
 
 impl JobStore for NullStore {
     fn durable(&self) -> bool {
         false
+    }
+
+    fn instance(&self) -> InstanceId {
+        self.instance
     }
 
     fn apply(&self, _changes: &[&Change]) -> Result<(), StoreError> {

@@ -24,7 +24,7 @@ impl Farm {
     pub fn open(config: CoordinatorConfig) -> Result<Arc<Farm>, StoreError> {
         let store: Arc<dyn JobStore> = match &config.data_dir {
             Some(dir) => Arc::new(SqliteStore::open(Path::new(dir))?),
-            None => Arc::new(NullStore),
+            None => Arc::new(NullStore::new()),
         };
         let stored = store.jobs()?;
         let farm = Farm::with_store(config, store);

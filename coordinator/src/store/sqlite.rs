@@ -17,7 +17,7 @@ use farm_proto::pb::OutputFormat;
 use farm_proto::samples::SampleFormat;
 use rusqlite::{params, Connection, OptionalExtension};
 
-use super::{Change, JobRecord, JobStore, StoreError, StoredJob, TileRecord};
+use super::{new_instance_id, Change, InstanceId, JobRecord, JobStore, StoreError, StoredJob, TileRecord};
 use crate::jobs::{JobId, JobState};
 use crate::scene_cache::BundleHash;
 
@@ -44,6 +44,10 @@ CREATE TABLE IF NOT EXISTS tiles (
 CREATE TABLE IF NOT EXISTS results (job INTEGER PRIMARY KEY, file BLOB NOT NULL);
 ";
 
+/// Added to layout 1 without a version change (a database without it gets it, and a new instance id, on open):
+/// the coordinator instance whose job ids the database holds.
+const META: &str = "CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value INTEGER NOT NULL);";
+
 /// The SQLite job store.
 #[derive(Debug)]
 pub struct SqliteStore {
@@ -51,6 +55,8 @@ pub struct SqliteStore {
     writer: Mutex<Connection>,
     /// A second connection for reads, which WAL mode lets run while a commit is in progress.
     reader: Mutex<Connection>,
+    /// The instance id kept in the `meta` table: the same for every coordinator that opens this database.
+    instance: InstanceId,
 }
 
 impl SqliteStore {
@@ -83,9 +89,24 @@ impl SqliteStore {
                 )))
             }
         }
+        writer.execute_batch(META).map_err(open_error)?;
+        // SQLite integers are signed: the id is stored as the same 64 bits.
+        writer
+            .execute(
+                "INSERT OR IGNORE INTO meta (key, value) VALUES ('instance', ?1)",
+                params![new_instance_id() as i64],
+            )
+            .map_err(open_error)?;
+        let stored: i64 = writer
+            .query_row("SELECT value FROM meta WHERE key = 'instance'", [], |row| row.get(0))
+            .map_err(open_error)?;
+        let instance = stored as InstanceId;
+        if instance == 0 {
+            return Err(StoreError::Corrupt("the coordinator instance id 0, which names no instance".into()));
+        }
         let reader = Connection::open(&path).map_err(open_error)?;
         reader.busy_timeout(BUSY_TIMEOUT).map_err(open_error)?;
-        Ok(SqliteStore { writer: Mutex::new(writer), reader: Mutex::new(reader) })
+        Ok(SqliteStore { writer: Mutex::new(writer), reader: Mutex::new(reader), instance })
     }
 
     /// A connection, taken over if a panic poisoned its lock (SQLite rolls back what the panic left open).
@@ -112,6 +133,10 @@ fn parse_hash(bytes: &[u8]) -> Result<BundleHash, StoreError> {
 impl JobStore for SqliteStore {
     fn durable(&self) -> bool {
         true
+    }
+
+    fn instance(&self) -> InstanceId {
+        self.instance
     }
 
     fn apply(&self, changes: &[&Change]) -> Result<(), StoreError> {
@@ -286,7 +311,7 @@ mod tests {
 
     use super::SqliteStore;
     use crate::jobs::JobState;
-    use crate::store::{Change, JobRecord, JobStore, TileRecord};
+    use crate::store::{Change, JobRecord, JobStore, NullStore, TileRecord};
 
     fn temp_dir(name: &str) -> std::path::PathBuf {
         let dir = std::env::temp_dir().join(format!("farm-store-{}-{name}", std::process::id()));
@@ -344,5 +369,19 @@ mod tests {
         assert_eq!(restored.files, bundle.files);
         assert!(store.bundle(&[0; 32]).ok().flatten().is_none());
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn the_instance_id_is_kept_by_the_database_and_new_for_a_new_one() {
+        let (dir, other) = (temp_dir("instance"), temp_dir("instance-other"));
+        let first = SqliteStore::open(&dir).unwrap_or_else(|error| panic!("{error}")).instance();
+        let again = SqliteStore::open(&dir).unwrap_or_else(|error| panic!("{error}")).instance();
+        let fresh = SqliteStore::open(&other).unwrap_or_else(|error| panic!("{error}")).instance();
+        assert_ne!(first, 0, "0 names no instance on the wire");
+        assert_eq!(first, again, "a restarted coordinator keeps its jobs' instance");
+        assert_ne!(first, fresh, "another database is another instance");
+        assert_ne!(NullStore::new().instance(), NullStore::new().instance(), "each run without a store is new");
+        let _ = std::fs::remove_dir_all(&dir);
+        let _ = std::fs::remove_dir_all(&other);
     }
 }
