@@ -18,6 +18,9 @@ use tonic_health::pb::HealthCheckRequest;
 
 /// The environment variable holding the token when neither `--token` nor `--token-file` is given.
 pub const TOKEN_ENV: &str = "FARM_TOKEN";
+/// The environment variable naming the CA file when `--tls-ca` is not given, so that the commands the CLI
+/// prints as hints work as printed on a TLS farm.
+pub const TLS_CA_ENV: &str = "FARM_TLS_CA";
 
 /// How often an HTTP/2 PING goes out on a connection that has been quiet this long, on both sides. With
 /// [`KEEPALIVE_TIMEOUT`] it bounds how long a peer that vanished without closing its connection (a frozen
@@ -31,6 +34,8 @@ pub const KEEPALIVE_TIMEOUT: Duration = Duration::from_secs(3);
 pub const TCP_KEEPALIVE: Duration = Duration::from_secs(30);
 /// How long dialling may take before the coordinator counts as unreachable.
 const CONNECT_TIMEOUT: Duration = Duration::from_secs(10);
+/// The first bytes an HTTP/2 client sends (RFC 9113, section 3.4), for the probe of an `http://` coordinator.
+const HTTP2_PREFACE: &[u8] = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n";
 
 /// Why a coordinator could not be dialled, or a token not read.
 #[derive(Debug, thiserror::Error)]
@@ -44,7 +49,7 @@ pub enum DialError {
         reason: String,
     },
     /// A CA certificate was given for a plain-text URL, which would silently not use it.
-    #[error("--tls-ca is given but {url} is not an https:// URL")]
+    #[error("--tls-ca (or FARM_TLS_CA) is given but {url} is not an https:// URL")]
     CaWithoutTls {
         /// The URL given.
         url: String,
@@ -56,6 +61,32 @@ pub enum DialError {
         url: String,
         /// rustls's reason.
         reason: String,
+    },
+    /// An `http://` URL names a coordinator that speaks TLS.
+    #[error("the coordinator at {url} speaks TLS: use {https} (with --tls-ca CA.pem, or FARM_TLS_CA, if its certificate is signed by your own CA)")]
+    SpeaksTls {
+        /// The URL given.
+        url: String,
+        /// The same address with `https://`.
+        https: String,
+    },
+    /// An `https://` URL names a coordinator that answers in plain text.
+    #[error("the coordinator at {url} does not speak TLS (it answered the TLS handshake in plain text): use {http}")]
+    PlainText {
+        /// The URL given.
+        url: String,
+        /// The same address with `http://`.
+        http: String,
+    },
+    /// The coordinator's certificate was refused: signed by a CA this client does not trust, or for another name.
+    #[error("the coordinator at {url} has a certificate this client does not accept ({reason}): {fix}")]
+    Certificate {
+        /// The URL given.
+        url: String,
+        /// rustls's reason.
+        reason: String,
+        /// What to do about it.
+        fix: &'static str,
     },
     /// The coordinator did not answer, or the TLS handshake failed.
     #[error("cannot reach the coordinator at {url}: {reason}")]
@@ -206,14 +237,45 @@ impl Dial {
     }
 
     /// A connected channel that sends the token with every call (so an unreachable coordinator is the first
-    /// error, and a wrong token the first call's).
+    /// error, and a wrong token the first call's). TLS mistakes are told apart, each naming its fix: `http://`
+    /// for a TLS coordinator (found by a probe, since HTTP/2 over plain TCP only fails at the first call, with a
+    /// protocol error), `https://` for a plain one, and an untrusted certificate.
     pub async fn connect(&self) -> Result<AuthChannel, DialError> {
-        let channel = self
-            .endpoint()?
-            .connect()
-            .await
-            .map_err(|error| DialError::Unreachable { url: self.url.clone(), reason: error_chain(&error) })?;
+        let endpoint = self.endpoint()?;
+        if endpoint.uri().scheme_str() == Some("http") && speaks_tls(endpoint.uri()).await {
+            let https = self.url.replacen("http://", "https://", 1);
+            return Err(DialError::SpeaksTls { url: self.url.clone(), https });
+        }
+        let channel = endpoint.connect().await.map_err(|error| self.connect_error(&error))?;
         Ok(InterceptedService::new(channel, self.bearer()))
+    }
+
+    /// Why connecting failed, told apart by the TLS error in its causes.
+    fn connect_error(&self, error: &(dyn std::error::Error + 'static)) -> DialError {
+        let url = self.url.clone();
+        match tls_error(error) {
+            Some(rustls::Error::InvalidMessage(_)) => {
+                DialError::PlainText { http: url.replacen("https://", "http://", 1), url }
+            }
+            Some(rustls::Error::InvalidCertificate(reason)) => {
+                let fix = match reason {
+                    rustls::CertificateError::UnknownIssuer | rustls::CertificateError::BadSignature => {
+                        if self.tls_ca.is_some() {
+                            "--tls-ca (or FARM_TLS_CA) names another CA than the one that signed it"
+                        } else {
+                            "pass --tls-ca CA.pem (or set FARM_TLS_CA) naming the CA that signed it"
+                        }
+                    }
+                    rustls::CertificateError::NotValidForName
+                    | rustls::CertificateError::NotValidForNameContext { .. } => {
+                        "connect by a name or address the certificate was issued for"
+                    }
+                    _ => "check the coordinator's certificate and --tls-ca",
+                };
+                DialError::Certificate { url, reason: format!("{reason:?}"), fix }
+            }
+            _ => DialError::Unreachable { url, reason: error_chain(error) },
+        }
     }
 
     /// The interceptor that adds this dial's token.
@@ -240,6 +302,44 @@ pub async fn health_check(dial: &Dial, timeout: Duration) -> Result<(), String> 
         Ok(outcome) => outcome,
         Err(_) => Err(format!("{} did not answer within {} s", dial.url, timeout.as_secs_f64())),
     }
+}
+
+/// Whether the server at `uri` answers an HTTP/2 preface with a TLS record (an alert or a handshake): a TLS
+/// server reached with `http://`. Any failure to ask says no, leaving the report to the real connection.
+async fn speaks_tls(uri: &tonic::codegen::http::Uri) -> bool {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let Some(authority) = uri.authority() else { return false };
+    let address = match uri.port_u16() {
+        Some(_) => authority.as_str().to_owned(),
+        None => format!("{}:80", authority.host()),
+    };
+    let probe = async {
+        let mut stream = tokio::net::TcpStream::connect(address).await.ok()?;
+        stream.write_all(HTTP2_PREFACE).await.ok()?;
+        let mut head = [0u8; 2];
+        stream.read_exact(&mut head).await.ok()?;
+        // A TLS record starts with its content type (21 alert, 22 handshake), then major version 3.
+        Some(matches!(head, [21 | 22, 3]))
+    };
+    matches!(tokio::time::timeout(CONNECT_TIMEOUT, probe).await, Ok(Some(true)))
+}
+
+/// The rustls error among `error`'s causes, if any. Transport errors carry it inside an `io::Error`, whose
+/// `source` skips the error it wraps, so those are looked into.
+fn tls_error<'a>(error: &'a (dyn std::error::Error + 'static)) -> Option<&'a rustls::Error> {
+    let mut current = Some(error);
+    while let Some(error) = current {
+        if let Some(tls) = error.downcast_ref::<rustls::Error>() {
+            return Some(tls);
+        }
+        if let Some(inner) = error.downcast_ref::<std::io::Error>().and_then(std::io::Error::get_ref) {
+            if let Some(tls) = tls_error(inner) {
+                return Some(tls);
+            }
+        }
+        current = error.source();
+    }
+    None
 }
 
 /// An error and its causes on one line, each cause once.

@@ -70,7 +70,12 @@ pub fn free_port() -> u16 {
 /// and, when `ARGS` has `--metrics`, the metrics URL from its second.
 fn spawn_coordinator(args: &[String], log: &std::path::Path) -> (Process, String, Option<String>) {
     let mut command = Command::new(binary("farm-coordinator"));
-    command.args(args).env("RUST_LOG", "info").env_remove("FARM_TOKEN").stdout(Stdio::piped());
+    command
+        .args(args)
+        .env("RUST_LOG", "info")
+        .env_remove("FARM_TOKEN")
+        .env_remove("FARM_TLS_CA")
+        .stdout(Stdio::piped());
     let mut coordinator = Process::spawn("farm-coordinator", command, log);
     let stdout = coordinator.child_mut().stdout.take().unwrap_or_else(|| panic!("no stdout pipe"));
     let (sender, receiver) = mpsc::channel();
@@ -236,6 +241,7 @@ impl TestFarm {
             .args(args)
             .env("RUST_LOG", "info")
             .env_remove("FARM_TOKEN")
+            .env_remove("FARM_TLS_CA")
             .stdout(Stdio::null());
         command
     }
@@ -283,7 +289,7 @@ impl TestFarm {
     /// command (`submit`, `jobs`, ...) this farm's token and CA after `ARGS`.
     pub fn farm_command(&self, args: &[&str]) -> Command {
         let mut command = Command::new(binary("farm"));
-        command.args(args).env("FARM_COORDINATOR", &self.url).env_remove("FARM_TOKEN");
+        command.args(args).env("FARM_COORDINATOR", &self.url).env_remove("FARM_TOKEN").env_remove("FARM_TLS_CA");
         let farm_commands = ["submit", "jobs", "watch", "fetch", "cancel"];
         if args.first().is_some_and(|command| farm_commands.contains(command)) {
             command.args(self.security_args());

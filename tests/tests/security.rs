@@ -261,7 +261,7 @@ fn the_default_scene_over_tls_with_two_workers_is_farm_renders_png() {
     let mut untrusted = Command::new(binary("farm"));
     untrusted.args(["jobs", "--coordinator", &farm.url, "--token", TOKEN]).env_remove("FARM_TOKEN");
     let output = untrusted.output().unwrap_or_else(|error| panic!("running farm jobs: {error}"));
-    assert_one_line_failure(&output, "farm: ", "cannot reach the coordinator");
+    assert_one_line_failure(&output, "farm: ", "pass --tls-ca CA.pem (or set FARM_TLS_CA)");
     let plain = farm.url.replace("https://", "http://");
     let mut plain_jobs = Command::new(binary("farm"));
     plain_jobs.args(["jobs", "--coordinator", &plain, "--token", TOKEN]).env_remove("FARM_TOKEN");
@@ -391,4 +391,56 @@ fn a_frozen_worker_is_dropped_by_keepalive_before_its_leases_expire() {
     assert_eq!(farm.list().stats.unwrap_or_default().leases_expired, 0, "no lease had to expire");
     assert!(detected < Duration::from_secs(10), "the frozen worker was dropped after {detected:?}");
     eprintln!("a frozen worker was dropped {detected:?} after SIGSTOP");
+}
+
+#[test]
+fn tls_mistakes_name_their_cause_and_fix_and_a_worker_stops_on_them() {
+    let certificates = TempDir::new("tls-mistakes-certificates");
+    let tls = make_certificates(certificates.path());
+    let farm = TestFarm::start_with("tls-mistakes", 10_000, Security { token: None, tls: Some(tls.clone()) }, &[]);
+    let plain_farm = TestFarm::start("tls-mistakes-plain", 10_000);
+    let jobs = |url: &str, ca: Option<&Path>, ca_env: Option<&Path>| {
+        let mut command = Command::new(binary("farm"));
+        command.args(["jobs", "--coordinator", url]).env_remove("FARM_TOKEN").env_remove("FARM_TLS_CA");
+        if let Some(ca) = ca {
+            command.arg("--tls-ca").arg(ca);
+        }
+        if let Some(ca) = ca_env {
+            command.env("FARM_TLS_CA", ca);
+        }
+        command.output().unwrap_or_else(|error| panic!("running farm jobs: {error}"))
+    };
+    let http_to_tls = farm.url.replace("https://", "http://");
+    let output = jobs(&http_to_tls, None, None);
+    assert_one_line_failure(&output, "farm: ", &format!("speaks TLS: use {}", farm.url));
+    let https_to_plain = plain_farm.url.replace("http://", "https://");
+    let output = jobs(&https_to_plain, Some(&tls.ca), None);
+    assert_one_line_failure(
+        &output,
+        "farm: ",
+        &format!("does not speak TLS (it answered the TLS handshake in plain text): use {}", plain_farm.url),
+    );
+    let output = jobs(&farm.url, None, None);
+    assert_one_line_failure(&output, "farm: ", "UnknownIssuer");
+    assert_one_line_failure(&output, "farm: ", "pass --tls-ca CA.pem (or set FARM_TLS_CA)");
+    // FARM_TLS_CA does what --tls-ca does, so the hints the CLI prints work as printed on a TLS farm.
+    assert_success(&jobs(&farm.url, None, Some(&tls.ca)), "farm jobs with FARM_TLS_CA");
+    // A worker stops at once on each of these (retrying cannot fix them), saying why.
+    for (url, ca, why) in [
+        (http_to_tls.as_str(), None, "speaks TLS"),
+        (farm.url.as_str(), None, "UnknownIssuer"),
+        (https_to_plain.as_str(), Some(tls.ca.as_path()), "does not speak TLS"),
+    ] {
+        let mut command = Command::new(binary("farm-worker"));
+        command.args(["--coordinator", url, "--threads", "1"]).env_remove("FARM_TOKEN").env_remove("FARM_TLS_CA");
+        if let Some(ca) = ca {
+            command.arg("--tls-ca").arg(ca);
+        }
+        let log = farm.dir.join(&format!("worker-{}.log", why.replace(" ", "-")));
+        let mut worker = Process::spawn("worker", command, &log);
+        let status = worker.wait_timeout(Duration::from_secs(30));
+        let status = status.unwrap_or_else(|| panic!("{url}: the worker kept retrying: {}", worker.log()));
+        assert!(!status.success(), "{url}: {status:?}");
+        assert!(worker.log().contains(why), "{url}: the worker says {why:?}: {}", worker.log());
+    }
 }

@@ -29,7 +29,7 @@ struct Cli {
     #[arg(long, value_name = "PATH")]
     token_file: Option<PathBuf>,
     /// The CA certificate (PEM) that signed an https coordinator's certificate.
-    #[arg(long, value_name = "PEM")]
+    #[arg(long, value_name = "PEM", env = farm_proto::dial::TLS_CA_ENV)]
     tls_ca: Option<PathBuf>,
     /// Serve the standard gRPC health service here: SERVING while joined, NOT_SERVING while connecting.
     #[arg(long, env = "FARM_WORKER_HEALTH_LISTEN", value_name = "ADDR")]

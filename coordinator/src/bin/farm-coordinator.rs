@@ -82,7 +82,7 @@ enum Command {
         #[arg(default_value = "http://127.0.0.1:50051")]
         url: String,
         /// The CA certificate (PEM) of an https coordinator.
-        #[arg(long, value_name = "PEM")]
+        #[arg(long, value_name = "PEM", env = farm_proto::dial::TLS_CA_ENV)]
         tls_ca: Option<PathBuf>,
     },
 }

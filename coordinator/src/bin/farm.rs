@@ -161,7 +161,7 @@ struct FarmArgs {
     #[arg(long, value_name = "PATH")]
     token_file: Option<PathBuf>,
     /// The CA certificate (PEM) that signed an https coordinator's certificate.
-    #[arg(long, value_name = "PEM")]
+    #[arg(long, value_name = "PEM", env = farm_proto::dial::TLS_CA_ENV)]
     tls_ca: Option<PathBuf>,
 }
 
