@@ -3,11 +3,12 @@
 
 use std::collections::HashMap;
 
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 
 use super::bundle::resolve_reference;
 use super::material::{parse_mtl, MaterialLibrary};
-use super::obj::{parse_obj, plural, ObjMesh};
+use super::normals::{smooth_normals, MeshNormals, VertexNormals};
+use super::obj::{parse_obj, plural, ObjMesh, ObjTriangle};
 use super::{Material, SceneBundle, SceneError, Transform, Triangle, MAX_TRIANGLES};
 
 /// Whether a triangle's edges have an exactly zero cross product.
@@ -39,6 +40,27 @@ pub(super) struct Builder<'a> {
     meshes: HashMap<String, ObjMesh>,
     /// Parsed material libraries by bundle name; `None` for one that is not in the bundle.
     libraries: HashMap<String, Option<MaterialLibrary>>,
+}
+
+/// Where the triangles being added get their shading normals from.
+enum CornerNormals {
+    /// Their own (from the OBJ's `vn`, or the shape's).
+    File,
+    /// Nowhere: flat.
+    Flat,
+    /// Smoothing's, one entry per triangle.
+    Computed(Vec<Option<[Vec3; 3]>>),
+}
+
+impl CornerNormals {
+    /// The normals of triangle `index`, `source`, before the transform.
+    fn of(&self, index: usize, source: &ObjTriangle) -> Option<[Vec3; 3]> {
+        match self {
+            CornerNormals::File => source.normals,
+            CornerNormals::Flat => None,
+            CornerNormals::Computed(normals) => normals.get(index).copied().flatten(),
+        }
+    }
 }
 
 /// A material's identity for deduplication: its name and the bits of every number.
@@ -73,13 +95,15 @@ impl<'a> Builder<'a> {
     }
 
     /// Adds the triangles of the OBJ `obj_name`, the `number`-th `[[mesh]]`, placed by `transform`, with
-    /// `assigned` as every triangle's material if given, else the OBJ's own materials.
+    /// `assigned` as every triangle's material if given, else the OBJ's own materials, and shading normals as
+    /// `normals` says.
     pub(super) fn add_mesh(
         &mut self,
         number: usize,
         obj_name: &str,
         transform: &Transform,
         assigned: Option<&Material>,
+        normals: &MeshNormals,
     ) -> Result<(), SceneError> {
         let mesh = match self.meshes.remove(obj_name) {
             Some(mesh) => mesh,
@@ -102,19 +126,51 @@ impl<'a> Builder<'a> {
                 mesh
             }
         };
-        let added = self.add_triangles(number, obj_name, &mesh, transform, assigned);
+        if normals.asked_for_file() && mesh.triangles.iter().all(|triangle| triangle.normals.is_none()) {
+            self.warnings.push(format!(
+                "{obj_name}: normals = \"file\" but the file has no vertex normals, so [[mesh]] #{number} renders \
+                 flat (normals = \"smooth\" computes them)"
+            ));
+        }
+        let corners = match normals.mode {
+            VertexNormals::File => CornerNormals::File,
+            VertexNormals::Flat => CornerNormals::Flat,
+            VertexNormals::Smooth => {
+                let positions: Vec<[DVec3; 3]> =
+                    mesh.triangles.iter().map(|triangle| triangle.positions.map(DVec3::from)).collect();
+                CornerNormals::Computed(smooth_normals(&positions, normals.crease_degrees))
+            }
+        };
+        let table = format!("[[mesh]] #{number}");
+        let added = self.add_triangles(&table, obj_name, &mesh, transform, assigned, &corners);
         self.meshes.insert(obj_name.to_owned(), mesh);
         added
     }
 
-    /// [`Builder::add_mesh`] once the OBJ is parsed.
+    /// Adds a built-in shape's triangles (with their own normals, if any), described as `table` (e.g.
+    /// `[[box]] #2`) in errors and warnings.
+    pub(super) fn add_shape(
+        &mut self,
+        table: &str,
+        triangles: Vec<ObjTriangle>,
+        transform: &Transform,
+        assigned: Option<&Material>,
+    ) -> Result<(), SceneError> {
+        let mesh =
+            ObjMesh { triangles, material_names: Vec::new(), material_libraries: Vec::new(), warnings: Vec::new() };
+        self.add_triangles(table, table, &mesh, transform, assigned, &CornerNormals::File)
+    }
+
+    /// [`Builder::add_mesh`] once the OBJ is parsed, and [`Builder::add_shape`]: `table` is the scene-file
+    /// table they come from, `obj_name` the file (or the table, for a shape).
     fn add_triangles(
         &mut self,
-        number: usize,
+        table: &str,
         obj_name: &str,
         mesh: &ObjMesh,
         transform: &Transform,
         assigned: Option<&Material>,
+        corners: &CornerNormals,
     ) -> Result<(), SceneError> {
         if self.triangles.len().saturating_add(mesh.triangles.len()) > self.max_triangles {
             return Err(SceneError::TooManyTriangles { file: obj_name.to_owned(), limit: self.max_triangles });
@@ -128,7 +184,7 @@ impl<'a> Builder<'a> {
         // so that only materials some triangle uses enter the scene.
         let mut slots: Vec<Option<u32>> = vec![None; by_usemtl.len() + 1];
         let mut degenerate = 0;
-        for source in &mesh.triangles {
+        for (index, source) in mesh.triangles.iter().enumerate() {
             let slot = source.material.and_then(|index| usize::try_from(index).ok()).unwrap_or(by_usemtl.len());
             let material = match slots.get(slot).copied().flatten() {
                 Some(index) => index,
@@ -140,17 +196,23 @@ impl<'a> Builder<'a> {
                     index
                 }
             };
-            let positions = source.positions.map(|position| transform.point(position));
+            let mut positions = source.positions.map(|position| transform.point(position));
             if !positions.iter().all(|position| position.is_finite()) {
                 return Err(SceneError::Invalid {
                     file: self.bundle.scene_name.clone(),
-                    key: format!("[[mesh]] #{number}"),
+                    key: table.to_owned(),
                     message: format!("the transform moves vertices of {obj_name:?} beyond the range of f32"),
                 });
             }
-            let normals = source
-                .normals
+            let mut normals = corners
+                .of(index, source)
                 .and_then(|[a, b, c]| Some([transform.normal(a)?, transform.normal(b)?, transform.normal(c)?]));
+            if transform.mirrors() {
+                positions.swap(1, 2);
+                if let Some(normals) = &mut normals {
+                    normals.swap(1, 2);
+                }
+            }
             let triangle = Triangle { positions, normals, material, degenerate: is_degenerate(&positions) };
             degenerate += usize::from(triangle.degenerate);
             self.triangles.push(triangle);

@@ -46,6 +46,7 @@ use serde::de::{self, Deserializer, IgnoredAny, SeqAccess, Visitor};
 use serde::Deserialize;
 
 use super::error::SceneError;
+use super::normals::VertexNormals;
 use super::render::{CausticsMode, Falloff};
 
 /// A whole scene file.
@@ -63,6 +64,15 @@ pub struct SceneFile {
     /// `[[mesh]]`, in file order, which is also the order of their triangles in the scene.
     #[serde(default, rename = "mesh")]
     pub meshes: Vec<MeshSection>,
+    /// `[[plane]]`, in file order: built-in squares, so a floor or a wall needs no OBJ.
+    #[serde(default, rename = "plane")]
+    pub planes: Vec<ShapeSection>,
+    /// `[[box]]`, in file order: built-in cubes.
+    #[serde(default, rename = "box")]
+    pub boxes: Vec<ShapeSection>,
+    /// `[[sphere]]`, in file order: built-in icospheres.
+    #[serde(default, rename = "sphere")]
+    pub spheres: Vec<SphereSection>,
     /// `[material.NAME]`, by name; a mesh refers to one with `material = "NAME"`.
     #[serde(default, rename = "material")]
     pub materials: BTreeMap<String, MaterialSection>,
@@ -130,6 +140,43 @@ pub struct MeshSection {
     pub rotate: Option<[f32; 3]>,
     /// A translation applied last; default none.
     pub translate: Option<[f32; 3]>,
+    /// Where the shading normals come from; default `"file"`.
+    pub normals: Option<VertexNormals>,
+    /// With `normals = "smooth"`: the largest angle in degrees between two faces' normals across an edge
+    /// that is still smoothed over; default 30.
+    pub crease_angle: Option<f32>,
+}
+
+/// One `[[plane]]` or `[[box]]`: a built-in shape placed like a mesh, with the keys of `[[mesh]]` that apply.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShapeSection {
+    /// A `[material.NAME]` for the whole shape; default the default material.
+    pub material: Option<String>,
+    /// As `[[mesh]] scale`.
+    pub scale: Option<ScalarOrVec3>,
+    /// As `[[mesh]] rotate`.
+    pub rotate: Option<[f32; 3]>,
+    /// As `[[mesh]] translate`.
+    pub translate: Option<[f32; 3]>,
+}
+
+/// One `[[sphere]]`: a built-in icosphere.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SphereSection {
+    /// A `[material.NAME]` for the whole sphere; default the default material.
+    pub material: Option<String>,
+    /// As `[[mesh]] scale`: the radius, or the semi-axes of an ellipsoid.
+    pub scale: Option<ScalarOrVec3>,
+    /// As `[[mesh]] rotate`.
+    pub rotate: Option<[f32; 3]>,
+    /// As `[[mesh]] translate`: the centre.
+    pub translate: Option<[f32; 3]>,
+    /// How many times the icosahedron's triangles are split in four; default 4.
+    pub subdivisions: Option<u32>,
+    /// `"smooth"` (the true sphere's normal at each vertex) or `"flat"`; default `"smooth"`.
+    pub normals: Option<VertexNormals>,
 }
 
 /// One `[material.NAME]`.

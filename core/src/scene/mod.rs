@@ -13,13 +13,16 @@
 //!
 //! # The scene file
 //! TOML with the tables `[camera]` ([`camera`]), `[render]` ([`render`]), `[[light]]` ([`light`]),
-//! `[[mesh]]` ([`transform`] for its placement) and `[material.NAME]` ([`material`]); [`file`](mod@file) has an
+//! `[[mesh]]` ([`transform`] for its placement, [`normals`] for its shading normals), `[[plane]]`, `[[box]]`,
+//! `[[sphere]]` ([`shapes`]) and `[material.NAME]` ([`material`]); [`file`](mod@file) has an
 //! example. Unknown keys are errors. Every error is one line naming the file, and the line or the key.
 //!
 //! # Meshes and triangles
-//! Each `[[mesh]]` names an OBJ file ([`obj`] says exactly what is read and why it is not `tobj`). Triangle
-//! `i` of a mesh is the `i`-th triangle of the OBJ after fan-splitting its polygons, and the scene's
-//! triangles are the meshes' in `[[mesh]]` order, so any triangle index can be traced back to a file line.
+//! Each `[[mesh]]` names an OBJ file ([`obj`] says exactly what is read and why it is not `tobj`; [`normals`]
+//! where its shading normals come from). Triangle `i` of a mesh is the `i`-th triangle of the OBJ after
+//! fan-splitting its polygons, and the scene's triangles are the meshes' in `[[mesh]]` order, then the
+//! built-in shapes' ([`shapes`]: `[[plane]]`, `[[box]]`, `[[sphere]]`), so any triangle index can be traced
+//! back to a file line or a shape.
 //! Zero-area triangles stay in the list, flagged [`Triangle::degenerate`], so indices do not shift; the
 //! octree leaves them out. Problems that do not stop loading (skipped lines and points, zero-area
 //! triangles, missing material libraries, unknown material names) are collected in [`Scene::warnings`].
@@ -31,8 +34,10 @@ pub mod error;
 pub mod file;
 pub mod light;
 pub mod material;
+pub mod normals;
 pub mod obj;
 pub mod render;
+pub mod shapes;
 pub mod transform;
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -47,11 +52,13 @@ pub use error::SceneError;
 pub use file::SceneFile;
 pub use light::PointLight;
 pub use material::Material;
+pub use normals::VertexNormals;
 pub use render::{CausticsMode, Falloff, RenderSettings};
 pub use transform::Transform;
 
 use builder::{degenerate_warning, is_degenerate, Builder};
 use bundle::resolve_reference;
+use normals::MeshNormals;
 use obj::parse_obj;
 
 /// The most triangles a scene may have (2^26, about 67 million): several times the largest mesh we render,
@@ -78,10 +85,11 @@ pub struct Scene {
 /// One world-space triangle.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Triangle {
-    /// The corners, in the file's winding order.
+    /// The corners, in the file's winding order (the second and third swapped when the mesh's transform
+    /// mirrors it, which keeps the winding seen from outside).
     pub positions: [Vec3; 3],
-    /// Unit normals per corner for smooth shading, if the OBJ gave all three and they were usable;
-    /// otherwise the shader uses the geometric normal.
+    /// Unit normals per corner for smooth shading, if the OBJ gave all three and they were usable, or
+    /// smoothing or a sphere made them; otherwise the shader uses the geometric normal.
     pub normals: Option<[Vec3; 3]>,
     /// Index into [`Scene::materials`].
     pub material: u32,
@@ -124,8 +132,13 @@ impl Scene {
         for (name, section) in &scene_file.materials {
             defined.insert(name.as_str(), Material::from_section(file, name, section)?);
         }
-        if scene_file.meshes.is_empty() {
-            return Err(SceneError::invalid(file, "[[mesh]]", "the scene has no [[mesh]]; it needs at least one"));
+        let shapes = scene_file.planes.len() + scene_file.boxes.len() + scene_file.spheres.len();
+        if scene_file.meshes.is_empty() && shapes == 0 {
+            return Err(SceneError::invalid(
+                file,
+                "[[mesh]]",
+                "the scene has no [[mesh]] (nor [[plane]], [[box]] or [[sphere]]); it needs at least one",
+            ));
         }
 
         let mut builder = Builder::new(bundle, max_triangles.min(MAX_TRIANGLES));
@@ -133,22 +146,28 @@ impl Scene {
             let number = index + 1;
             let transform = Transform::from_section(file, number, mesh)?;
             let assigned = match &mesh.material {
-                Some(name) => Some(defined_material(file, number, name, &defined)?),
+                Some(name) => Some(defined_material(file, &format!("[[mesh]] #{number}"), name, &defined)?),
                 None => None,
             };
+            let normals = MeshNormals::from_section(file, number, mesh)?;
             let obj_name = resolve_reference(file, &mesh.obj).map_err(|reason| SceneError::BadPath {
                 file: file.to_owned(),
                 what: format!("[[mesh]] #{number} obj"),
                 path: mesh.obj.clone(),
                 reason,
             })?;
-            builder.add_mesh(number, &obj_name, &transform, assigned)?;
+            builder.add_mesh(number, &obj_name, &transform, assigned, &normals)?;
         }
+        shapes::add_shapes(&mut builder, file, &scene_file, &defined)?;
 
         if builder.triangles.is_empty() {
             return Err(SceneError::EmptyScene { file: file.to_owned(), meshes: scene_file.meshes.len() });
         }
-        let used: BTreeSet<&str> = scene_file.meshes.iter().filter_map(|mesh| mesh.material.as_deref()).collect();
+        let used: BTreeSet<&str> = (scene_file.meshes.iter().map(|mesh| &mesh.material))
+            .chain(scene_file.planes.iter().chain(&scene_file.boxes).map(|shape| &shape.material))
+            .chain(scene_file.spheres.iter().map(|sphere| &sphere.material))
+            .filter_map(Option::as_deref)
+            .collect();
         for name in defined.keys().filter(|name| !used.contains(*name)) {
             builder.warnings.push(format!("{file}: [material.{name}] is defined but no mesh uses it"));
         }
@@ -200,10 +219,10 @@ pub fn load_obj_triangles(path: &Path) -> Result<MeshTriangles, SceneError> {
     MeshTriangles::from_bundle(&SceneBundle::from_obj_file(path)?)
 }
 
-/// The `[material.NAME]` that the `number`-th `[[mesh]]` assigns, or an error listing the defined ones.
+/// The `[material.NAME]` that `table` (e.g. `[[mesh]] #2`) assigns, or an error listing the defined ones.
 fn defined_material<'a>(
     file: &str,
-    number: usize,
+    table: &str,
     name: &str,
     defined: &'a BTreeMap<&str, Material>,
 ) -> Result<&'a Material, SceneError> {
@@ -212,7 +231,7 @@ fn defined_material<'a>(
         let known = if known.is_empty() { "none".to_owned() } else { known.join(", ") };
         SceneError::invalid(
             file,
-            format!("[[mesh]] #{number} material"),
+            format!("{table} material"),
             format!("{name:?} is not defined by a [material.NAME] table (defined: {known})"),
         )
     })

@@ -2,7 +2,7 @@
 //!
 //! | key | default | accepted |
 //! |---|---|---|
-//! | `scale` | 1 | one number or `[x, y, z]`, no component 0 (negative mirrors the mesh) |
+//! | `scale` | 1 | one number or `[x, y, z]`, no component 0 (negative mirrors the mesh, see [`Transform::mirrors`]) |
 //! | `rotate` | `[0, 0, 0]` | `[x, y, z]`, degrees |
 //! | `translate` | `[0, 0, 0]` | `[x, y, z]` |
 //!
@@ -19,7 +19,7 @@
 use glam::Vec3;
 
 use super::error::SceneError;
-use super::file::{finite, show, MeshSection};
+use super::file::{finite, show, MeshSection, ScalarOrVec3};
 
 /// Scale, rotation and translation of one mesh, with the rotation's sines and cosines worked out once.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -46,14 +46,34 @@ impl Transform {
     /// The transform of the `number`-th (1-based) `[[mesh]]`, checked: finite, and no zero scale, which
     /// would flatten the mesh and leave its normals undefined.
     pub(crate) fn from_section(file: &str, number: usize, section: &MeshSection) -> Result<Transform, SceneError> {
-        let key = |name: &str| format!("[[mesh]] #{number} {name}");
-        let scale = finite(file, &key("scale"), section.scale.map_or(Vec3::ONE, |value| value.0))?;
+        let table = format!("[[mesh]] #{number}");
+        Transform::from_keys(file, &table, section.scale, section.rotate, section.translate)
+    }
+
+    /// [`Transform::from_section`] for any table with the three keys, named `table` (e.g. `[[box]] #2`) in
+    /// errors: the built-in shapes are placed like meshes.
+    pub(crate) fn from_keys(
+        file: &str,
+        table: &str,
+        scale: Option<ScalarOrVec3>,
+        rotate: Option<[f32; 3]>,
+        translate: Option<[f32; 3]>,
+    ) -> Result<Transform, SceneError> {
+        let key = |name: &str| format!("{table} {name}");
+        let scale = finite(file, &key("scale"), scale.map_or(Vec3::ONE, |value| value.0))?;
         if scale.to_array().contains(&0.0) {
             return Err(SceneError::invalid(file, key("scale"), format!("{} has a zero component", show(scale))));
         }
-        let rotate = finite(file, &key("rotate"), section.rotate.map_or(Vec3::ZERO, Vec3::from_array))?;
-        let translate = finite(file, &key("translate"), section.translate.map_or(Vec3::ZERO, Vec3::from_array))?;
+        let rotate = finite(file, &key("rotate"), rotate.map_or(Vec3::ZERO, Vec3::from_array))?;
+        let translate = finite(file, &key("translate"), translate.map_or(Vec3::ZERO, Vec3::from_array))?;
         Ok(Transform::new(scale, rotate, translate))
+    }
+
+    /// Whether the transform mirrors (an odd number of negative scale components), which turns a triangle's
+    /// winding around; the scene reverses the corners of such a mesh's triangles, so a closed mesh stays wound
+    /// outwards for refraction.
+    pub fn mirrors(&self) -> bool {
+        self.scale.iter().filter(|factor| **factor < 0.0).count() % 2 == 1
     }
 
     /// Places a vertex. The result can be infinite if the scale or translation is huge; the caller checks.
