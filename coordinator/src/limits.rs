@@ -159,7 +159,7 @@ impl Default for Limits {
 
 #[cfg(test)]
 mod tests {
-    use farm_core::scene::{CausticsMode, Falloff, RenderSettings};
+    use farm_core::scene::{CausticsMode, Falloff, RenderSettings, ToneMap};
     use glam::Vec3;
     use tonic::{Code, Status};
 
@@ -182,6 +182,8 @@ mod tests {
             background: Vec3::ZERO,
             falloff: Falloff::None,
             caustics: CausticsMode::Off,
+            exposure: 0.0,
+            tone_map: ToneMap::None,
         }
     }
 

@@ -11,7 +11,7 @@ use anyhow::{bail, Context};
 use farm_core::caustics::{CausticParams, CausticStats};
 use farm_core::render::{
     default_scene, render_image, write_image, ImageFormat, LocalOptions, PreparedScene, RayCounts, RenderOverrides,
-    Tile,
+    Tile, ViewTransform,
 };
 use farm_core::scene::Scene;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -160,7 +160,7 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<RenderReport> {
     progress.finish_and_clear();
     let rendered = rendered?;
 
-    write_image(&rendered.image, format, &args.output)?;
+    write_image(&ViewTransform::for_output(&settings, format).image(&rendered.image), format, &args.output)?;
     let rays_total = rendered.rays.total();
     let report = RenderReport {
         scene: scene_name,

@@ -25,7 +25,7 @@ use farm_core::caustics::{CausticParams, CausticStats, IrradianceMode};
 use farm_core::geometry::Ray;
 use farm_core::octree::RayScratch;
 use farm_core::render::{default_scene, render_image, write_image, ImageFormat, LocalOptions, PreparedScene};
-use farm_core::scene::{Camera, CausticsMode, Falloff, Material, PointLight, RenderSettings, Scene, Triangle};
+use farm_core::scene::{Camera, CausticsMode, Falloff, Material, PointLight, RenderSettings, Scene, ToneMap, Triangle};
 use farm_core::shading::normal::SurfaceNormals;
 use glam::Vec3;
 
@@ -243,6 +243,8 @@ fn check_scene(light: Vec3, materials: Vec<Material>, triangles: Vec<Triangle>) 
             background: Vec3::ZERO,
             falloff: Falloff::InverseSquare,
             caustics: CausticsMode::Auto,
+            exposure: 0.0,
+            tone_map: ToneMap::None,
         },
         lights: vec![PointLight { position: light, color: Vec3::ONE, intensity: 10.0 }],
         materials,

@@ -1,12 +1,12 @@
 //! The render threads: each takes the next lease from the [`WorkQueue`], renders it with the core's
 //! [`render_tile_with`] (keeping one [`RayScratch`] per thread while the scene stays the same), turns the
-//! pixels into the job's samples and hands the result to the connection.
+//! pixels into the job's samples (through the job's [`ViewTransform`] first, as `farm render` does) and hands the result to the connection.
 
 use std::sync::Arc;
 use std::thread::JoinHandle;
 
 use farm_core::octree::RayScratch;
-use farm_core::render::{render_tile_with, Tile};
+use farm_core::render::{render_tile_with, Tile, ViewTransform};
 use farm_proto::blob::SceneHash;
 use farm_proto::pb::TileResult;
 use tokio::sync::mpsc::UnboundedSender;
@@ -56,7 +56,8 @@ fn render(assignment: &Assignment, scratch: &mut Option<(SceneHash, RayScratch)>
         TileResult { job_id: lease.job_id, tile: lease.tile, attempt: lease.attempt, ..TileResult::default() };
     match render_tile_with(&job.scene, &job.settings, tile, scratch) {
         Ok(pixels) => {
-            result.samples = job.format.encode(&pixels.pixels).into();
+            let view = ViewTransform::for_output(&job.settings, job.format.image_format());
+            result.samples = job.format.encode(&view.pixels(&pixels.pixels)).into();
             result.rays = pixels.rays.total();
         }
         Err(error) => result.error = error.to_string(),

@@ -3,8 +3,10 @@
 //! - PNG, 8 bits per channel by default, 16 with [`ImageFormat::Png16`]: each linear value is clamped to
 //!   `[0, 1]` (NaN as 0), encoded with the standard sRGB transfer curve (IEC 61966-2-1: `12.92 c` up to
 //!   `0.0031308`, `1.055 c^(1/2.4) - 0.055` above), scaled to the largest code and rounded to the nearest
-//!   integer. No tone mapping: values above 1 clip to white, which is what a Whitted render with unit lights
-//!   expects. The power comes from `libm`, so the bytes are the same on every machine.
+//!   integer. No tone mapping here: values above 1 clip to white, which is what a Whitted render with unit
+//!   lights expects; a scene's exposure and tone curve are applied to the pixels before, by
+//!   [`ViewTransform`](super::ViewTransform). The power comes from `libm`, so the bytes are the same on every
+//!   machine.
 //! - EXR: the linear values as they are, unclamped 32-bit float R, G, B, for tone mapping elsewhere.
 //!
 //! The encoders are the `image` crate's.

@@ -56,6 +56,11 @@ impl Image {
         self.pixels.get(y as usize * self.width as usize + x as usize).copied()
     }
 
+    /// The same image with `f` applied to every pixel, as a [`ViewTransform`](super::ViewTransform) does.
+    pub fn map_pixels(&self, f: impl Fn([f32; 3]) -> [f32; 3]) -> Image {
+        Image { width: self.width, height: self.height, pixels: self.pixels.iter().map(|&pixel| f(pixel)).collect() }
+    }
+
     /// Copies a rendered tile into place. A tile from elsewhere (a worker) is checked: it must lie inside the
     /// image and hold exactly its pixels.
     pub fn insert(&mut self, tile: &TilePixels) -> Result<(), RenderError> {

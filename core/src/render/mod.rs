@@ -4,12 +4,14 @@
 //! Scene ── PreparedScene::prepare ──> PreparedScene        octree built, caustics traced, immutable from here on
 //!        └─ render_tile(&prepared, &settings, tile) ──> TilePixels   linear f32 RGB, a pure function
 //!           └─ Image::insert, for every tile ──> Image ──> encode / write_image: PNG (sRGB) or EXR (linear)
+//!              (a PNG's pixels go through the ViewTransform first: exposure and tone curve)
 //! ```
 //! - [`prepared`]: [`PreparedScene`], what a farm ships to its workers.
 //! - [`settings`]: the per-job settings (size, samples, depth) and their checks.
 //! - [`camera`]: the pinhole camera's primary rays.
 //! - [`tile`]: [`Tile`] and [`render_tile`], the sampling of each pixel.
 //! - [`image`](mod@image): [`Image`], the assembled linear image.
+//! - [`tone`]: [`ViewTransform`], a PNG's exposure and tone curve, applied before encoding.
 //! - [`encode`](mod@encode): PNG and EXR files.
 //! - [`local`]: [`render_image`], every tile on this machine's cores.
 //! - [`default_scene`](mod@default_scene): the built-in Cornell box.
@@ -26,6 +28,7 @@ pub mod local;
 pub mod prepared;
 pub mod settings;
 pub mod tile;
+pub mod tone;
 
 pub use camera::PrimaryRays;
 pub use default_scene::{default_scene, default_scene_bundle};
@@ -36,5 +39,6 @@ pub use local::{render_image, LocalOptions, RenderedImage};
 pub use prepared::PreparedScene;
 pub use settings::{check_settings, RenderOverrides};
 pub use tile::{render_tile, render_tile_with, Tile, TilePixels};
+pub use tone::ViewTransform;
 
 pub use crate::shading::RayCounts;

@@ -2,6 +2,7 @@
 //! optionally overridden (by `farm render --width ...`, or by a job), and checked again, since a job need not
 //! come from a validated scene file.
 
+use crate::scene::render::exposure_problem;
 use crate::scene::RenderSettings;
 
 use super::error::RenderError;
@@ -36,7 +37,7 @@ impl RenderOverrides {
 
 /// Checks the settings that rendering relies on, with the scene file's limits: the size and samples that
 /// bound the memory and the work, a perfect square of samples for the sample grid, and the bounce limit that
-/// bounds the recursion.
+/// bounds the recursion, and an exposure whose scale is a finite number.
 pub fn check_settings(settings: &RenderSettings) -> Result<(), RenderError> {
     let max_size = RenderSettings::MAX_SIZE;
     for (setting, value) in [("width", settings.width), ("height", settings.height)] {
@@ -57,6 +58,9 @@ pub fn check_settings(settings: &RenderSettings) -> Result<(), RenderError> {
             "max_depth",
             format!("{} is more than {}", settings.max_depth, RenderSettings::MAX_DEPTH),
         ));
+    }
+    if let Some(problem) = exposure_problem(settings.exposure) {
+        return Err(RenderError::invalid("exposure", problem));
     }
     Ok(())
 }

@@ -47,7 +47,7 @@ use serde::Deserialize;
 
 use super::error::SceneError;
 use super::normals::VertexNormals;
-use super::render::{CausticsMode, Falloff};
+use super::render::{CausticsMode, Falloff, ToneMap};
 
 /// A whole scene file.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -112,6 +112,10 @@ pub struct RenderSection {
     pub falloff: Option<Falloff>,
     /// Whether caustics are traced; default `"auto"`.
     pub caustics: Option<CausticsMode>,
+    /// A PNG's brightness change in stops (each doubles the linear values); default 0.
+    pub exposure: Option<f32>,
+    /// The curve a PNG's values go through after the exposure; default `"none"`.
+    pub tone_map: Option<ToneMap>,
 }
 
 /// One `[[light]]`: a point light.

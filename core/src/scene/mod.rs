@@ -53,7 +53,7 @@ pub use file::SceneFile;
 pub use light::PointLight;
 pub use material::Material;
 pub use normals::VertexNormals;
-pub use render::{CausticsMode, Falloff, RenderSettings};
+pub use render::{CausticsMode, Falloff, RenderSettings, ToneMap};
 pub use transform::Transform;
 
 use builder::{degenerate_warning, is_degenerate, Builder};

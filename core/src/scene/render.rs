@@ -9,6 +9,11 @@
 //! | `background` | black | `[r, g, b]` or one number for gray, each >= 0 |
 //! | `falloff` | `"none"` | `"none"`, `"inverse_square"` |
 //! | `caustics` | `"auto"` | `"auto"`, `"off"` |
+//! | `exposure` | 0 | stops, -64 ..= 64: a PNG's linear values are multiplied by 2^exposure |
+//! | `tone_map` | `"none"` | `"none"`, `"aces"` (a PNG's values go through the ACES curve after the exposure) |
+//!
+//! `exposure` and `tone_map` change PNG files only; an EXR keeps the rendered values
+//! ([`crate::render::tone`] says why).
 
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
@@ -36,6 +41,11 @@ pub struct RenderSettings {
     pub falloff: Falloff,
     /// Whether caustics are traced.
     pub caustics: CausticsMode,
+    /// A PNG's exposure in stops: its linear values are multiplied by 2^exposure before encoding, so a dim
+    /// scene can be brightened without changing its lights.
+    pub exposure: f32,
+    /// The curve a PNG's values go through after the exposure; none by default, so a PNG stays radiometric.
+    pub tone_map: ToneMap,
 }
 
 /// How a point light's contribution fades with distance.
@@ -58,6 +68,17 @@ pub enum CausticsMode {
     Off,
 }
 
+/// How a PNG's linear values, after the exposure, become the values the sRGB curve encodes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ToneMap {
+    /// Unchanged: values above 1 clip to white, and a PNG code means a radiance.
+    None,
+    /// The ACES filmic curve (Stephen Hill's fit of the reference rendering and sRGB output transforms):
+    /// highlights roll off to white instead of clipping, for a picture meant for people.
+    Aces,
+}
+
 impl RenderSettings {
     /// The default image width.
     pub const DEFAULT_WIDTH: u32 = 640;
@@ -73,6 +94,8 @@ impl RenderSettings {
     pub const MAX_DEPTH: u32 = 64;
     /// The default ambient light, a dim gray.
     pub const DEFAULT_AMBIENT: Vec3 = Vec3::splat(0.1);
+    /// The largest exposure either way, in stops: far beyond any real one, and 2^64 is still a finite `f32`.
+    pub const MAX_EXPOSURE: f32 = 64.0;
 
     /// Applies the defaults to `[render]` and checks every value; `file` names the scene file in errors.
     pub(crate) fn from_section(file: &str, section: &RenderSection) -> Result<RenderSettings, SceneError> {
@@ -108,6 +131,10 @@ impl RenderSettings {
         }
         let ambient = section.ambient.map_or(Self::DEFAULT_AMBIENT, |value| value.0);
         let background = section.background.map_or(Vec3::ZERO, |value| value.0);
+        let exposure = section.exposure.unwrap_or(0.0);
+        if let Some(problem) = exposure_problem(exposure) {
+            return Err(SceneError::invalid(file, "[render] exposure", problem));
+        }
         Ok(RenderSettings {
             width,
             height,
@@ -117,6 +144,8 @@ impl RenderSettings {
             background: colour(file, "[render] background", background)?,
             falloff: section.falloff.unwrap_or(Falloff::None),
             caustics: section.caustics.unwrap_or(CausticsMode::Auto),
+            exposure,
+            tone_map: section.tone_map.unwrap_or(ToneMap::None),
         })
     }
 
@@ -124,6 +153,12 @@ impl RenderSettings {
     pub fn samples_per_side(&self) -> u32 {
         self.spp.isqrt()
     }
+}
+
+/// What is wrong with an exposure, if anything: the scene file and a job's settings are checked alike.
+pub(crate) fn exposure_problem(exposure: f32) -> Option<String> {
+    let limit = RenderSettings::MAX_EXPOSURE;
+    (!(-limit..=limit).contains(&exposure)).then(|| format!("{exposure} is not in -{limit}..={limit} stops"))
 }
 
 /// Whether `n` is `k * k` for some integer `k`.

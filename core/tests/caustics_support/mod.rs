@@ -6,7 +6,7 @@ use farm_core::caustics::{CausticParams, CausticTriangle, IrradianceMode};
 use farm_core::geometry::Ray;
 use farm_core::octree::RayScratch;
 use farm_core::render::PreparedScene;
-use farm_core::scene::{Camera, CausticsMode, Falloff, Material, PointLight, RenderSettings, Scene, Triangle};
+use farm_core::scene::{Camera, CausticsMode, Falloff, Material, PointLight, RenderSettings, Scene, ToneMap, Triangle};
 use farm_core::shading::normal::SurfaceNormals;
 use glam::Vec3;
 
@@ -24,6 +24,8 @@ pub fn settings() -> RenderSettings {
         background: Vec3::ZERO,
         falloff: Falloff::InverseSquare,
         caustics: CausticsMode::Auto,
+        exposure: 0.0,
+        tone_map: ToneMap::None,
     }
 }
 

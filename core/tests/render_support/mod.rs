@@ -2,7 +2,7 @@
 #![allow(dead_code)]
 
 use farm_core::render::{render_tile, Image, PreparedScene, Tile};
-use farm_core::scene::{Camera, CausticsMode, Falloff, Material, PointLight, RenderSettings, Scene, Triangle};
+use farm_core::scene::{Camera, CausticsMode, Falloff, Material, PointLight, RenderSettings, Scene, ToneMap, Triangle};
 use glam::Vec3;
 
 /// Render settings with every term visible: no ambient or background unless a test sets them.
@@ -16,6 +16,8 @@ pub fn settings(width: u32, height: u32) -> RenderSettings {
         background: Vec3::ZERO,
         falloff: Falloff::None,
         caustics: CausticsMode::Off,
+        exposure: 0.0,
+        tone_map: ToneMap::None,
     }
 }
 
