@@ -6,7 +6,8 @@
 //!
 //! # Layout
 //! - [`scene`]: the scene file format, the scene bundle (a scene file and every file it names, as bytes), OBJ/MTL
-//!   parsing with line-numbered errors, validation, materials, lights, camera.
+//!   parsing with line-numbered errors, smooth vertex normals, the built-in shapes, validation, materials,
+//!   lights, camera.
 //! - [`geometry`]: rays, boxes, the two ray-triangle tests (the seed's Glassner/Badouel projection test and
 //!   the watertight Woop-Benthin-Wald test) and the exact triangle-box overlap test the octree builds with.
 //! - [`octree`]: the seed's octree: build, the robust front-to-back traversal, and the seed's stepping
@@ -15,8 +16,8 @@
 //!   offsets, and the recursive shader.
 //! - [`caustics`]: the caustic pass: light beams from each point light through the specular triangles, the
 //!   caustic triangles they leave on the receivers, and the per-receiver index the shader looks them up in.
-//! - [`render`]: the prepared scene, the camera, tiles, the image and its PNG/EXR files, local rendering on
-//!   all cores, and the built-in default scene.
+//! - [`render`]: the prepared scene, the camera, tiles, the image, a PNG's exposure and tone curve, its PNG/EXR
+//!   files, local rendering on all cores, and the built-in default scene.
 //! - [`rays`]: the raw ray and hit files that `farm trace-rays` shares with `../shared/peers/raykit.py`.
 
 pub mod caustics;

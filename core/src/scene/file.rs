@@ -27,6 +27,10 @@
 //! material = "glass"    # overrides the OBJ's MTL materials
 //! scale = 2
 //! rotate = [0, 90, 0]
+//! normals = "smooth"    # vertex normals computed, edges over 30 degrees kept sharp
+//!
+//! [[plane]]             # a built-in 10 x 10 floor
+//! scale = 10
 //!
 //! [material.glass]
 //! kd = [0.1, 0.1, 0.1]
@@ -35,6 +39,7 @@
 //! "#;
 //! let file = SceneFile::parse("scene.toml", text)?;
 //! assert_eq!(file.meshes[0].material.as_deref(), Some("glass"));
+//! assert_eq!(file.planes.len(), 1);
 //! # Ok::<(), farm_core::scene::SceneError>(())
 //! ```
 
