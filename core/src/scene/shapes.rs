@@ -36,7 +36,7 @@ use glam::{DVec3, Vec3};
 
 use super::builder::Builder;
 use super::error::SceneError;
-use super::file::SceneFile;
+use super::file::{SceneFile, ShapeSection};
 use super::normals::VertexNormals;
 use super::obj::ObjTriangle;
 use super::{defined_material, Material, Transform};
@@ -53,8 +53,7 @@ pub(super) fn add_shapes(
     scene_file: &SceneFile,
     defined: &BTreeMap<&str, Material>,
 ) -> Result<(), SceneError> {
-    let flat: [(&str, &[_], fn() -> Vec<ObjTriangle>); 2] =
-        [("plane", &scene_file.planes, plane), ("box", &scene_file.boxes, cube)];
+    let flat: [FlatShapes<'_>; 2] = [("plane", &scene_file.planes, plane), ("box", &scene_file.boxes, cube)];
     for (name, sections, triangles) in flat {
         for (index, section) in sections.iter().enumerate() {
             let table = format!("[[{name}]] #{}", index + 1);
@@ -90,6 +89,9 @@ pub(super) fn add_shapes(
     }
     Ok(())
 }
+
+/// The tables of one flat shape: its name, its sections, and the triangles it is made of.
+type FlatShapes<'a> = (&'static str, &'a [ShapeSection], fn() -> Vec<ObjTriangle>);
 
 /// The material a shape's `material` key names, if it has one.
 fn shape_material<'a>(
