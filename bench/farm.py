@@ -8,7 +8,7 @@
   shipping    a 1.1-million-triangle scene (bench/farm-scenes/bunnies.toml): blob size, prepare time, and a
               worker's time from its first request to ready-to-trace
 
-Build first:  cargo build --release -p farm-coordinator -p farm-worker --bins --examples
+Build first:  cargo build --release -p farm-cli -p farm-coordinator -p farm-worker --bins --examples
 Run:          python3 bench/farm.py [--only throughput|capacity|shipping] [--rounds N] [--prefetch K]
                                 [--tiles 8,16,32,64]
 """

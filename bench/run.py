@@ -5,7 +5,7 @@
     python3 bench/run.py --only farm     # remeasure some tables, keep the others' last results (development)
 
 It builds the release binaries and examples it drives (`cargo build --release --locked -p farm-core
--p farm-coordinator -p farm-worker --bins --examples`), makes the peer's venv `.peers` when it is missing
+-p farm-cli -p farm-coordinator -p farm-worker --bins --examples`), makes the peer's venv `.peers` when it is missing
 (`python3 -m venv .peers && .peers/bin/pip install embreex numpy matplotlib`: Embree 4 for table 1, numpy for
 raykit's rays, matplotlib for the plots), then measures tables 1 to 8 in that order. Ray files, images and the raw
 results go to bench-out/ (ray files are seeded and kept between runs; `--fresh` removes bench-out/ first).
@@ -54,8 +54,8 @@ def log(message):
 
 
 def build():
-    cmd = ["cargo", "build", "--release", "--locked", "-p", "farm-core", "-p", "farm-coordinator", "-p",
-           "farm-worker", "--bins", "--examples"]
+    cmd = ["cargo", "build", "--release", "--locked", "-p", "farm-core", "-p", "farm-cli", "-p", "farm-coordinator",
+           "-p", "farm-worker", "--bins", "--examples"]
     log(" ".join(cmd))
     subprocess.run(cmd, cwd=ROOT, check=True)
 

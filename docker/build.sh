@@ -10,7 +10,7 @@ cd "$(dirname "$0")/.."
 tag=${1:-latest}
 triple=x86_64-unknown-linux-gnu
 RUSTFLAGS="-C target-feature=+crt-static" CARGO_TARGET_DIR=target/static \
-    cargo build --release --locked --target "$triple" -p farm-coordinator -p farm-worker
+    cargo build --release --locked --target "$triple" -p farm-coordinator -p farm-worker -p farm-cli
 bin=target/static/$triple/release
 
 # The build context holds only what the image gets: a few binaries (not the source tree or target/).

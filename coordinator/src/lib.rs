@@ -25,7 +25,6 @@
 //! The `farm` client's farm commands (`submit`, `jobs`, `watch`, `fetch`, `cancel`) are in [`client`].
 
 pub mod auth;
-pub mod client;
 pub mod client_service;
 pub mod config;
 pub mod dispatch;
@@ -37,7 +36,6 @@ pub mod leases;
 pub mod limits;
 pub mod metrics;
 pub mod prepare;
-pub mod render_cmd;
 pub mod scene_cache;
 pub mod server;
 pub mod stats;
@@ -45,7 +43,10 @@ pub mod status;
 pub mod store;
 pub mod tile_order;
 pub mod tile_store;
-pub mod trace_rays;
 pub mod upload;
 pub mod worker_service;
 pub mod workers;
+
+pub use config::CoordinatorConfig;
+pub use limits::Limits;
+pub use server::{run, ServeOptions, ServerError};

@@ -17,12 +17,10 @@
 //!   caustic triangles they leave on the receivers, and the per-receiver index the shader looks them up in.
 //! - [`render`]: the prepared scene, the camera, tiles, the image and its PNG/EXR files, local rendering on
 //!   all cores, and the built-in default scene.
-//! - [`rays`]: the raw ray and hit files that `farm trace-rays` shares with `../shared/peers/raykit.py`.
 
 pub mod caustics;
 pub mod geometry;
 pub mod octree;
-pub mod rays;
 pub mod render;
 pub mod scene;
 pub mod shading;

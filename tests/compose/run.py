@@ -292,7 +292,7 @@ def coordinator_restart(work, reference):
 def test(work):
     log(f"compose: {' '.join(compose_command())} ({run(compose_command() + ['version', '--short']).strip()})")
     log("building the host's farm and the images (docker/build.sh)")
-    run(["cargo", "build", "--release", "--locked", "-p", "farm-coordinator", "--bin", "farm"])
+    run(["cargo", "build", "--release", "--locked", "-p", "farm-cli", "--bin", "farm"])
     subprocess.run([ROOT / "docker" / "build.sh"], check=True, cwd=ROOT)
     log("building done; rendering the reference with farm render")
     # From here the test proper has 10 minutes (it takes about 3.5 here); then it fails and tears down.

@@ -2,16 +2,13 @@
 //! Logs go to stderr through `tracing` (`RUST_LOG`, default `info`). `farm-worker healthcheck [URL]` probes
 //! a running worker's `--health-listen` service.
 
-use std::path::PathBuf;
-use std::time::Duration;
-
 use anyhow::Context;
 use clap::{Parser, Subcommand};
-use farm_proto::dial::{health_check, Dial, Token};
+use farm_proto::dial::Dial;
+use farm_startup::CoordinatorArgs;
 use farm_worker::WorkerConfig;
 use tokio::net::TcpListener;
 use tokio::sync::watch;
-use tracing_subscriber::EnvFilter;
 
 #[derive(Parser)]
 #[command(name = "farm-worker", version, about = "tilefarm worker: renders the tiles a coordinator leases it")]
@@ -19,18 +16,9 @@ use tracing_subscriber::EnvFilter;
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
-    /// The coordinator's URL (https:// for TLS).
-    #[arg(long, env = "FARM_COORDINATOR", default_value = "http://127.0.0.1:50051")]
-    coordinator: String,
-    /// The farm's shared token (visible to `ps`: prefer --token-file or FARM_TOKEN).
-    #[arg(long, value_name = "TOKEN")]
-    token: Option<String>,
-    /// A file holding the token (trailing whitespace trimmed). Without --token or this, FARM_TOKEN is read.
-    #[arg(long, value_name = "PATH")]
-    token_file: Option<PathBuf>,
-    /// The CA certificate (PEM) that signed an https coordinator's certificate.
-    #[arg(long, value_name = "PEM")]
-    tls_ca: Option<PathBuf>,
+    // The coordinator, the farm's token and the coordinator's CA, as `farm submit` takes them.
+    #[command(flatten)]
+    coordinator: CoordinatorArgs,
     /// Serve the standard gRPC health service here: SERVING while joined, NOT_SERVING while connecting.
     #[arg(long, env = "FARM_WORKER_HEALTH_LISTEN", value_name = "ADDR")]
     health_listen: Option<String>,
@@ -59,43 +47,18 @@ enum Command {
 }
 
 fn main() {
-    let cli = match Cli::try_parse() {
-        Ok(cli) => cli,
-        Err(error) if !error.use_stderr() => error.exit(),
-        Err(error) => {
-            let rendered = error.render().to_string();
-            let first = rendered.lines().next().unwrap_or("bad arguments");
-            eprintln!("farm-worker: {} (see farm-worker --help)", first.trim_start_matches("error: "));
-            std::process::exit(2);
-        }
-    };
+    let cli: Cli = farm_startup::parse("farm-worker");
     if let Some(Command::Healthcheck { url }) = cli.command {
-        std::process::exit(healthcheck(url));
+        std::process::exit(farm_startup::healthcheck("farm-worker", || Ok(Dial::plain(&url))));
     }
-    tracing_subscriber::fmt()
-        .with_env_filter(EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info")))
-        .with_writer(std::io::stderr)
-        // Colours only for a person at a terminal, not in log files.
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .init();
-    if let Err(error) = run(cli) {
-        eprintln!("farm-worker: {error:#}");
-        std::process::exit(1);
-    }
+    farm_startup::init_logging();
+    farm_startup::exit_on_error("farm-worker", run(cli));
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
-    let threads = match cli.threads {
-        Some(threads) => threads as usize,
-        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
-    };
+    let threads = farm_startup::threads(cli.threads);
     let name = cli.name.unwrap_or_else(default_name);
-    let token = Token::resolve(cli.token.as_deref(), cli.token_file.as_deref())?;
-    let tls_ca = match &cli.tls_ca {
-        Some(path) => Some(std::fs::read(path).with_context(|| format!("reading --tls-ca {}", path.display()))?),
-        None => None,
-    };
-    let coordinator = Dial { url: cli.coordinator, token, tls_ca };
+    let coordinator = cli.coordinator.dial()?;
     // A malformed URL or CA is the user's to fix: say so before anything starts.
     coordinator.endpoint()?;
     let config = WorkerConfig { coordinator, threads, prefetch: cli.prefetch, scene_cache: cli.scene_cache, name };
@@ -114,46 +77,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 }
             });
         }
-        farm_worker::run(config, shutdown_signal(), joined).await?;
+        farm_worker::run(config, farm_startup::shutdown_signal(), joined).await?;
         anyhow::Ok(())
     })
-}
-
-/// `farm-worker healthcheck`: 0 if SERVING, else 1 after one line on stderr.
-fn healthcheck(url: String) -> i32 {
-    let probe = || -> anyhow::Result<()> {
-        let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
-        runtime.block_on(health_check(&Dial::plain(&url), Duration::from_secs(5))).map_err(anyhow::Error::msg)
-    };
-    match probe() {
-        Ok(()) => 0,
-        Err(error) => {
-            eprintln!("farm-worker healthcheck: {error:#}");
-            1
-        }
-    }
 }
 
 /// The host name and process id, e.g. `render-07/4121`.
 fn default_name() -> String {
     let host = std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap_or_else(|_| "worker".into());
     format!("{}/{}", host.trim(), std::process::id())
-}
-
-/// Completes on SIGINT or SIGTERM.
-async fn shutdown_signal() {
-    let interrupt = tokio::signal::ctrl_c();
-    #[cfg(unix)]
-    {
-        let Ok(mut terminate) = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) else {
-            let _ = interrupt.await;
-            return;
-        };
-        tokio::select! {
-            _ = interrupt => {}
-            _ = terminate.recv() => {}
-        }
-    }
-    #[cfg(not(unix))]
-    let _ = interrupt.await;
 }

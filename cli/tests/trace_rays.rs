@@ -28,7 +28,7 @@ fn traces_raykit_files_and_reports_json() {
         Ray::new(Vec3::new(0.25, 0.75, -2.0), Vec3::new(0.0, 0.0, 1.0)), // triangle 1 from behind, t = 2
         Ray::new(Vec3::new(2.0, 2.0, 1.0), Vec3::new(0.0, 0.0, -1.0)),   // a miss
     ];
-    farm_core::rays::write_rays(&dir.join("in.rays"), &rays).unwrap();
+    farm_cli::rays::write_rays(&dir.join("in.rays"), &rays).unwrap();
     let out = farm()
         .args(["trace-rays", obj.to_str().unwrap(), dir.join("in.rays").to_str().unwrap()])
         .arg(dir.join("out.hits"))

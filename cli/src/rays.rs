@@ -8,19 +8,32 @@ use std::io::{Read, Write};
 
 use glam::Vec3;
 
-use crate::geometry::{Hit, Ray};
+use farm_core::geometry::{Hit, Ray};
 
 /// Bytes per ray in a `.rays` file.
 pub const RAY_BYTES: usize = 24;
 /// Bytes per hit in a `.hits` file.
 pub const HIT_BYTES: usize = 8;
 
+/// Why a ray or hit file could not be read or written.
 #[derive(Debug, thiserror::Error)]
 pub enum RayFileError {
+    /// The file could not be opened, read or written.
     #[error("{path}: {source}")]
-    Io { path: String, source: std::io::Error },
+    Io {
+        /// The file.
+        path: String,
+        /// The system's reason.
+        source: std::io::Error,
+    },
+    /// The file's length is not a multiple of a ray's.
     #[error("{path}: {len} bytes is not a whole number of 24-byte rays")]
-    Truncated { path: String, len: usize },
+    Truncated {
+        /// The file.
+        path: String,
+        /// Its length in bytes.
+        len: usize,
+    },
 }
 
 /// Reads every ray of a `.rays` file.

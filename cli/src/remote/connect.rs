@@ -5,10 +5,6 @@ use farm_proto::dial::{AuthChannel, Dial};
 use farm_proto::pb::farm_client::FarmClient;
 use tonic::{Code, Status};
 
-/// Where `farm submit` and friends look for the coordinator unless told otherwise (`--coordinator` or the
-/// `FARM_COORDINATOR` environment variable).
-pub const DEFAULT_COORDINATOR: &str = "http://127.0.0.1:50051";
-
 /// A client of the coordinator, as the farm commands hold it: every call carries the token.
 pub type Client = FarmClient<AuthChannel>;
 

@@ -7,32 +7,30 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::{bail, Context};
+use anyhow::Context;
 use farm_core::caustics::{CausticParams, CausticStats};
-use farm_core::render::{
-    default_scene, render_image, write_image, ImageFormat, LocalOptions, PreparedScene, RayCounts, RenderOverrides,
-    Tile,
-};
+use farm_core::render::{default_scene, render_image, write_image, LocalOptions, PreparedScene, RayCounts, Tile};
 use farm_core::scene::Scene;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 
-/// What to render and how, from the command line.
-#[derive(Debug, Clone)]
+use crate::image_args::ImageArgs;
+
+/// What to render and how: `farm render`'s arguments.
+#[derive(Debug, Clone, clap::Args)]
 pub struct RenderArgs {
-    /// The scene file; `None` renders the built-in default scene.
-    pub scene: Option<PathBuf>,
-    /// The image file; its extension (`.png` or `.exr`) picks the format.
-    pub output: PathBuf,
-    /// Image size, samples and depth that replace the scene file's.
-    pub overrides: RenderOverrides,
-    /// Rendering threads.
-    pub threads: usize,
-    /// The tile side in pixels.
+    // The scene, the image file and the settings replacing the scene file's, as `farm submit` takes them.
+    #[command(flatten)]
+    pub image: ImageArgs,
+    /// Rendering threads (default: all cores).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+    pub threads: Option<u32>,
+    /// Tile side in pixels; changes the speed, never the image.
+    #[arg(long = "tile", default_value_t = LocalOptions::DEFAULT_TILE_SIZE)]
+    #[arg(value_parser = clap::value_parser!(u32).range(1..))]
     pub tile_size: u32,
-    /// Whether a PNG gets 16 bits per channel instead of 8.
-    pub png16: bool,
-    /// Where to write the report as JSON, if anywhere.
+    /// Also write the summary as JSON to this file.
+    #[arg(long)]
     pub stats_json: Option<PathBuf>,
 }
 
@@ -122,32 +120,23 @@ impl RenderReport {
 /// Renders the image and writes it (and the JSON report if asked for).
 pub fn run(args: &RenderArgs) -> anyhow::Result<RenderReport> {
     let started = Instant::now();
-    // Checked before any work, so a mistyped name fails at once rather than after the render.
-    let format = match (ImageFormat::from_path(&args.output)?, args.png16) {
-        (ImageFormat::Png8, true) => ImageFormat::Png16,
-        (ImageFormat::Exr, true) => {
-            bail!("--png16 applies to PNG output only; an EXR always holds 32-bit floats")
-        }
-        (format, _) => format,
+    let format = args.image.format()?;
+    let scene = match &args.image.scene {
+        Some(path) => Scene::from_file(path)?,
+        None => default_scene().context("loading the built-in default scene")?,
     };
-    let (scene, scene_name) = match &args.scene {
-        Some(path) => (Scene::from_file(path)?, path.display().to_string()),
-        None => (
-            default_scene().context("loading the built-in default scene")?,
-            farm_core::render::default_scene::DEFAULT_SCENE_NAME.to_owned(),
-        ),
-    };
+    let threads = farm_startup::threads(args.threads);
     for warning in &scene.warnings {
         eprintln!("farm: warning: {warning}");
     }
-    let settings = args.overrides.apply(&scene.render)?;
+    let settings = args.image.overrides().apply(&scene.render)?;
     let triangles = scene.triangles.len() as u64;
-    let caustic_params = CausticParams { threads: args.threads, ..CausticParams::default() };
+    let caustic_params = CausticParams { threads, ..CausticParams::default() };
     let prepared = PreparedScene::prepare_with(scene, &caustic_params);
     let build = *prepared.octree().stats();
     let caustics = *prepared.caustics().stats();
 
-    let options = LocalOptions { threads: args.threads, tile_size: args.tile_size };
+    let options = LocalOptions { threads, tile_size: args.tile_size };
     let tiles = Tile::grid(settings.width, settings.height, args.tile_size.max(1)).count();
     let progress = ProgressBar::new(tiles as u64);
     progress.set_style(
@@ -160,16 +149,16 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<RenderReport> {
     progress.finish_and_clear();
     let rendered = rendered?;
 
-    write_image(&rendered.image, format, &args.output)?;
+    write_image(&rendered.image, format, &args.image.output)?;
     let rays_total = rendered.rays.total();
     let report = RenderReport {
-        scene: scene_name,
-        output: args.output.display().to_string(),
+        scene: args.image.scene_name(),
+        output: args.image.output.display().to_string(),
         width: settings.width,
         height: settings.height,
         spp: settings.spp,
         max_depth: settings.max_depth,
-        threads: args.threads,
+        threads,
         tile_size: args.tile_size,
         triangles,
         octree_nodes: build.nodes,

@@ -8,14 +8,13 @@ use std::time::Duration;
 
 use anyhow::{bail, Context};
 use clap::{Args, Parser, Subcommand};
-use farm_coordinator::config::CoordinatorConfig;
-use farm_coordinator::limits::Limits;
-use farm_coordinator::server::ServeOptions;
+use farm_coordinator::{CoordinatorConfig, Limits, ServeOptions};
 use farm_core::scene::{SceneBundle, MAX_TRIANGLES};
-use farm_proto::dial::{health_check, Dial, Token};
+use farm_proto::dial::Dial;
+use farm_startup::flags::read_pem;
+use farm_startup::{shutdown_signal, TokenArgs};
 use tokio::net::TcpListener;
 use tonic::transport::Identity;
-use tracing_subscriber::EnvFilter;
 
 #[derive(Parser)]
 #[command(name = "farm-coordinator", version, about = "tilefarm coordinator: hands out tiles, assembles images")]
@@ -56,13 +55,9 @@ struct Cli {
 /// Who may call, and over what.
 #[derive(Args)]
 struct SecurityArgs {
-    /// The farm's shared token, required on every call of clients and workers (visible to `ps`: prefer
-    /// --token-file or FARM_TOKEN).
-    #[arg(long, value_name = "TOKEN")]
-    token: Option<String>,
-    /// A file holding the token (trailing whitespace trimmed). Without --token or this, FARM_TOKEN is read.
-    #[arg(long, value_name = "PATH")]
-    token_file: Option<PathBuf>,
+    // The token every call of clients and workers must carry (its two flags, shared with `farm` and the worker).
+    #[command(flatten)]
+    token: TokenArgs,
     /// Allow listening on a non-loopback address without a token: anyone who reaches it may submit and join.
     #[arg(long)]
     insecure: bool,
@@ -134,29 +129,15 @@ impl LimitFlags {
 }
 
 fn main() {
-    let cli = match Cli::try_parse() {
-        Ok(cli) => cli,
-        Err(error) if !error.use_stderr() => error.exit(),
-        Err(error) => {
-            let rendered = error.render().to_string();
-            let first = rendered.lines().next().unwrap_or("bad arguments");
-            eprintln!("farm-coordinator: {} (see farm-coordinator --help)", first.trim_start_matches("error: "));
-            std::process::exit(2);
-        }
-    };
+    let cli: Cli = farm_startup::parse("farm-coordinator");
     if let Some(Command::Healthcheck { url, tls_ca }) = cli.command {
-        std::process::exit(healthcheck(url, tls_ca));
+        std::process::exit(farm_startup::healthcheck("farm-coordinator", || {
+            let tls_ca = tls_ca.as_deref().map(|path| read_pem(path, "--tls-ca")).transpose()?;
+            Ok(Dial { url, token: None, tls_ca })
+        }));
     }
-    tracing_subscriber::fmt()
-        .with_env_filter(EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info")))
-        .with_writer(std::io::stderr)
-        // Colours only for a person at a terminal, not in log files.
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .init();
-    if let Err(error) = run(cli) {
-        eprintln!("farm-coordinator: {error:#}");
-        std::process::exit(1);
-    }
+    farm_startup::init_logging();
+    farm_startup::exit_on_error("farm-coordinator", run(cli));
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
@@ -169,7 +150,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         ..CoordinatorConfig::with_lease_timeout(Duration::from_millis(cli.lease_timeout_ms))
     };
     let security = &cli.security;
-    let token = Token::resolve(security.token.as_deref(), security.token_file.as_deref())?;
+    let token = security.token.token()?;
     let tls = match (&security.tls_cert, &security.tls_key) {
         (Some(cert), Some(key)) => Some(Identity::from_pem(read_pem(cert, "--tls-cert")?, read_pem(key, "--tls-key")?)),
         _ => None,
@@ -206,52 +187,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             "coordinator started"
         );
         let options = ServeOptions { token, tls, metrics };
-        farm_coordinator::server::run(listener, config, options, shutdown_signal()).await?;
+        farm_coordinator::run(listener, config, options, shutdown_signal()).await?;
         tracing::info!("coordinator stopped");
         Ok(())
     })
-}
-
-/// A PEM file's bytes.
-fn read_pem(path: &std::path::Path, flag: &str) -> anyhow::Result<Vec<u8>> {
-    std::fs::read(path).with_context(|| format!("reading {flag} {}", path.display()))
-}
-
-/// `farm-coordinator healthcheck`: 0 if SERVING, else 1 after one line on stderr.
-fn healthcheck(url: String, tls_ca: Option<PathBuf>) -> i32 {
-    let probe = || -> anyhow::Result<()> {
-        let tls_ca = tls_ca.as_deref().map(|path| read_pem(path, "--tls-ca")).transpose()?;
-        let dial = Dial { url, token: None, tls_ca };
-        let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
-        runtime.block_on(health_check(&dial, Duration::from_secs(5))).map_err(anyhow::Error::msg)
-    };
-    match probe() {
-        Ok(()) => 0,
-        Err(error) => {
-            eprintln!("farm-coordinator healthcheck: {error:#}");
-            1
-        }
-    }
-}
-
-/// Completes on SIGINT or SIGTERM.
-async fn shutdown_signal() {
-    let interrupt = tokio::signal::ctrl_c();
-    #[cfg(unix)]
-    {
-        let mut terminate = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(signal) => signal,
-            Err(error) => {
-                tracing::warn!(%error, "cannot listen for SIGTERM; only SIGINT stops the coordinator");
-                let _ = interrupt.await;
-                return;
-            }
-        };
-        tokio::select! {
-            _ = interrupt => {}
-            _ = terminate.recv() => {}
-        }
-    }
-    #[cfg(not(unix))]
-    let _ = interrupt.await;
 }

@@ -2,13 +2,11 @@
 //! opens a path a client names), uploads them as a bundle, follows the job with a progress bar and writes the
 //! image, byte for byte what `farm render` writes for the same scene and settings.
 
-use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{bail, Context};
 use bytes::Bytes;
-use farm_core::render::default_scene::DEFAULT_SCENE_NAME;
-use farm_core::render::{default_scene_bundle, ImageFormat, RenderOverrides};
+use farm_core::render::default_scene_bundle;
 use farm_core::scene::SceneBundle;
 use farm_proto::dial::Dial;
 use farm_proto::pb::{submit_request::Part, FileChunk, FileEntry, JobSpec, SubmitRequest};
@@ -18,22 +16,17 @@ use farm_proto::CHUNK_BYTES;
 use super::connect::{connect, status_error};
 use super::fetch::{download, follow_reconnecting};
 use super::progress::require_done;
+use crate::image_args::ImageArgs;
 
 /// What `farm submit` was asked.
 #[derive(Debug, Clone)]
 pub struct SubmitArgs {
     /// The coordinator, and how to reach it.
     pub coordinator: Dial,
-    /// The scene file; `None` submits the built-in default scene.
-    pub scene: Option<PathBuf>,
-    /// The image to write; its extension picks the format.
-    pub output: PathBuf,
-    /// Size, samples, depth replacing the scene file's.
-    pub overrides: RenderOverrides,
+    /// The scene, the image file and the settings replacing the scene file's, as `farm render` takes them.
+    pub image: ImageArgs,
     /// Tile side; `None` leaves it to the coordinator.
     pub tile_size: Option<u32>,
-    /// 16-bit PNG instead of 8-bit.
-    pub png16: bool,
     /// Higher runs first.
     pub priority: i32,
     /// Queue the job, print its id and return, instead of following it.
@@ -57,14 +50,11 @@ pub enum SubmitOutcome {
 /// Submits the job, and unless detached, waits for it and writes the image.
 pub async fn run(args: &SubmitArgs) -> anyhow::Result<SubmitOutcome> {
     let started = Instant::now();
-    let format = match (ImageFormat::from_path(&args.output)?, args.png16) {
-        (ImageFormat::Png8, true) => ImageFormat::Png16,
-        (ImageFormat::Exr, true) => bail!("--png16 applies to PNG output only; an EXR always holds 32-bit floats"),
-        (format, _) => format,
-    };
-    let (bundle, label) = match &args.scene {
-        Some(path) => (SceneBundle::from_scene_file(path)?, path.display().to_string()),
-        None => (default_scene_bundle().context("the built-in default scene")?, DEFAULT_SCENE_NAME.to_owned()),
+    let format = args.image.format()?;
+    let label = args.image.scene_name();
+    let bundle = match &args.image.scene {
+        Some(path) => SceneBundle::from_scene_file(path)?,
+        None => default_scene_bundle().context("the built-in default scene")?,
     };
     let upload_bytes = bundle.total_bytes();
     let mut client = connect(&args.coordinator).await?;
@@ -75,10 +65,10 @@ pub async fn run(args: &SubmitArgs) -> anyhow::Result<SubmitOutcome> {
             .iter()
             .map(|(name, bytes)| FileEntry { name: name.clone(), size: bytes.len() as u64 })
             .collect(),
-        width: args.overrides.width,
-        height: args.overrides.height,
-        spp: args.overrides.spp,
-        max_depth: args.overrides.max_depth,
+        width: args.image.width,
+        height: args.image.height,
+        spp: args.image.spp,
+        max_depth: args.image.max_depth,
         tile_size: args.tile_size.unwrap_or(0),
         format: SampleFormat::for_image(format).to_wire().into(),
         priority: args.priority,
@@ -108,11 +98,11 @@ pub async fn run(args: &SubmitArgs) -> anyhow::Result<SubmitOutcome> {
         status = follow_reconnecting(&mut client, id) => status?,
         _ = tokio::signal::ctrl_c() => bail!(
             "interrupted; job {id} goes on: `farm fetch {id} -o {}` collects it, `farm cancel {id}` stops it",
-            args.output.display()
+            args.image.output.display()
         ),
     };
     require_done(&followed)?;
-    let bytes = download(&mut client, id, &args.output).await?;
+    let bytes = download(&mut client, id, &args.image.output).await?;
     let seconds = followed.render_s.max(1e-9);
     let summary = format!(
         "job {id}: {}x{} at {} spp, {} tiles; {:.1} Mrays rendered in {:.3} s = {:.2} Mrays/s; job {:.3} s \
@@ -126,7 +116,7 @@ pub async fn run(args: &SubmitArgs) -> anyhow::Result<SubmitOutcome> {
         followed.rays as f64 / seconds / 1e6,
         followed.running_s,
         started.elapsed().as_secs_f64(),
-        args.output.display(),
+        args.image.output.display(),
     );
     Ok(SubmitOutcome::Written { job: id, summary })
 }

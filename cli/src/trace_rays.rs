@@ -9,57 +9,83 @@ use std::time::Instant;
 use anyhow::Context;
 use farm_core::geometry::{Hit, TriangleTest};
 use farm_core::octree::{Octree, OctreeParams, RayScratch, Traversal};
-use farm_core::rays;
 use serde::Serialize;
 
-/// What to trace and how.
-#[derive(Debug, Clone)]
+use crate::rays::{read_rays, write_hits};
+
+/// What to trace and how: `farm trace-rays`'s arguments.
+#[derive(Debug, Clone, clap::Args)]
 pub struct TraceRaysArgs {
-    /// The mesh: triangle i is the i-th triangle of the OBJ after fan-splitting.
+    /// The mesh (OBJ); triangle i is the i-th triangle of the file after fan-splitting polygons.
     pub mesh: PathBuf,
-    /// The rays, 6 f32 each.
+    /// Rays: 6 little-endian f32 each (origin, direction).
     pub rays: PathBuf,
-    /// Where the hits go, an i32 and an f32 each.
+    /// Where to write the hits: an i32 triangle index (-1 for a miss) and an f32 distance each.
     pub hits: PathBuf,
-    /// Tracing threads.
-    pub threads: usize,
-    /// The ray-triangle test.
+    /// Tracing threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<u32>,
+    /// Ray-triangle test: glassner (the seed's) or watertight.
+    #[arg(long, default_value = "watertight")]
     pub test: TriangleTest,
-    /// The octree traversal.
+    /// Octree traversal: seed (step and re-descend) or robust (front to back, exact).
+    #[arg(long, default_value = "robust")]
     pub traversal: Traversal,
-    /// The octree's build parameters (the test among them is overridden by `test`).
-    pub octree: OctreeParams,
+    /// A voxel holding more triangles than this is split.
+    #[arg(long, default_value_t = OctreeParams::default().leaf_threshold)]
+    pub leaf_threshold: u32,
+    /// The deepest level of the octree (the root is 0; at most 32).
+    #[arg(long, default_value_t = OctreeParams::default().max_depth)]
+    pub max_depth: u32,
 }
 
 /// The JSON line printed last.
 #[derive(Debug, Serialize)]
 pub struct TraceRaysReport {
+    /// Triangles in the mesh, degenerate ones included.
     pub triangles: u64,
+    /// Rays read.
     pub rays: u64,
+    /// Rays that hit a triangle.
     pub hits: u64,
+    /// Tracing threads.
     pub threads: usize,
+    /// The ray-triangle test used.
     pub test: TriangleTest,
+    /// The octree traversal used.
     pub traversal: &'static str,
+    /// Reading the mesh and the rays, seconds.
     pub load_s: f64,
+    /// Building the octree, seconds.
     pub build_s: f64,
+    /// Tracing alone, seconds: what raykit's Embree figures measure.
     pub trace_s: f64,
+    /// Millions of rays per second of `trace_s`.
     pub mrays_per_s: f64,
+    /// Octree nodes, inner and leaves.
     pub octree_nodes: u64,
+    /// Triangle references in the leaves (a triangle may sit in several).
     pub octree_references: u64,
+    /// The deepest level reached.
     pub octree_depth: u32,
+    /// The octree's memory.
     pub octree_memory_bytes: u64,
+    /// Voxels visited per ray, on average.
     pub voxels_per_ray: f64,
+    /// Ray-triangle tests per ray, on average.
     pub tests_per_ray: f64,
 }
 
+/// Loads the mesh and the rays, builds the octree, traces every ray and writes the hits.
 pub fn run(args: &TraceRaysArgs) -> anyhow::Result<TraceRaysReport> {
     let loading = Instant::now();
     let mesh = farm_core::scene::load_obj_triangles(&args.mesh)?;
-    let rays = rays::read_rays(&args.rays)?;
+    let rays = read_rays(&args.rays)?;
     let load_s = loading.elapsed().as_secs_f64();
 
-    let octree = Octree::build(&mesh.positions, OctreeParams { test: args.test, ..args.octree });
-    let threads = args.threads.max(1);
+    let params = OctreeParams { leaf_threshold: args.leaf_threshold, max_depth: args.max_depth, test: args.test };
+    let octree = Octree::build(&mesh.positions, params);
+    let threads = farm_startup::threads(args.threads).max(1);
     let mut hits: Vec<Option<Hit>> = vec![None; rays.len()];
     let chunk = rays.len().div_ceil(threads * 64).max(1);
     let tracing = Instant::now();
@@ -89,7 +115,7 @@ pub fn run(args: &TraceRaysArgs) -> anyhow::Result<TraceRaysReport> {
             .fold((0u64, 0u64), |acc, s| (acc.0 + s.voxels_visited, acc.1 + s.triangle_tests))
     });
     let trace_s = tracing.elapsed().as_secs_f64();
-    rays::write_hits(&args.hits, &hits).with_context(|| "writing the hits")?;
+    write_hits(&args.hits, &hits).with_context(|| "writing the hits")?;
 
     let build = octree.stats();
     let n = rays.len().max(1) as f64;

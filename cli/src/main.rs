@@ -1,0 +1,118 @@
+//! `farm`: the tilefarm command-line client. Parses the command line and prints each command's last line; the
+//! commands themselves are the `farm_cli` library's.
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand};
+use farm_cli::image_args::ImageArgs;
+use farm_cli::remote::fetch::{self, FetchArgs};
+use farm_cli::remote::jobs::{self, state_name};
+use farm_cli::remote::progress::require_done;
+use farm_cli::remote::submit::{self, SubmitArgs, SubmitOutcome};
+use farm_cli::render::{self, RenderArgs};
+use farm_cli::trace_rays::{self, TraceRaysArgs};
+use farm_startup::CoordinatorArgs;
+
+#[derive(Parser)]
+#[command(name = "farm", version, about = "tilefarm: a distributed Whitted-style tile-render farm")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Renders a scene on this machine's cores and writes a PNG (sRGB) or EXR (linear); prints one summary line.
+    Render(RenderArgs),
+    /// Nearest hits for a file of rays (the raw formats of shared/peers/raykit.py); prints one JSON line last.
+    TraceRays(TraceRaysArgs),
+    /// Renders a scene on a farm: uploads it and every file it references, shows progress, writes the image.
+    Submit {
+        #[command(flatten)]
+        image: ImageArgs,
+        /// Tile side in pixels (default: the coordinator's); changes the speed, never the image.
+        #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
+        tile: Option<u32>,
+        /// Jobs with a higher priority get tiles first; equal priorities run in submission order.
+        #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
+        priority: i32,
+        /// Queue the job, print its id and return; collect it later with `farm fetch ID -o OUT`.
+        #[arg(long)]
+        detach: bool,
+        #[command(flatten)]
+        farm: CoordinatorArgs,
+    },
+    /// Lists the coordinator's jobs and counters.
+    Jobs {
+        #[command(flatten)]
+        farm: CoordinatorArgs,
+    },
+    /// Follows a job with a progress bar until it finishes.
+    Watch {
+        /// The job's id.
+        id: u64,
+        #[command(flatten)]
+        farm: CoordinatorArgs,
+    },
+    /// Waits for a job to finish and writes its image.
+    Fetch {
+        /// The job's id.
+        id: u64,
+        /// The image to write; its extension must match the job's format (.png or .exr).
+        #[arg(short, long, default_value = "render.png")]
+        output: PathBuf,
+        #[command(flatten)]
+        farm: CoordinatorArgs,
+    },
+    /// Cancels a job: its tiles are no longer handed out, and its workers drop them at once.
+    Cancel {
+        /// The job's id.
+        id: u64,
+        #[command(flatten)]
+        farm: CoordinatorArgs,
+    },
+}
+
+fn main() {
+    let cli: Cli = farm_startup::parse("farm");
+    farm_startup::exit_on_error("farm", run(cli));
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Render(args) => println!("{}", render::run(&args)?.summary_line()),
+        Command::TraceRays(args) => println!("{}", serde_json::to_string(&trace_rays::run(&args)?)?),
+        Command::Submit { image, tile, priority, detach, farm } => {
+            let args = SubmitArgs { coordinator: farm.dial()?, image, tile_size: tile, priority, detach };
+            match block_on(submit::run(&args))? {
+                SubmitOutcome::Queued(id) => println!("{id}"),
+                SubmitOutcome::Written { summary, .. } => println!("{summary}"),
+            }
+        }
+        Command::Jobs { farm } => print!("{}", jobs::format_listing(&block_on(jobs::list(&farm.dial()?))?)),
+        Command::Watch { id, farm } => {
+            let status = block_on(jobs::watch(&farm.dial()?, id))?;
+            println!("job {id}: {}, {}/{} tiles", state_name(status.state()), status.tiles_done, status.tiles_total);
+            require_done(&status)?;
+        }
+        Command::Fetch { id, output, farm } => {
+            let args = FetchArgs { coordinator: farm.dial()?, job: id, output };
+            let bytes = block_on(fetch::run(&args))?;
+            println!("job {id}: wrote {} ({bytes} bytes)", args.output.display());
+        }
+        Command::Cancel { id, farm } => {
+            let state = block_on(jobs::cancel(&farm.dial()?, id))?;
+            match state {
+                farm_proto::pb::JobState::Cancelled => println!("job {id} cancelled"),
+                other => println!("job {id} had finished already: {}", state_name(other)),
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Runs a farm command on a single-threaded runtime: the client only waits on the network.
+fn block_on<T>(future: impl std::future::Future<Output = anyhow::Result<T>>) -> anyhow::Result<T> {
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    runtime.block_on(future)
+}
