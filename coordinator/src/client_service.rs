@@ -94,7 +94,7 @@ impl FarmApi for ClientService {
                 let end = (offset + CHUNK_BYTES).min(file.len());
                 Ok(ResultChunk {
                     total_size,
-                    format: format.to_wire().into(),
+                    format: farm_proto::format::to_wire(format),
                     offset: offset as u64,
                     data: file.slice(offset.min(end)..end),
                 })

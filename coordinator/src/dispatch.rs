@@ -272,7 +272,7 @@ impl Farm {
                     scene_hash: scene.blob.hash().to_vec().into(),
                     scene_size: scene.blob.bytes().len() as u64,
                     settings: job.request.settings_bytes.clone(),
-                    format: job.request.format.to_wire().into(),
+                    format: farm_proto::format::to_wire(job.request.format),
                 });
             }
         }

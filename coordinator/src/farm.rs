@@ -17,17 +17,15 @@ use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 use std::time::Duration;
 
 use bytes::Bytes;
-use farm_core::render::RenderOverrides;
+use farm_core::render::{ImageFormat, RenderOverrides};
 use farm_core::scene::SceneBundle;
 use farm_proto::blob::{short_hex, SceneBlob, SceneHash};
-use farm_proto::pb::{JobSpec, ListJobsResponse, OutputFormat, SubmitResponse, WorkerStatus};
-use farm_proto::samples::SampleFormat;
+use farm_proto::pb::{JobSpec, ListJobsResponse, SubmitResponse, WorkerStatus};
 use farm_proto::settings::encode_settings;
 use tokio::sync::Notify;
 
 use crate::config::CoordinatorConfig;
 use crate::error::FarmError;
-use crate::image_file::encode_samples;
 use crate::jobs::{Job, JobId, JobRequest, JobState};
 use crate::leases::LeaseTable;
 use crate::limits::unfinished_jobs;
@@ -201,9 +199,8 @@ impl Farm {
             }
             size => size,
         };
-        let format = OutputFormat::try_from(spec.format)
-            .map(SampleFormat::from_wire)
-            .map_err(|_| FarmError::Upload(format!("unknown output format {}", spec.format)))?;
+        let format = farm_proto::format::from_wire(spec.format)
+            .ok_or_else(|| FarmError::Upload(format!("unknown output format {}", spec.format)))?;
         let request = JobRequest {
             label: if spec.label.is_empty() { bundle.scene_name.clone() } else { spec.label.clone() },
             priority: spec.priority,
@@ -321,7 +318,7 @@ impl Farm {
 
     /// A finished job's image file and format: from memory for the last `keep_results` done jobs, else from
     /// the store.
-    pub fn result(&self, id: JobId) -> Result<(Bytes, SampleFormat), FarmError> {
+    pub fn result(&self, id: JobId) -> Result<(Bytes, ImageFormat), FarmError> {
         let state = self.lock();
         let job = state.jobs.get(&id).ok_or(FarmError::NoJob(id))?;
         let format = job.request.format;
@@ -386,7 +383,7 @@ impl Farm {
             return;
         };
         tokio::task::spawn_blocking(move || {
-            let encoded = encode_samples(format, width, height, samples);
+            let encoded = format.encode_samples(width, height, samples);
             let mut state = farm.lock();
             let Some(job) = state.jobs.get_mut(&id) else { return };
             if job.state != JobState::Encoding {

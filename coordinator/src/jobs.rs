@@ -15,9 +15,8 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use bytes::Bytes;
-use farm_core::render::Tile;
+use farm_core::render::{ImageFormat, Tile};
 use farm_core::scene::RenderSettings;
-use farm_proto::samples::SampleFormat;
 
 use crate::scene_cache::{BundleHash, PreparedEntry};
 use crate::store::{JobRecord, TileRecord};
@@ -116,8 +115,8 @@ pub struct JobRequest {
     pub settings_bytes: Bytes,
     /// The tile side.
     pub tile_size: u32,
-    /// The samples tiles come back as, which fixes the output file's format.
-    pub format: SampleFormat,
+    /// The image file's format, whose samples the tiles come back as.
+    pub format: ImageFormat,
     /// The prepared scene: `None` once the job is finished, and while a resumed job's scene is prepared again.
     pub scene: Option<Arc<PreparedEntry>>,
     /// The bundle the scene was prepared from, which the store keeps for a restart.

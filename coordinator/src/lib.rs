@@ -16,7 +16,7 @@
 //!   worker side (join, lease, results, heartbeats, expiry).
 //! - [`jobs`]: a job and its tiles' states; [`tile_order`]: centre-first tile order; [`leases`]: the lease
 //!   table; [`workers`]: the joined workers and their event streams; [`tile_store`]: finished tiles as the
-//!   image's samples; [`image_file`]: the PNG/EXR file from them, as the core writes it.
+//!   image's samples, which the core's encoder turns into the file.
 //! - [`upload`]: receiving a scene bundle; [`prepare`]: load, prepare and serialize it once;
 //!   [`scene_cache`]: prepared scenes by bundle.
 //! - [`store`]: the job store behind `--data-dir` (SQLite), its group commits, and resuming after a restart.
@@ -30,7 +30,6 @@ pub mod config;
 pub mod dispatch;
 pub mod error;
 pub mod farm;
-pub mod image_file;
 pub mod jobs;
 pub mod leases;
 pub mod limits;

@@ -44,7 +44,7 @@ pub fn job_status(job: &Job, workers_active: usize) -> JobStatus {
         queued_s: job.submitted.elapsed().as_secs_f64(),
         running_s,
         error: job.error.clone().unwrap_or_default(),
-        format: job.request.format.to_wire().into(),
+        format: farm_proto::format::to_wire(job.request.format),
         result_bytes: job.result.as_ref().map_or(0, |file| file.len() as u64),
         render_s,
     }

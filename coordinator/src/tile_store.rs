@@ -1,13 +1,12 @@
 //! [`TileStore`]: a job's finished tiles, held as the image file's own samples in one image-shaped buffer.
 //!
-//! Workers send each tile as final samples (8- or 16-bit sRGB codes, or linear floats for EXR; see
-//! [`farm_proto::samples`]), so storing a tile is copying its rows into place: no per-tile or per-pixel
+//! Workers send each tile as the image file's own samples (8- or 16-bit sRGB codes, or linear floats for EXR:
+//! [`ImageFormat::samples`]), so storing a tile is copying its rows into place: no per-tile or per-pixel
 //! allocation, and the buffer is exactly what the encoder takes. A 16384 x 16384 8-bit job holds 768 MiB here
 //! (3 bytes a pixel), against 3 GiB as floats. The buffer is allocated at the first tile, zeroed by the
 //! allocator (so pages no tile has reached yet cost nothing), and handed to the encoder when the last tile is in.
 
-use farm_core::render::Tile;
-use farm_proto::samples::SampleFormat;
+use farm_core::render::{ImageFormat, Tile};
 
 /// How a tile's samples compare with what the store holds for it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -26,14 +25,14 @@ pub struct TileStore {
     /// The image height, for the buffer's size.
     height: u32,
     /// What one pixel's samples are.
-    format: SampleFormat,
+    format: ImageFormat,
     /// The image's samples; empty until the first tile arrives.
     samples: Vec<u8>,
 }
 
 impl TileStore {
     /// An empty store for a `width` x `height` image.
-    pub fn new(width: u32, height: u32, format: SampleFormat) -> TileStore {
+    pub fn new(width: u32, height: u32, format: ImageFormat) -> TileStore {
         TileStore { width, height, format, samples: Vec::new() }
     }
 
@@ -89,7 +88,8 @@ impl TileStore {
         self.samples = Vec::new();
     }
 
-    /// The whole image's samples, for the encoder; the store is empty afterwards.
+    /// The whole image's samples, for the encoder ([`ImageFormat::encode_samples`]); the store is empty
+    /// afterwards.
     pub fn take(&mut self) -> Vec<u8> {
         if self.samples.is_empty() {
             return vec![0; self.stride() * self.height as usize];
@@ -100,14 +100,13 @@ impl TileStore {
 
 #[cfg(test)]
 mod tests {
-    use farm_core::render::Tile;
-    use farm_proto::samples::SampleFormat;
+    use farm_core::render::{encode, Image, ImageFormat, Tile, TilePixels};
 
     use super::{Comparison, TileStore};
 
     #[test]
     fn tiles_land_in_their_rows_and_compare_byte_for_byte() {
-        let mut store = TileStore::new(4, 3, SampleFormat::Srgb8);
+        let mut store = TileStore::new(4, 3, ImageFormat::Png8);
         let tile = Tile { x: 1, y: 1, width: 2, height: 2 };
         let samples: Vec<u8> = (1..=12).collect();
         store.insert(&tile, &samples);
@@ -120,5 +119,43 @@ mod tests {
         assert_eq!(&image[15..21], &[1, 2, 3, 4, 5, 6], "row 1 from column 1");
         assert_eq!(&image[27..33], &[7, 8, 9, 10, 11, 12], "row 2 from column 1");
         assert!(image[..15].iter().all(|&byte| byte == 0));
+    }
+
+    /// Linear values that exercise every branch of the conversion: negatives, NaN, the sRGB knee, above 1.
+    fn value(index: usize) -> f32 {
+        const SPECIAL: [f32; 8] = [-1.0, f32::NAN, 0.0, 0.003_130_8, 0.5, 1.0, 7.5, f32::INFINITY];
+        if index.is_multiple_of(5) {
+            SPECIAL[(index / 5) % SPECIAL.len()]
+        } else {
+            (index as f32 * 0.618_034).fract() * 1.1
+        }
+    }
+
+    /// A job's file, from tiles coded one by one and placed by the store, is the file of the whole image.
+    #[test]
+    fn tiles_through_the_store_encode_to_the_cores_bytes() {
+        let (width, height) = (37, 23);
+        let tiles: Vec<TilePixels> = Tile::grid(width, height, 8)
+            .enumerate()
+            .map(|(n, tile)| {
+                let pixels = (0..tile.pixel_count())
+                    .map(|i| {
+                        let base = (n * 1000 + i) * 3;
+                        [value(base), value(base + 1), value(base + 2)]
+                    })
+                    .collect();
+                TilePixels { tile, pixels, rays: Default::default() }
+            })
+            .collect();
+        let image = Image::from_tiles(width, height, &tiles).unwrap_or_else(|error| panic!("{error}"));
+        for format in [ImageFormat::Png8, ImageFormat::Png16, ImageFormat::Exr] {
+            let mut store = TileStore::new(width, height, format);
+            for tile in tiles.iter().rev() {
+                store.insert(&tile.tile, &format.samples(&tile.pixels));
+            }
+            let ours = format.encode_samples(width, height, store.take()).unwrap_or_else(|error| panic!("{error}"));
+            let whole = encode(&image, format).unwrap_or_else(|error| panic!("{error}"));
+            assert!(ours == whole, "{format:?}: the farm's file differs from the whole image's");
+        }
     }
 }

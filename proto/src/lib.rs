@@ -6,8 +6,10 @@
 //! - [`blob`]: the prepared scene as the coordinator ships it: a small header (format, renderer version, BLAKE3
 //!   hash) in front of the bincode-encoded [`PreparedScene`](farm_core::render::PreparedScene).
 //! - [`settings`]: a job's render settings as the opaque bytes a lease carries.
-//! - [`samples`]: a tile's pixels as they travel from a worker to the coordinator: the final sRGB codes (or
-//!   linear floats for EXR), so the coordinator only copies them into place.
+//! - [`format`](mod@format): the core's [`ImageFormat`](farm_core::render::ImageFormat) as the wire's
+//!   `OutputFormat`. A tile's result carries the image file's own samples in that format
+//!   ([`ImageFormat::samples`](farm_core::render::ImageFormat::samples)), so the coordinator only copies them
+//!   into place.
 //! - [`version`]: what a worker and a coordinator must agree on.
 //! - [`dial`]: reaching the coordinator as a client or worker: the shared token, TLS, keepalive, and the
 //!   health probe of the `healthcheck` subcommands.
@@ -16,7 +18,7 @@
 
 pub mod blob;
 pub mod dial;
-pub mod samples;
+pub mod format;
 pub mod settings;
 pub mod version;
 

@@ -7,11 +7,10 @@
 use std::collections::{HashSet, VecDeque};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
 
-use farm_core::render::PreparedScene;
+use farm_core::render::{ImageFormat, PreparedScene};
 use farm_core::scene::RenderSettings;
 use farm_proto::blob::SceneHash;
 use farm_proto::pb::{LeaseRef, TileLease};
-use farm_proto::samples::SampleFormat;
 
 /// What every tile of one job needs.
 #[derive(Debug)]
@@ -24,8 +23,8 @@ pub struct JobContext {
     pub scene_hash: SceneHash,
     /// The job's settings.
     pub settings: RenderSettings,
-    /// The samples results carry.
-    pub format: SampleFormat,
+    /// The image file's format, whose samples results carry.
+    pub format: ImageFormat,
 }
 
 /// One leased tile with its job.

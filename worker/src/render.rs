@@ -1,6 +1,7 @@
 //! The render threads: each takes the next lease from the [`WorkQueue`], renders it with the core's
 //! [`render_tile_with`] (keeping one [`RayScratch`] per thread while the scene stays the same), turns the
-//! pixels into the job's samples and hands the result to the connection.
+//! pixels into the image file's samples with the core's encoder
+//! ([`ImageFormat::samples`](farm_core::render::ImageFormat::samples)) and hands the result to the connection.
 
 use std::sync::Arc;
 use std::thread::JoinHandle;
@@ -56,7 +57,7 @@ fn render(assignment: &Assignment, scratch: &mut Option<(SceneHash, RayScratch)>
         TileResult { job_id: lease.job_id, tile: lease.tile, attempt: lease.attempt, ..TileResult::default() };
     match render_tile_with(&job.scene, &job.settings, tile, scratch) {
         Ok(pixels) => {
-            result.samples = job.format.encode(&pixels.pixels).into();
+            result.samples = job.format.samples(&pixels.pixels).into();
             result.rays = pixels.rays.total();
         }
         Err(error) => result.error = error.to_string(),

@@ -20,10 +20,9 @@ use farm_proto::blob::{parse_hash, BLOB_FORMAT};
 use farm_proto::dial::AuthChannel;
 use farm_proto::pb::worker_client::WorkerClient;
 use farm_proto::pb::{
-    worker_event, CompleteRequest, HeartbeatRequest, JobInfo, JoinRequest, LeaseRequest, LeaseResponse, OutputFormat,
-    TileResult, WorkerEvent,
+    worker_event, CompleteRequest, HeartbeatRequest, JobInfo, JoinRequest, LeaseRequest, LeaseResponse, TileResult,
+    WorkerEvent,
 };
-use farm_proto::samples::SampleFormat;
 use farm_proto::settings::decode_settings;
 use farm_proto::version::RENDERER_VERSION;
 use farm_proto::CHUNK_BYTES;
@@ -360,7 +359,7 @@ impl Session<'_> {
             Ok(settings) => settings,
             Err(error) => return Ok(Err(format!("the worker cannot read the job's settings: {error}"))),
         };
-        let Ok(format) = OutputFormat::try_from(info.format).map(SampleFormat::from_wire) else {
+        let Some(format) = farm_proto::format::from_wire(info.format) else {
             return Ok(Err(format!("the job asks for sample format {}, unknown to this worker", info.format)));
         };
         let scene = match self.scenes.get(client, worker_id, &hash, info.scene_size).await? {

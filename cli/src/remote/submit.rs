@@ -10,7 +10,6 @@ use farm_core::render::default_scene_bundle;
 use farm_core::scene::SceneBundle;
 use farm_proto::dial::Dial;
 use farm_proto::pb::{submit_request::Part, FileChunk, FileEntry, JobSpec, SubmitRequest};
-use farm_proto::samples::SampleFormat;
 use farm_proto::CHUNK_BYTES;
 
 use super::connect::{connect, status_error};
@@ -70,7 +69,7 @@ pub async fn run(args: &SubmitArgs) -> anyhow::Result<SubmitOutcome> {
         spp: args.image.spp,
         max_depth: args.image.max_depth,
         tile_size: args.tile_size.unwrap_or(0),
-        format: SampleFormat::for_image(format).to_wire().into(),
+        format: farm_proto::format::to_wire(format),
         priority: args.priority,
         label,
     };

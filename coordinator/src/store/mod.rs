@@ -21,8 +21,8 @@ use std::fmt::Debug;
 use std::sync::Arc;
 
 use bytes::Bytes;
+use farm_core::render::ImageFormat;
 use farm_core::scene::SceneBundle;
-use farm_proto::samples::SampleFormat;
 
 use crate::jobs::{JobId, JobState};
 use crate::scene_cache::BundleHash;
@@ -68,8 +68,8 @@ pub struct JobRecord {
     pub settings: Bytes,
     /// The tile side.
     pub tile_size: u32,
-    /// The samples tiles come back as.
-    pub format: SampleFormat,
+    /// The image file's format, whose samples the tiles come back as.
+    pub format: ImageFormat,
     /// The bundle the scene is prepared from again after a restart.
     pub bundle: BundleHash,
     /// Where it is.

@@ -13,8 +13,6 @@ use std::sync::{Mutex, MutexGuard, PoisonError};
 
 use bytes::Bytes;
 use farm_core::scene::SceneBundle;
-use farm_proto::pb::OutputFormat;
-use farm_proto::samples::SampleFormat;
 use rusqlite::{params, Connection, OptionalExtension};
 
 use super::{Change, JobRecord, JobStore, StoreError, StoredJob, TileRecord};
@@ -150,7 +148,7 @@ impl JobStore for SqliteStore {
                             job.priority,
                             &job.settings[..],
                             job.tile_size,
-                            job.format.to_wire() as i32,
+                            farm_proto::format::to_wire(job.format),
                             &job.bundle[..],
                             state_name(job.state),
                             job.error,
@@ -207,9 +205,8 @@ impl JobStore for SqliteStore {
         let mut jobs = Vec::new();
         for row in rows {
             let (id, label, priority, settings, tile_size, format, bundle, state, error) = row?;
-            let format = OutputFormat::try_from(format)
-                .map(SampleFormat::from_wire)
-                .map_err(|_| StoreError::Corrupt(format!("job {id} with the unknown output format {format}")))?;
+            let format = farm_proto::format::from_wire(format)
+                .ok_or_else(|| StoreError::Corrupt(format!("job {id} with the unknown output format {format}")))?;
             let record = JobRecord {
                 id: id as JobId,
                 label,
@@ -281,8 +278,8 @@ mod tests {
     use std::sync::Arc;
 
     use bytes::Bytes;
+    use farm_core::render::ImageFormat;
     use farm_core::scene::SceneBundle;
-    use farm_proto::samples::SampleFormat;
 
     use super::SqliteStore;
     use crate::jobs::JobState;
@@ -306,7 +303,7 @@ mod tests {
             priority: -1,
             settings: Bytes::from_static(b"settings"),
             tile_size: 16,
-            format: SampleFormat::Srgb16,
+            format: ImageFormat::Png16,
             bundle: hash,
             state,
             error: None,
@@ -330,7 +327,7 @@ mod tests {
         let store = SqliteStore::open(&dir).unwrap_or_else(|error| panic!("{error}"));
         let jobs = store.jobs().unwrap_or_else(|error| panic!("{error}"));
         assert_eq!(jobs.len(), 2);
-        assert_eq!(jobs[0].record.format, SampleFormat::Srgb16);
+        assert_eq!(jobs[0].record.format, ImageFormat::Png16);
         assert_eq!(jobs[0].record.state, JobState::Queued);
         let mut tiles: Vec<u32> = jobs[0].tiles.iter().map(|tile| tile.tile).collect();
         tiles.sort_unstable();

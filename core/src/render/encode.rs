@@ -7,7 +7,11 @@
 //!   expects. The power comes from `libm`, so the bytes are the same on every machine.
 //! - EXR: the linear values as they are, unclamped 32-bit float R, G, B, for tone mapping elsewhere.
 //!
-//! The encoders are the `image` crate's.
+//! One path for every image, local or farmed: [`ImageFormat::samples`] turns linear pixels into the file's
+//! samples (the step a farm worker runs per tile; each sample depends on its own pixel alone, so a tile's
+//! samples are exactly the whole image's at that tile), and [`ImageFormat::encode_samples`] writes a file from
+//! the samples of a whole image (the step the coordinator runs once the tiles are in). [`encode`] is the two in a
+//! row. The encoders are the `image` crate's.
 
 use std::io::Cursor;
 use std::path::Path;
@@ -41,6 +45,71 @@ impl ImageFormat {
             _ => Err(RenderError::UnknownFormat { path: path.to_path_buf() }),
         }
     }
+
+    /// Bytes per channel in the file's samples.
+    pub fn channel_bytes(self) -> usize {
+        match self {
+            ImageFormat::Png8 => 1,
+            ImageFormat::Png16 => 2,
+            ImageFormat::Exr => 4,
+        }
+    }
+
+    /// Bytes per pixel in the file's samples (three channels).
+    pub fn pixel_bytes(self) -> usize {
+        3 * self.channel_bytes()
+    }
+
+    /// The file's samples of linear RGB `pixels`, channel after channel, pixel after pixel; multi-byte samples
+    /// little-endian (the order they travel in from a worker): 8- or 16-bit sRGB codes for a PNG, the linear
+    /// `f32` itself for an EXR.
+    pub fn samples(self, pixels: &[[f32; 3]]) -> Vec<u8> {
+        let channels = pixels.iter().flatten().copied();
+        let mut bytes = Vec::with_capacity(pixels.len() * self.pixel_bytes());
+        match self {
+            ImageFormat::Png8 => bytes.extend(channels.map(|c| quantize(linear_to_srgb(c), 255.0) as u8)),
+            ImageFormat::Png16 => {
+                for c in channels {
+                    bytes.extend_from_slice(&(quantize(linear_to_srgb(c), 65535.0) as u16).to_le_bytes());
+                }
+            }
+            ImageFormat::Exr => {
+                for c in channels {
+                    bytes.extend_from_slice(&c.to_le_bytes());
+                }
+            }
+        }
+        bytes
+    }
+
+    /// The file of a `width` x `height` image whose [`samples`](ImageFormat::samples) (row-major) are `samples`.
+    pub fn encode_samples(self, width: u32, height: u32, samples: Vec<u8>) -> Result<Vec<u8>, RenderError> {
+        // The encoders take multi-byte samples in native byte order (and write PNG's big-endian themselves).
+        let samples = self.native_endian(samples);
+        let mut bytes = Vec::new();
+        match self {
+            ImageFormat::Png8 => PngEncoder::new(&mut bytes)
+                .write_image(&samples, width, height, ExtendedColorType::Rgb8)
+                .map_err(|error| encode_error("PNG", &error))?,
+            ImageFormat::Png16 => PngEncoder::new(&mut bytes)
+                .write_image(&samples, width, height, ExtendedColorType::Rgb16)
+                .map_err(|error| encode_error("PNG", &error))?,
+            ImageFormat::Exr => OpenExrEncoder::new(&mut Cursor::new(&mut bytes))
+                .write_image(&samples, width, height, ExtendedColorType::Rgb32F)
+                .map_err(|error| encode_error("EXR", &error))?,
+        }
+        Ok(bytes)
+    }
+
+    /// Little-endian samples in the machine's order (a no-op on little-endian machines).
+    fn native_endian(self, mut samples: Vec<u8>) -> Vec<u8> {
+        if cfg!(target_endian = "big") && self.channel_bytes() > 1 {
+            for sample in samples.chunks_exact_mut(self.channel_bytes()) {
+                sample.reverse();
+            }
+        }
+        samples
+    }
 }
 
 /// The sRGB encoding of a linear value, in `[0, 1]`: clamped first, NaN taken as 0.
@@ -60,32 +129,7 @@ fn quantize(encoded: f32, max: f32) -> f32 {
 
 /// The image encoded as a file of `format`, in memory.
 pub fn encode(image: &Image, format: ImageFormat) -> Result<Vec<u8>, RenderError> {
-    let (width, height) = (image.width(), image.height());
-    let channels = || image.pixels().iter().flatten().copied().map(linear_to_srgb);
-    let mut bytes = Vec::new();
-    match format {
-        ImageFormat::Png8 => {
-            let codes: Vec<u8> = channels().map(|c| quantize(c, 255.0) as u8).collect();
-            PngEncoder::new(&mut bytes)
-                .write_image(&codes, width, height, ExtendedColorType::Rgb8)
-                .map_err(|error| encode_error("PNG", &error))?;
-        }
-        ImageFormat::Png16 => {
-            // The encoder takes 16-bit samples in native byte order and writes PNG's big-endian itself.
-            let codes: Vec<u8> = channels().flat_map(|c| (quantize(c, 65535.0) as u16).to_ne_bytes()).collect();
-            PngEncoder::new(&mut bytes)
-                .write_image(&codes, width, height, ExtendedColorType::Rgb16)
-                .map_err(|error| encode_error("PNG", &error))?;
-        }
-        ImageFormat::Exr => {
-            let values: Vec<u8> = image.pixels().iter().flatten().flat_map(|value| value.to_ne_bytes()).collect();
-            let mut cursor = Cursor::new(&mut bytes);
-            OpenExrEncoder::new(&mut cursor)
-                .write_image(&values, width, height, ExtendedColorType::Rgb32F)
-                .map_err(|error| encode_error("EXR", &error))?;
-        }
-    }
-    Ok(bytes)
+    format.encode_samples(image.width(), image.height(), format.samples(image.pixels()))
 }
 
 /// Encodes the image and writes it to `path`.
