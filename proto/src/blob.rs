@@ -24,10 +24,9 @@ use std::fmt::Write as _;
 use bytes::Bytes;
 use farm_core::render::PreparedScene;
 
+/// The blob layout this build writes and reads; kept with what a worker and a coordinator must agree on.
+pub use crate::version::BLOB_FORMAT;
 use crate::version::RENDERER_VERSION;
-
-/// The blob layout this build writes and reads.
-pub const BLOB_FORMAT: u32 = 1;
 
 /// The blob's first bytes.
 const MAGIC: [u8; 8] = *b"TFSCENE\0";

@@ -8,6 +8,10 @@
 /// The renderer's version, sent by a worker when it joins and compared by the coordinator.
 pub const RENDERER_VERSION: &str = env!("CARGO_PKG_VERSION");
 
+/// The layout of the prepared-scene blob ([`blob`](crate::blob)) this build writes and reads, also compared
+/// at join.
+pub const BLOB_FORMAT: u32 = 1;
+
 /// Why a worker may not join, in words for both ends' logs; `None` when it may.
 pub fn join_refusal(worker_version: &str, worker_blob_format: u32) -> Option<String> {
     if worker_version != RENDERER_VERSION {
@@ -16,11 +20,10 @@ pub fn join_refusal(worker_version: &str, worker_blob_format: u32) -> Option<Str
              tiles from another renderer version could differ, so run the same version on both"
         ));
     }
-    if worker_blob_format != crate::blob::BLOB_FORMAT {
+    if worker_blob_format != BLOB_FORMAT {
         return Some(format!(
             "scene format mismatch: the worker reads prepared-scene format {worker_blob_format}, the coordinator \
-             writes format {}",
-            crate::blob::BLOB_FORMAT
+             writes format {BLOB_FORMAT}"
         ));
     }
     None
