@@ -34,8 +34,6 @@ impl CoordinatorConfig {
     /// The default tile side: per-tile overhead is below 1% from 32 up, and smaller tiles balance the end of a
     /// job better (BENCHMARKS.md, the farm section).
     pub const DEFAULT_TILE_SIZE: u32 = 32;
-    /// The largest tile side: a 512 x 512 tile of floats (3 MiB) still fits in one gRPC message.
-    pub const MAX_TILE_SIZE: u32 = 512;
 
     /// The configuration for a lease timeout, everything else default.
     pub fn with_lease_timeout(lease_timeout: Duration) -> CoordinatorConfig {

@@ -9,7 +9,7 @@ use farm_core::scene::SceneError;
 use farm_proto::blob::BlobError;
 use tonic::Status;
 
-use crate::jobs::JobId;
+use crate::ids::{JobId, WorkerId};
 use crate::store::StoreError;
 
 /// Why the coordinator refused or failed a request.
@@ -35,7 +35,7 @@ pub enum FarmError {
     NoJob(JobId),
     /// A worker id the coordinator does not know (it restarted, or the worker was never joined).
     #[error("unknown worker {0}: join again")]
-    NoWorker(u64),
+    NoWorker(WorkerId),
     /// The request does not fit the job's state, e.g. fetching a job that is still running.
     #[error("{0}")]
     WrongState(String),

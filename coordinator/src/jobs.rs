@@ -1,9 +1,15 @@
-//! [`Job`]: one image being rendered: its settings, its tiles' states, its queue of tiles to hand out, and its
-//! finished samples.
+//! [`Job`]: one image being rendered: its settings, its tiles' states, its queue of tiles to hand out, its
+//! finished samples, and every change of its state. Nothing else writes a job; the farm asks it.
 //!
 //! ```text
-//! Queued ──first lease──> Running ──last tile──> Encoding ──file made──> Done
-//!    └───────────┴── cancel ──> Cancelled      (a tile error, or an encoder error: Failed)
+//!            take                  deliver (the last tile)          encoded
+//! Queued ──────────> Running ─────────────────────────> Encoding ──────────> Done
+//!    │                  │ ^ give back (a lease expired,         │ encoder error: Failed
+//!    │                  │ │ released, its worker gone, failed)  │
+//!    └──── stop ────────┴─┴──────────> Cancelled (farm cancel), Failed (a tile failed on 3 workers) <──┘
+//!
+//! restore, after a restart: a finished job as it was; an unfinished one with the tiles the store has
+//! (Running if it has any), waiting for its scene (`restart`, then `attach_scene`) or its encoding.
 //! ```
 //!
 //! A tile that fails is handed out again, but never to a worker it failed on; once it has failed on
@@ -18,92 +24,41 @@ use bytes::Bytes;
 use farm_core::render::{ImageFormat, Tile};
 use farm_core::scene::RenderSettings;
 
-use crate::scene_cache::{BundleHash, PreparedEntry};
+use crate::film::{Comparison, Film};
+use crate::ids::{BundleHash, JobId, JobState, WorkerId};
+use crate::scenes::PreparedEntry;
 use crate::store::{JobRecord, TileRecord};
 use crate::tile_order::center_out;
-use crate::tile_store::TileStore;
-use crate::workers::WorkerId;
 
 /// The number of different workers a tile may fail on before its job fails.
 pub const MAX_TILE_FAILURES: usize = 3;
 /// The number of tiles of one job a worker may fail before it gets no more of that job.
 pub const MAX_WORKER_FAILURES: u32 = 3;
 
-/// A job's id, given at submission, counting from 1.
-pub type JobId = u64;
-
-/// Where a job is in its life.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum JobState {
-    /// Submitted, no tile handed out yet.
-    Queued,
-    /// Tiles are being rendered.
-    Running,
-    /// Every tile is in; the image file is being encoded.
-    Encoding,
-    /// The image file is ready to fetch.
-    Done,
-    /// Stopped by an error, which the job keeps.
-    Failed,
-    /// Stopped by `farm cancel`.
-    Cancelled,
-}
-
-impl JobState {
-    /// Whether the job still hands out tiles.
-    pub fn is_active(self) -> bool {
-        matches!(self, JobState::Queued | JobState::Running)
-    }
-
-    /// Whether the job will not change any more.
-    pub fn is_finished(self) -> bool {
-        matches!(self, JobState::Done | JobState::Failed | JobState::Cancelled)
-    }
-
-    /// The state in words, for messages.
-    pub fn name(self) -> &'static str {
-        match self {
-            JobState::Queued => "queued",
-            JobState::Running => "running",
-            JobState::Encoding => "encoding",
-            JobState::Done => "done",
-            JobState::Failed => "failed",
-            JobState::Cancelled => "cancelled",
-        }
-    }
-
-    /// The state named by [`JobState::name`].
-    pub fn from_name(name: &str) -> Option<JobState> {
-        [JobState::Queued, JobState::Running, JobState::Encoding, JobState::Done, JobState::Failed, JobState::Cancelled]
-            .into_iter()
-            .find(|state| state.name() == name)
-    }
-}
-
 /// Where one tile is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum TileState {
+enum TileState {
     /// Waiting in the job's queue.
     Pending,
-    /// Held by a lease (the lease table says whose).
+    /// Held by a lease (the farm's lease table says whose, and until when).
     Leased,
-    /// Its samples are in the store.
+    /// Its samples are in the film.
     Done,
 }
 
 /// One tile's bookkeeping.
 #[derive(Debug, Clone, Copy)]
-pub struct TileSlot {
+struct TileSlot {
     /// Where it is.
-    pub state: TileState,
+    state: TileState,
     /// How many times it was handed out: the last lease's attempt number.
-    pub attempts: u32,
+    attempts: u32,
     /// Who got the last lease: its result, even a repeat after the tile is done, is its own to send.
-    pub holder: WorkerId,
+    holder: WorkerId,
 }
 
-/// What a job is made from, as submitted.
-#[derive(Debug)]
+/// What a job is made from, as submitted (and as stored, for a restart).
+#[derive(Debug, Clone)]
 pub struct JobRequest {
     /// How `farm jobs` names it.
     pub label: String,
@@ -117,65 +72,173 @@ pub struct JobRequest {
     pub tile_size: u32,
     /// The image file's format, whose samples the tiles come back as.
     pub format: ImageFormat,
-    /// The prepared scene: `None` once the job is finished, and while a resumed job's scene is prepared again.
-    pub scene: Option<Arc<PreparedEntry>>,
     /// The bundle the scene was prepared from, which the store keeps for a restart.
     pub bundle: BundleHash,
+}
+
+/// What a job says about itself: for `farm jobs`, the watchers and the logs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JobSummary {
+    /// Its id.
+    pub id: JobId,
+    /// Where it is.
+    pub state: JobState,
+    /// How `farm jobs` names it.
+    pub label: String,
+    /// Its settings.
+    pub settings: RenderSettings,
+    /// The tile side.
+    pub tile_size: u32,
+    /// Higher runs first.
+    pub priority: i32,
+    /// The image file's format.
+    pub format: ImageFormat,
+    /// Tiles done.
+    pub tiles_done: u32,
+    /// Tiles in all.
+    pub tiles_total: u32,
+    /// Workers holding its leases now.
+    pub workers_active: usize,
+    /// Rays traced for the tiles done.
+    pub rays: u64,
+    /// Seconds since it was submitted.
+    pub queued_s: f64,
+    /// Seconds from its first tile out to its end (or to now).
+    pub running_s: f64,
+    /// Seconds from its first tile out to its last tile in: the rendering alone.
+    pub render_s: f64,
+    /// Why it failed.
+    pub error: Option<String>,
+    /// The size of its image file, once done and kept in memory.
+    pub result_bytes: u64,
+}
+
+/// What a result for a tile did to its job.
+#[derive(Debug)]
+pub enum Delivery {
+    /// The job was cancelled or failed while the result was on its way: nothing to do, and nothing wrong.
+    Stopped,
+    /// A failure report, taken.
+    Failed(TileFailure),
+    /// The job is encoding or done: its samples left memory, so the result is compared with the store's copy.
+    AfterEnd(Bytes),
+    /// The tile was done already: how this copy compares with the first.
+    Duplicate(Comparison),
+    /// The samples were taken: the job's last tile when `last` (the job is encoding now).
+    Taken {
+        /// Whether every tile is in now.
+        last: bool,
+    },
+}
+
+/// What a failure report did.
+#[derive(Debug, Default)]
+pub struct TileFailure {
+    /// The worker has now failed [`MAX_WORKER_FAILURES`] tiles of the job: it gets no more of them.
+    pub worker_shut_out: bool,
+    /// The tile has failed on [`MAX_TILE_FAILURES`] workers, which failed the job with this message.
+    pub job_failed: Option<String>,
+}
+
+/// What a restored job needs to go on after a restart.
+#[derive(Debug)]
+pub enum Restart {
+    /// Nothing: it is finished, or has its scene.
+    Nothing,
+    /// Every tile is in: encode these samples.
+    Encode(Vec<u8>),
+    /// Its scene, prepared again from this stored bundle.
+    Prepare(BundleHash),
 }
 
 /// A job.
 #[derive(Debug)]
 pub struct Job {
     /// Its id.
-    pub id: JobId,
+    id: JobId,
     /// What it was made from.
-    pub request: JobRequest,
+    request: JobRequest,
+    /// The prepared scene: `None` once the job is finished, and while a resumed job's scene is prepared again.
+    scene: Option<Arc<PreparedEntry>>,
     /// Where it is.
-    pub state: JobState,
+    state: JobState,
     /// When it was submitted.
-    pub submitted: Instant,
+    submitted: Instant,
     /// When its first tile was handed out.
-    pub started: Option<Instant>,
+    started: Option<Instant>,
     /// When its last tile came in.
-    pub rendered: Option<Instant>,
+    rendered: Option<Instant>,
     /// When it finished.
-    pub finished: Option<Instant>,
+    finished: Option<Instant>,
     /// The tiles, in grid order (a tile's index is its position here).
-    pub tiles: Vec<Tile>,
+    tiles: Vec<Tile>,
     /// Each tile's state, by index.
-    pub slots: Vec<TileSlot>,
+    slots: Vec<TileSlot>,
     /// Tiles to hand out, centre first; may hold indices whose tile has since been done (skipped when reached).
-    pub pending: VecDeque<u32>,
+    pending: VecDeque<u32>,
     /// Tiles done.
-    pub done: u32,
+    done: u32,
     /// Rays traced for the tiles done.
-    pub rays: u64,
+    rays: u64,
     /// The finished tiles' samples.
-    pub store: TileStore,
-    /// The encoded image file, once done.
-    pub result: Option<Bytes>,
+    film: Film,
+    /// The encoded image file, once done (until the farm stops keeping it in memory).
+    result: Option<Bytes>,
     /// Why it failed.
-    pub error: Option<String>,
+    error: Option<String>,
     /// Leases of this job that expired, by (tile, attempt), with their holder: the tile's slot names only the
     /// last holder, and an expired lease's late result is still its holder's own, not a forgery.
-    pub ended: HashMap<(u32, u32), WorkerId>,
+    ended: HashMap<(u32, u32), WorkerId>,
     /// The workers each failing tile failed on, with their reasons.
-    pub failures: HashMap<u32, Vec<(WorkerId, String)>>,
+    failures: HashMap<u32, Vec<(WorkerId, String)>>,
     /// Tiles of this job each worker failed.
-    pub worker_failures: HashMap<WorkerId, u32>,
+    worker_failures: HashMap<WorkerId, u32>,
 }
 
 impl Job {
-    /// A queued job with every tile pending.
-    pub fn new(id: JobId, request: JobRequest) -> Job {
+    /// A queued job with every tile pending, rendering `scene`.
+    pub fn new(id: JobId, request: JobRequest, scene: Arc<PreparedEntry>) -> Job {
+        let mut job = Job::laid_out(id, request);
+        job.scene = Some(scene);
+        job
+    }
+
+    /// A job read back from the store after a restart: a finished one as it was, an unfinished one with the
+    /// stored `tiles` that fit it, waiting for its scene (see [`Job::restart`]). Also returns how many stored
+    /// tiles did not fit.
+    pub fn restore(
+        id: JobId,
+        request: JobRequest,
+        state: JobState,
+        error: Option<String>,
+        tiles: &[TileRecord],
+    ) -> (Job, usize) {
+        let mut job = Job::laid_out(id, request);
+        if state.is_finished() {
+            job.error = error;
+            job.done = if state == JobState::Done { job.tile_count() } else { 0 };
+            job.finish(state);
+            return (job, 0);
+        }
+        let restored = tiles.iter().filter(|tile| job.restore_tile(tile)).count();
+        if job.done > 0 {
+            job.state = JobState::Running;
+            job.started = Some(Instant::now());
+        }
+        (job, tiles.len() - restored)
+    }
+
+    /// A queued job with its tiles laid out and every one pending, without a scene.
+    fn laid_out(id: JobId, request: JobRequest) -> Job {
         let (width, height) = (request.settings.width, request.settings.height);
         let tiles: Vec<Tile> = Tile::grid(width, height, request.tile_size).collect();
         let pending = center_out(&tiles, width, height).into();
         let slots = vec![TileSlot { state: TileState::Pending, attempts: 0, holder: 0 }; tiles.len()];
-        let store = TileStore::new(width, height, request.format);
+        let film = Film::new(width, height, request.format);
         Job {
             id,
             request,
+            scene: None,
             state: JobState::Queued,
             submitted: Instant::now(),
             started: None,
@@ -186,12 +249,93 @@ impl Job {
             pending,
             done: 0,
             rays: 0,
-            store,
+            film,
             result: None,
             error: None,
             ended: HashMap::new(),
             failures: HashMap::new(),
             worker_failures: HashMap::new(),
+        }
+    }
+
+    /// Its id.
+    pub fn id(&self) -> JobId {
+        self.id
+    }
+
+    /// Where it is.
+    pub fn state(&self) -> JobState {
+        self.state
+    }
+
+    /// What it was made from.
+    pub fn request(&self) -> &JobRequest {
+        &self.request
+    }
+
+    /// Its prepared scene, while it has one.
+    pub fn scene(&self) -> Option<&Arc<PreparedEntry>> {
+        self.scene.as_ref()
+    }
+
+    /// Whether it hands out tiles: active, with its scene.
+    pub fn hands_out_tiles(&self) -> bool {
+        self.state.is_active() && self.scene.is_some()
+    }
+
+    /// Its image file, while it is kept in memory.
+    pub fn result(&self) -> Option<&Bytes> {
+        self.result.as_ref()
+    }
+
+    /// Why it failed.
+    pub fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+
+    /// Tiles done.
+    pub fn tiles_done(&self) -> u32 {
+        self.done
+    }
+
+    /// The number of tiles.
+    pub fn tile_count(&self) -> u32 {
+        self.tiles.len() as u32
+    }
+
+    /// Seconds from its first tile out to its end, or to now.
+    pub fn running_seconds(&self) -> f64 {
+        match (self.started, self.finished) {
+            (Some(started), Some(finished)) => finished.saturating_duration_since(started).as_secs_f64(),
+            (Some(started), None) => started.elapsed().as_secs_f64(),
+            _ => 0.0,
+        }
+    }
+
+    /// What it says about itself, with `workers_active` workers holding its leases.
+    pub fn summary(&self, workers_active: usize) -> JobSummary {
+        let running_s = self.running_seconds();
+        let render_s = match (self.started, self.rendered) {
+            (Some(started), Some(rendered)) => rendered.saturating_duration_since(started).as_secs_f64(),
+            _ => running_s,
+        };
+        JobSummary {
+            id: self.id,
+            state: self.state,
+            label: self.request.label.clone(),
+            settings: self.request.settings,
+            tile_size: self.request.tile_size,
+            priority: self.request.priority,
+            format: self.request.format,
+            tiles_done: self.done,
+            tiles_total: self.tile_count(),
+            workers_active,
+            rays: self.rays,
+            queued_s: self.submitted.elapsed().as_secs_f64(),
+            running_s,
+            render_s,
+            error: self.error.clone(),
+            result_bytes: self.result.as_ref().map_or(0, |file| file.len() as u64),
         }
     }
 
@@ -210,27 +354,13 @@ impl Job {
         }
     }
 
-    /// Whether `worker` was given attempt `attempt` at tile `index`: its result for it is legitimate, however
-    /// late.
-    pub fn was_given(&self, index: u32, attempt: u32, worker: WorkerId) -> bool {
-        let latest =
-            self.slots.get(index as usize).is_some_and(|slot| slot.attempts == attempt && slot.holder == worker);
-        latest || self.ended.get(&(index, attempt)) == Some(&worker)
-    }
-
-    /// Whether `worker` may get tiles of this job: it has not failed too many of them.
-    pub fn accepts(&self, worker: WorkerId) -> bool {
-        self.worker_failures.get(&worker).is_none_or(|&failed| failed < MAX_WORKER_FAILURES)
-    }
-
-    /// The number of tiles.
-    pub fn tile_count(&self) -> u32 {
-        self.tiles.len() as u32
-    }
-
-    /// The next tile to hand out to `worker`, marked leased with its attempt number. Tiles that failed on this
-    /// worker are skipped and stay at the front of the queue for the others.
-    pub fn next_tile_for(&mut self, worker: WorkerId) -> Option<(u32, u32)> {
+    /// Take: the next tile to hand out to `worker` (its index, attempt number and rectangle), marked leased.
+    /// Tiles that failed on this worker are skipped and stay at the front of the queue for the others; a
+    /// worker that failed [`MAX_WORKER_FAILURES`] tiles of the job gets none.
+    pub fn take_tile(&mut self, worker: WorkerId) -> Option<(u32, u32, Tile)> {
+        if !self.hands_out_tiles() || !self.accepts(worker) {
+            return None;
+        }
         let mut skipped = Vec::new();
         let mut found = None;
         while let Some(index) = self.pending.pop_front() {
@@ -250,8 +380,14 @@ impl Job {
         found
     }
 
+    /// Whether `worker` may get tiles of this job: it has not failed too many of them.
+    fn accepts(&self, worker: WorkerId) -> bool {
+        self.worker_failures.get(&worker).is_none_or(|&failed| failed < MAX_WORKER_FAILURES)
+    }
+
     /// Marks a pending tile leased; returns it with its attempt number.
-    fn lease_slot(&mut self, index: u32, worker: WorkerId) -> Option<(u32, u32)> {
+    fn lease_slot(&mut self, index: u32, worker: WorkerId) -> Option<(u32, u32, Tile)> {
+        let tile = *self.tiles.get(index as usize)?;
         let slot = self.slots.get_mut(index as usize)?;
         slot.state = TileState::Leased;
         slot.attempts += 1;
@@ -260,25 +396,11 @@ impl Job {
             self.state = JobState::Running;
             self.started = Some(Instant::now());
         }
-        Some((index, slot.attempts))
+        Some((index, slot.attempts, tile))
     }
 
-    /// Puts back a tile finished before a restart; false (and nothing changed) if the record does not fit.
-    pub fn restore_tile(&mut self, record: &TileRecord) -> bool {
-        let index = record.tile as usize;
-        let (Some(slot), Some(tile)) = (self.slots.get_mut(index), self.tiles.get(index)) else { return false };
-        if slot.state == TileState::Done || record.samples.len() != self.store.tile_bytes(tile) {
-            return false;
-        }
-        self.store.insert(tile, &record.samples);
-        slot.state = TileState::Done;
-        self.done += 1;
-        self.rays += record.rays;
-        true
-    }
-
-    /// Puts a leased tile back at the front of the queue, so it is redone before anything else.
-    pub fn requeue(&mut self, index: u32) {
+    /// Give back: a leased tile goes back to the front of the queue, so it is redone before anything else.
+    pub fn give_back(&mut self, index: u32) {
         if let Some(slot) = self.slots.get_mut(index as usize) {
             if slot.state == TileState::Leased {
                 slot.state = TileState::Pending;
@@ -287,20 +409,205 @@ impl Job {
         }
     }
 
-    /// Whether tiles are waiting to be handed out (ignoring stale queue entries, which are rare).
-    pub fn has_pending(&self) -> bool {
-        self.state.is_active() && !self.pending.is_empty()
+    /// A lease of this job expired: its tile is given back, and the holder's late result still counts.
+    pub fn lease_expired(&mut self, index: u32, attempt: u32, worker: WorkerId) {
+        self.ended.insert((index, attempt), worker);
+        self.give_back(index);
+    }
+
+    /// Deliver: `worker`'s result for attempt `attempt` at tile `index`: its samples and rays, or why it could
+    /// not render the tile (`Err`, which names the worker). `lease_held` says whether the worker still holds
+    /// that lease, so a failed tile goes back to the queue. The `Err` of the return is why the result is
+    /// refused; then nothing changed.
+    pub fn deliver(
+        &mut self,
+        index: u32,
+        attempt: u32,
+        worker: WorkerId,
+        outcome: Result<(Bytes, u64), String>,
+        lease_held: bool,
+    ) -> Result<Delivery, String> {
+        let (Some(slot), Some(&tile)) = (self.slots.get(index as usize).copied(), self.tiles.get(index as usize))
+        else {
+            return Err(format!("job {} has no tile {index}", self.id));
+        };
+        if attempt == 0 || attempt > slot.attempts {
+            return Err("that attempt was never handed out".into());
+        }
+        if matches!(self.state, JobState::Cancelled | JobState::Failed) {
+            return Ok(Delivery::Stopped);
+        }
+        if !self.was_given(index, attempt, worker) {
+            return Err("this worker does not hold that attempt".into());
+        }
+        let (samples, rays) = match outcome {
+            Ok(taken) => taken,
+            Err(reason) => return Ok(Delivery::Failed(self.tile_failed(index, tile, worker, reason, lease_held))),
+        };
+        if samples.len() != self.film.tile_bytes(&tile) {
+            return Err(format!(
+                "{} bytes of samples, but the tile's are {}",
+                samples.len(),
+                self.film.tile_bytes(&tile)
+            ));
+        }
+        if !self.state.is_active() {
+            return Ok(Delivery::AfterEnd(samples));
+        }
+        if slot.state == TileState::Done {
+            return Ok(Delivery::Duplicate(self.film.compare(&tile, &samples)));
+        }
+        self.film.insert(&tile, &samples);
+        if let Some(slot) = self.slots.get_mut(index as usize) {
+            slot.state = TileState::Done;
+        }
+        self.done += 1;
+        self.rays += rays;
+        let last = self.done == self.tile_count();
+        if last {
+            self.state = JobState::Encoding;
+            self.rendered = Some(Instant::now());
+        }
+        Ok(Delivery::Taken { last })
+    }
+
+    /// Whether `worker` was given attempt `attempt` at tile `index`: its result for it is legitimate, however
+    /// late.
+    fn was_given(&self, index: u32, attempt: u32, worker: WorkerId) -> bool {
+        let latest =
+            self.slots.get(index as usize).is_some_and(|slot| slot.attempts == attempt && slot.holder == worker);
+        latest || self.ended.get(&(index, attempt)) == Some(&worker)
+    }
+
+    /// A worker could not render a tile: the tile goes back for another worker, unless it has now failed on
+    /// [`MAX_TILE_FAILURES`] workers, which fails the job with their reasons.
+    fn tile_failed(
+        &mut self,
+        index: u32,
+        tile: Tile,
+        worker: WorkerId,
+        reason: String,
+        lease_held: bool,
+    ) -> TileFailure {
+        if lease_held {
+            self.give_back(index);
+        }
+        let failed = self.failures.entry(index).or_default();
+        if !failed.iter().any(|(by, _)| *by == worker) {
+            failed.push((worker, reason));
+        }
+        let workers_failed = failed.len();
+        let reasons: Vec<String> = failed.iter().map(|(_, reason)| reason.clone()).collect();
+        let failed_here = self.worker_failures.entry(worker).or_insert(0);
+        *failed_here += 1;
+        let worker_shut_out = *failed_here == MAX_WORKER_FAILURES;
+        let done = self.slots.get(index as usize).is_some_and(|slot| slot.state == TileState::Done);
+        if workers_failed < MAX_TILE_FAILURES || done {
+            return TileFailure { worker_shut_out, job_failed: None };
+        }
+        let message = format!(
+            "tile {index} at ({}, {}) failed on {workers_failed} workers: {}",
+            tile.x,
+            tile.y,
+            reasons.join("; ")
+        );
+        self.stop(JobState::Failed, Some(message.clone()));
+        TileFailure { worker_shut_out, job_failed: Some(message) }
+    }
+
+    /// The samples of a job whose last tile is in, for the encoder; the film is empty afterwards.
+    pub fn take_samples(&mut self) -> Vec<u8> {
+        self.film.take()
+    }
+
+    /// Encoded: the encoder's outcome for an encoding job (the file, or why it failed); false, and nothing
+    /// changed, if the job stopped meanwhile.
+    pub fn encoded(&mut self, outcome: Result<Bytes, String>) -> bool {
+        if self.state != JobState::Encoding {
+            return false;
+        }
+        match outcome {
+            Ok(file) => {
+                self.result = Some(file);
+                self.finish(JobState::Done);
+            }
+            Err(error) => {
+                self.error = Some(error);
+                self.finish(JobState::Failed);
+            }
+        }
+        true
+    }
+
+    /// Stop: ends an unfinished job as cancelled or failed (with why).
+    pub fn stop(&mut self, end: JobState, error: Option<String>) {
+        self.error = error;
+        self.finish(end);
     }
 
     /// Marks the job finished in `state`, dropping what it no longer needs.
-    pub fn finish(&mut self, state: JobState) {
+    fn finish(&mut self, state: JobState) {
         self.state = state;
         self.finished = Some(Instant::now());
         self.pending.clear();
         // The scene cache keeps the scene for later jobs if it is worth keeping; a finished job needs none.
-        self.request.scene = None;
+        self.scene = None;
         if state != JobState::Done {
-            self.store.clear();
+            self.film.clear();
         }
+    }
+
+    /// The image file is no longer kept in memory (the store, if any, still has it).
+    pub fn forget_result(&mut self) {
+        self.result = None;
+    }
+
+    /// Puts back a tile finished before a restart; false (and nothing changed) if the record does not fit.
+    fn restore_tile(&mut self, record: &TileRecord) -> bool {
+        let index = record.tile as usize;
+        let (Some(slot), Some(tile)) = (self.slots.get_mut(index), self.tiles.get(index)) else { return false };
+        if slot.state == TileState::Done || record.samples.len() != self.film.tile_bytes(tile) {
+            return false;
+        }
+        self.film.insert(tile, &record.samples);
+        slot.state = TileState::Done;
+        self.done += 1;
+        self.rays += record.rays;
+        true
+    }
+
+    /// What a restored job needs to go on: an unfinished one without its scene has every tile (encode it) or
+    /// needs its scene prepared again.
+    pub fn restart(&mut self) -> Restart {
+        if !self.state.is_active() || self.scene.is_some() {
+            return Restart::Nothing;
+        }
+        if self.done == self.tile_count() {
+            self.state = JobState::Encoding;
+            return Restart::Encode(self.film.take());
+        }
+        Restart::Prepare(self.request.bundle)
+    }
+
+    /// A resumed job's scene, prepared again: it hands out its missing tiles from now on. False, and nothing
+    /// changed, if it stopped meanwhile.
+    pub fn attach_scene(&mut self, scene: Arc<PreparedEntry>) -> bool {
+        if !self.state.is_active() {
+            return false;
+        }
+        self.scene = Some(scene);
+        true
+    }
+
+    /// The film, for tests that look at the stored samples.
+    #[cfg(test)]
+    pub fn film(&self) -> &Film {
+        &self.film
+    }
+
+    /// A tile's rectangle, for tests.
+    #[cfg(test)]
+    pub fn tile(&self, index: u32) -> Option<Tile> {
+        self.tiles.get(index as usize).copied()
     }
 }

@@ -1,16 +1,23 @@
-//! [`Limits`]: how much one request may make the coordinator hold or do, each with its `farm-coordinator` flag.
+//! [`Limits`]: every check a submission passes, and how much one request may make the coordinator hold or do,
+//! each limit with its `farm-coordinator` flag.
 //!
-//! Every limit is checked before the memory it guards is spent: the upload's declared sizes before a byte of it
-//! is read, the triangles while the OBJ files are parsed, the settings and the queue before a job (and its image
-//! buffer) exists. A refusal names the flag and its value, so the user knows what to ask the operator for:
-//! RESOURCE_EXHAUSTED for sizes, counts and the queue, INVALID_ARGUMENT for settings out of range.
+//! Every check runs before the memory it guards is spent: the queue before the upload is read
+//! ([`Limits::check_queue`]); everything the job spec alone says (its overrides, tile size, declared files and
+//! their names) before a chunk of it is read ([`Limits::check_spec`]); the triangles while the OBJ files are
+//! parsed ([`Limits::scene_error`]); the final settings, the renderer's own checks and the coordinator's, before
+//! the job (and its image buffer) exists ([`Limits::job_settings`]). A refusal names the flag and its value, so
+//! the user knows what to ask the operator for: RESOURCE_EXHAUSTED for sizes, counts and the queue,
+//! INVALID_ARGUMENT for settings out of range and malformed specs.
+//!
+//! Nothing here knows the farm: the callers pass in what is checked.
 
-use farm_core::render::RenderError;
-use farm_core::scene::{RenderSettings, SceneError};
+use std::collections::BTreeSet;
+
+use farm_core::render::{RenderError, RenderOverrides};
+use farm_core::scene::{RenderSettings, SceneBundle, SceneError};
 use farm_proto::pb::JobSpec;
 
 use crate::error::FarmError;
-use crate::farm::FarmState;
 
 /// The coordinator's limits.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -50,9 +57,67 @@ impl Limits {
     pub const DEFAULT_MAX_MESSAGE_BYTES: usize = 4 << 20;
     /// The smallest `--max-message-bytes` that still carries a 512 x 512 float tile (3 MiB) and its framing.
     pub const MIN_MESSAGE_BYTES: usize = (3 << 20) + (64 << 10);
+    /// The largest tile side: a 512 x 512 tile of floats (3 MiB) still fits in one gRPC message.
+    pub const MAX_TILE_SIZE: u32 = 512;
+
+    /// Refuses a job spec for anything it says on its own, before any of its upload is read: overrides out of
+    /// range, a tile too large for one message, declared files beyond the limits, and file names no bundle may
+    /// have.
+    pub fn check_spec(&self, spec: &JobSpec) -> Result<(), FarmError> {
+        self.check_overrides(spec)?;
+        if spec.tile_size > Self::MAX_TILE_SIZE {
+            return Err(FarmError::Upload(format!(
+                "tile size {} is more than {} (a tile's result must fit in one message)",
+                spec.tile_size,
+                Self::MAX_TILE_SIZE
+            )));
+        }
+        self.check_declared(spec)
+    }
+
+    /// The settings a job renders with: the scene file's with the job's overrides, refused if the renderer
+    /// cannot render them or they are beyond the limits.
+    pub fn job_settings(
+        &self,
+        overrides: &RenderOverrides,
+        base: &RenderSettings,
+    ) -> Result<RenderSettings, FarmError> {
+        let settings = overrides.apply(base)?;
+        self.check_settings(&settings)?;
+        Ok(settings)
+    }
+
+    /// Refuses a declaration beyond the limits, or with file names no bundle may have.
+    fn check_declared(&self, spec: &JobSpec) -> Result<(), FarmError> {
+        if spec.files.len() > SceneBundle::MAX_FILES {
+            return Err(FarmError::TooLarge(format!(
+                "{} files declared, more than the limit of {}",
+                spec.files.len(),
+                SceneBundle::MAX_FILES
+            )));
+        }
+        if let Some(entry) = spec.files.iter().find(|entry| entry.size > SceneBundle::MAX_FILE_BYTES) {
+            return Err(FarmError::TooLarge(format!(
+                "{}: {} bytes, more than the per-file limit of {}",
+                entry.name,
+                entry.size,
+                SceneBundle::MAX_FILE_BYTES
+            )));
+        }
+        let total = spec.files.iter().fold(0_u64, |total, entry| total.saturating_add(entry.size));
+        self.check_declared_upload(total)?;
+        let names: BTreeSet<&str> = spec.files.iter().map(|entry| entry.name.as_str()).collect();
+        if names.len() != spec.files.len() {
+            return Err(FarmError::Upload("a file name appears twice".into()));
+        }
+        // The names and the main file, checked on an empty bundle with them.
+        let empty = spec.files.iter().map(|entry| (entry.name.clone(), Vec::new()));
+        SceneBundle::from_memory(spec.scene_name.clone(), empty)?;
+        Ok(())
+    }
 
     /// Refuses an upload whose declared files add up to more than the limit, before any of it is read.
-    pub fn check_declared_upload(&self, declared: u64) -> Result<(), FarmError> {
+    fn check_declared_upload(&self, declared: u64) -> Result<(), FarmError> {
         if declared > self.max_upload_bytes {
             return Err(FarmError::Limit(format!(
                 "scene upload exceeds --max-upload-bytes ({}): {declared} bytes declared",
@@ -63,7 +128,7 @@ impl Limits {
     }
 
     /// Refuses the overrides of a job spec that are out of range on their own, before its scene is read.
-    pub fn check_overrides(&self, spec: &JobSpec) -> Result<(), FarmError> {
+    fn check_overrides(&self, spec: &JobSpec) -> Result<(), FarmError> {
         if let (Some(width), Some(height)) = (spec.width, spec.height) {
             self.check_pixels(width, height)?;
         }
@@ -77,13 +142,14 @@ impl Limits {
     }
 
     /// Refuses a job's final settings (the scene file's, overridden) beyond the limits.
-    pub fn check_settings(&self, settings: &RenderSettings) -> Result<(), FarmError> {
+    fn check_settings(&self, settings: &RenderSettings) -> Result<(), FarmError> {
         self.check_pixels(settings.width, settings.height)?;
         self.check_spp(settings.spp)?;
         self.check_depth(settings.max_depth)
     }
 
-    /// Refuses one more job when `unfinished` jobs are already queued, running or encoding.
+    /// Refuses one more job when `unfinished` jobs are already queued, running or encoding (or admitted and on
+    /// their way).
     pub fn check_queue(&self, unfinished: usize) -> Result<(), FarmError> {
         if unfinished >= self.max_queued_jobs {
             return Err(FarmError::Limit(format!(
@@ -92,6 +158,16 @@ impl Limits {
             )));
         }
         Ok(())
+    }
+
+    /// The refusal of an upload message tonic found larger than `--max-message-bytes` from its length prefix.
+    pub fn message_too_large(&self) -> FarmError {
+        FarmError::Limit(format!(
+            "a message of the scene upload exceeds --max-message-bytes ({}); send files in chunks of at most {} \
+             bytes",
+            self.max_message_bytes,
+            farm_proto::CHUNK_BYTES
+        ))
     }
 
     /// A scene loading error, with the triangle limit named by its flag (and RESOURCE_EXHAUSTED) when it is
@@ -136,11 +212,6 @@ impl Limits {
         }
         Ok(())
     }
-}
-
-/// The jobs that count against `--max-queued-jobs`: every one not finished.
-pub(crate) fn unfinished_jobs(state: &FarmState) -> usize {
-    state.jobs.values().filter(|job| !job.state.is_finished()).count()
 }
 
 impl Default for Limits {

@@ -31,7 +31,7 @@ struct Cli {
     lease_timeout_ms: u64,
     /// The tile side of jobs that do not choose one.
     #[arg(long, default_value_t = CoordinatorConfig::DEFAULT_TILE_SIZE)]
-    #[arg(value_parser = clap::value_parser!(u32).range(1..=i64::from(CoordinatorConfig::MAX_TILE_SIZE)))]
+    #[arg(value_parser = clap::value_parser!(u32).range(1..=i64::from(Limits::MAX_TILE_SIZE)))]
     tile_size: u32,
     /// Prepared scenes kept for later jobs once no job uses them.
     #[arg(long, default_value_t = CoordinatorConfig::default().scene_cache_entries)]

@@ -16,7 +16,6 @@ use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream};
 
 use crate::farm::Farm;
-use crate::jobs::JobState;
 use crate::stats::FarmCounters;
 
 /// The longest request head a scrape may send.
@@ -150,20 +149,7 @@ async fn sample_rays(farm: Arc<Farm>, rate: Arc<RayRate>) {
 
 /// The exposition text.
 fn render(farm: &Farm, rate: &RayRate) -> String {
-    let states = [
-        JobState::Queued,
-        JobState::Running,
-        JobState::Encoding,
-        JobState::Done,
-        JobState::Failed,
-        JobState::Cancelled,
-    ];
-    let (jobs, leases, workers) = {
-        let state = farm.lock();
-        let jobs = states.map(|wanted| state.jobs.values().filter(|job| job.state == wanted).count());
-        let leases: usize = state.workers.iter().map(|(id, _)| state.leases.count_of(id)).sum();
-        (jobs, leases, state.workers.len())
-    };
+    let gauges = farm.gauges();
     let mut text = String::with_capacity(4096);
     let mut metric = |name: &str, kind: &str, help: &str, values: &[(&str, f64)]| {
         let _ = writeln!(text, "# HELP {name} {help}\n# TYPE {name} {kind}");
@@ -171,9 +157,9 @@ fn render(farm: &Farm, rate: &RayRate) -> String {
             let _ = writeln!(text, "{name}{labels} {value}");
         }
     };
-    let labels: Vec<String> = states.iter().map(|state| format!("{{state=\"{}\"}}", state.name())).collect();
+    let labels: Vec<String> = gauges.jobs.iter().map(|(state, _)| format!("{{state=\"{}\"}}", state.name())).collect();
     let by_state: Vec<(&str, f64)> =
-        labels.iter().zip(jobs).map(|(labels, count)| (labels.as_str(), count as f64)).collect();
+        labels.iter().zip(&gauges.jobs).map(|(labels, (_, count))| (labels.as_str(), *count as f64)).collect();
     metric("tilefarm_jobs", "gauge", "Jobs known to the coordinator, by state.", &by_state);
     let counters = &farm.counters;
     let read = |counter| FarmCounters::read(counter) as f64;
@@ -227,8 +213,8 @@ fn render(farm: &Farm, rate: &RayRate) -> String {
     for (name, help, counter) in totals {
         metric(name, "counter", help, &[("", read(counter))]);
     }
-    metric("tilefarm_leases_active", "gauge", "Leases held by workers now.", &[("", leases as f64)]);
-    metric("tilefarm_workers_connected", "gauge", "Workers joined now.", &[("", workers as f64)]);
+    metric("tilefarm_leases_active", "gauge", "Leases held by workers now.", &[("", gauges.leases as f64)]);
+    metric("tilefarm_workers_connected", "gauge", "Workers joined now.", &[("", gauges.workers as f64)]);
     let help = "Rays traced per second over the last 10 s.";
     metric("tilefarm_rays_per_second", "gauge", help, &[("", rate.per_second())]);
     text

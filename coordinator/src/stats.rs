@@ -2,8 +2,6 @@
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use farm_proto::pb::FarmStats;
-
 /// Counters updated without the farm's lock.
 #[derive(Debug, Default)]
 pub struct FarmCounters {
@@ -53,24 +51,5 @@ impl FarmCounters {
     /// A counter's value now.
     pub fn read(counter: &AtomicU64) -> u64 {
         counter.load(Ordering::Relaxed)
-    }
-
-    /// The counters on the wire, with the number of workers joined now.
-    pub fn snapshot(&self, workers: usize) -> FarmStats {
-        let read = |counter: &AtomicU64| counter.load(Ordering::Relaxed);
-        FarmStats {
-            workers: workers as u32,
-            scenes_prepared: read(&self.scenes_prepared),
-            scene_cache_hits: read(&self.scene_cache_hits),
-            scene_fetches: read(&self.scene_fetches),
-            scene_bytes_shipped: read(&self.scene_bytes_shipped),
-            tiles_done: read(&self.tiles_done),
-            leases_expired: read(&self.leases_expired),
-            duplicate_results: read(&self.duplicate_results),
-            duplicate_mismatches: read(&self.duplicate_mismatches),
-            results_rejected: read(&self.results_rejected),
-            late_results: read(&self.late_results),
-            tile_failures: read(&self.tile_failures),
-        }
     }
 }

@@ -3,18 +3,17 @@
 //!
 //! The coordinator writes through [`Committer`], which groups the changes of concurrent calls into one
 //! transaction, and answers a call only once its changes are committed: a tile acknowledged to a worker is on
-//! disk. On start it reads everything back ([`JobStore::jobs`]) and resumes the unfinished jobs.
+//! disk. On start the farm reads everything back ([`JobStore::jobs`]) and resumes the unfinished jobs
+//! ([`farm::resume`](crate::farm::resume)).
 //!
 //! - [`sqlite`]: [`SqliteStore`], an embedded SQLite database (WAL mode) in `--data-dir`.
 //! - [`NullStore`]: keeps nothing, for a coordinator without `--data-dir`.
 //! - [`committer`]: the writer thread and its group commits.
-//! - [`resume`]: a coordinator started from its store, resuming the unfinished jobs.
 //!
 //! The trait is small on purpose: a server database (several coordinators sharing one store) implements the
 //! same six methods.
 
 pub mod committer;
-pub mod resume;
 pub mod sqlite;
 
 use std::fmt::Debug;
@@ -24,8 +23,7 @@ use bytes::Bytes;
 use farm_core::render::ImageFormat;
 use farm_core::scene::SceneBundle;
 
-use crate::jobs::{JobId, JobState};
-use crate::scene_cache::BundleHash;
+use crate::ids::{BundleHash, JobId, JobState};
 
 pub use committer::Committer;
 pub use sqlite::SqliteStore;

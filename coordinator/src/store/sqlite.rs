@@ -16,8 +16,7 @@ use farm_core::scene::SceneBundle;
 use rusqlite::{params, Connection, OptionalExtension};
 
 use super::{Change, JobRecord, JobStore, StoreError, StoredJob, TileRecord};
-use crate::jobs::{JobId, JobState};
-use crate::scene_cache::BundleHash;
+use crate::ids::{BundleHash, JobId, JobState};
 
 /// The database's file name inside the data directory.
 pub const DATABASE_FILE: &str = "farm.sqlite";
@@ -282,7 +281,7 @@ mod tests {
     use farm_core::scene::SceneBundle;
 
     use super::SqliteStore;
-    use crate::jobs::JobState;
+    use crate::ids::JobState;
     use crate::store::{Change, JobRecord, JobStore, TileRecord};
 
     fn temp_dir(name: &str) -> std::path::PathBuf {

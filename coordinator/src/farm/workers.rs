@@ -1,17 +1,41 @@
-//! [`WorkerRegistry`]: the workers joined now, and the event stream to each.
+//! [`WorkerRegistry`]: the workers joined now, and the stream of [`Notice`]s to each.
 
 use std::collections::HashMap;
 use std::time::Instant;
 
-use farm_proto::pb::{worker_event, JobRevoked, WorkAvailable, WorkerEvent};
 use tokio::sync::mpsc;
-use tonic::Status;
 
-/// A worker's id, given at join and sent with every later call.
-pub type WorkerId = u64;
+use crate::ids::{JobId, WorkerId};
+
+/// What the coordinator tells a joined worker on its event stream (the worker service turns it into the wire's
+/// event).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Notice {
+    /// Tiles are waiting: ask for leases.
+    WorkAvailable,
+    /// The job was cancelled or failed: drop its tiles.
+    Revoked(JobId),
+    /// The coordinator is stopping: reconnect, to the restarted one.
+    Stopping,
+}
 
 /// The sending end of a worker's event stream.
-pub type EventSender = mpsc::Sender<Result<WorkerEvent, Status>>;
+pub type EventSender = mpsc::Sender<Notice>;
+
+/// A joined worker as `farm jobs` lists it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct WorkerSummary {
+    /// Its id.
+    pub id: WorkerId,
+    /// What it calls itself.
+    pub name: String,
+    /// Its rendering threads.
+    pub threads: u32,
+    /// Leases it holds now.
+    pub leases: usize,
+    /// Tiles it returned that were accepted.
+    pub tiles_done: u64,
+}
 
 /// A joined worker.
 #[derive(Debug)]
@@ -76,28 +100,28 @@ impl WorkerRegistry {
         self.workers.len()
     }
 
-    /// Whether no worker is joined.
-    pub fn is_empty(&self) -> bool {
-        self.workers.is_empty()
-    }
-
     /// Tells every starved worker that tiles are waiting. A worker whose stream is full is busy reading
     /// events already; the notice is dropped for it.
     pub fn announce_work(&mut self) {
         for worker in self.workers.values_mut().filter(|worker| worker.starved) {
-            let event = WorkerEvent { event: Some(worker_event::Event::WorkAvailable(WorkAvailable {})) };
-            if worker.events.try_send(Ok(event)).is_ok() {
+            if worker.events.try_send(Notice::WorkAvailable).is_ok() {
                 worker.starved = false;
             }
         }
     }
 
     /// Tells every worker to drop the tiles of `job`.
-    pub fn revoke(&self, job: u64) {
+    pub fn revoke(&self, job: JobId) {
         for worker in self.workers.values() {
-            let event = WorkerEvent { event: Some(worker_event::Event::Revoked(JobRevoked { job_id: job })) };
             // A full stream means a worker far behind; its heartbeat will report the leases lost anyway.
-            let _ = worker.events.try_send(Ok(event));
+            let _ = worker.events.try_send(Notice::Revoked(job));
+        }
+    }
+
+    /// Tells every worker that the coordinator is stopping: each reconnects, to the restarted coordinator.
+    pub fn tell_stopping(&self) {
+        for worker in self.workers.values() {
+            let _ = worker.events.try_send(Notice::Stopping);
         }
     }
 }

@@ -1,5 +1,5 @@
 //! [`run`]: the coordinator's gRPC server on a listener until a shutdown signal: the `Farm` service for
-//! clients, the `Worker` service for workers (both behind the token check of [`auth`](crate::auth)), the
+//! clients, the `Worker` service for workers (both behind the token check of [`auth`](super::auth)), the
 //! standard health service and server reflection (v1 and v1alpha, open without a token), plus the sweep that
 //! takes back expired leases and, when asked, the [`metrics`](crate::metrics) endpoint. TLS (rustls) and
 //! HTTP/2 keepalive are set here; [`ServeOptions`] carries what `farm-coordinator`'s security flags chose.
@@ -16,11 +16,11 @@ use tonic::service::interceptor::InterceptedService;
 use tonic::transport::server::TcpIncoming;
 use tonic::transport::{Identity, Server, ServerTlsConfig};
 
-use crate::auth::Authenticator;
-use crate::client_service::ClientService;
+use super::auth::Authenticator;
+use super::client_service::ClientService;
+use super::worker_service::WorkerService;
 use crate::config::CoordinatorConfig;
 use crate::farm::Farm;
-use crate::worker_service::WorkerService;
 
 /// What `farm-coordinator`'s security and operations flags add to the server.
 #[derive(Debug, Default)]
@@ -69,7 +69,7 @@ pub async fn run(
 }
 
 /// Serves `farm` on `listener` until `shutdown` completes.
-pub async fn serve(
+async fn serve(
     farm: Arc<Farm>,
     listener: TcpListener,
     options: ServeOptions,

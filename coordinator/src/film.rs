@@ -1,4 +1,4 @@
-//! [`TileStore`]: a job's finished tiles, held as the image file's own samples in one image-shaped buffer.
+//! [`Film`]: a job's image as its tiles come in: the image file's own samples, in one image-shaped buffer.
 //!
 //! Workers send each tile as the image file's own samples (8- or 16-bit sRGB codes, or linear floats for EXR:
 //! [`ImageFormat::samples`]), so storing a tile is copying its rows into place: no per-tile or per-pixel
@@ -8,7 +8,7 @@
 
 use farm_core::render::{ImageFormat, Tile};
 
-/// How a tile's samples compare with what the store holds for it.
+/// How a tile's samples compare with what the film holds for it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Comparison {
     /// The same bytes.
@@ -19,7 +19,7 @@ pub enum Comparison {
 
 /// The samples of every tile stored so far, row-major over the whole image.
 #[derive(Debug)]
-pub struct TileStore {
+pub struct Film {
     /// The image width, for the row stride.
     width: u32,
     /// The image height, for the buffer's size.
@@ -30,10 +30,10 @@ pub struct TileStore {
     samples: Vec<u8>,
 }
 
-impl TileStore {
-    /// An empty store for a `width` x `height` image.
-    pub fn new(width: u32, height: u32, format: ImageFormat) -> TileStore {
-        TileStore { width, height, format, samples: Vec::new() }
+impl Film {
+    /// An empty film for a `width` x `height` image.
+    pub fn new(width: u32, height: u32, format: ImageFormat) -> Film {
+        Film { width, height, format, samples: Vec::new() }
     }
 
     /// The bytes a tile's samples must have.
@@ -57,7 +57,7 @@ impl TileStore {
     }
 
     /// Copies a tile's samples into place. The caller has checked that the tile lies in the image and that
-    /// `samples` has [`TileStore::tile_bytes`] bytes.
+    /// `samples` has [`Film::tile_bytes`] bytes.
     pub fn insert(&mut self, tile: &Tile, samples: &[u8]) {
         if self.samples.is_empty() {
             self.samples = vec![0; self.stride() * self.height as usize];
@@ -71,7 +71,7 @@ impl TileStore {
         }
     }
 
-    /// Compares `samples` with the stored tile, byte for byte.
+    /// Compares `samples` with the tile in the film, byte for byte.
     pub fn compare(&self, tile: &Tile, samples: &[u8]) -> Comparison {
         let row_bytes = tile.width as usize * self.format.pixel_bytes();
         for (row, (range, source)) in self.rows(tile).zip(samples.chunks_exact(row_bytes)).enumerate() {
@@ -88,7 +88,7 @@ impl TileStore {
         self.samples = Vec::new();
     }
 
-    /// The whole image's samples, for the encoder ([`ImageFormat::encode_samples`]); the store is empty
+    /// The whole image's samples, for the encoder ([`ImageFormat::encode_samples`]); the film is empty
     /// afterwards.
     pub fn take(&mut self) -> Vec<u8> {
         if self.samples.is_empty() {
@@ -102,19 +102,19 @@ impl TileStore {
 mod tests {
     use farm_core::render::{encode, Image, ImageFormat, Tile, TilePixels};
 
-    use super::{Comparison, TileStore};
+    use super::{Comparison, Film};
 
     #[test]
     fn tiles_land_in_their_rows_and_compare_byte_for_byte() {
-        let mut store = TileStore::new(4, 3, ImageFormat::Png8);
+        let mut film = Film::new(4, 3, ImageFormat::Png8);
         let tile = Tile { x: 1, y: 1, width: 2, height: 2 };
         let samples: Vec<u8> = (1..=12).collect();
-        store.insert(&tile, &samples);
-        assert_eq!(store.compare(&tile, &samples), Comparison::Same);
+        film.insert(&tile, &samples);
+        assert_eq!(film.compare(&tile, &samples), Comparison::Same);
         let mut other = samples.clone();
         other[7] = 0;
-        assert_eq!(store.compare(&tile, &other), Comparison::Differs(7));
-        let image = store.take();
+        assert_eq!(film.compare(&tile, &other), Comparison::Differs(7));
+        let image = film.take();
         assert_eq!(image.len(), 36);
         assert_eq!(&image[15..21], &[1, 2, 3, 4, 5, 6], "row 1 from column 1");
         assert_eq!(&image[27..33], &[7, 8, 9, 10, 11, 12], "row 2 from column 1");
@@ -131,7 +131,7 @@ mod tests {
         }
     }
 
-    /// A job's file, from tiles coded one by one and placed by the store, is the file of the whole image.
+    /// A job's file, from tiles coded one by one and placed on the film, is the file of the whole image.
     #[test]
     fn tiles_through_the_store_encode_to_the_cores_bytes() {
         let (width, height) = (37, 23);
@@ -149,11 +149,11 @@ mod tests {
             .collect();
         let image = Image::from_tiles(width, height, &tiles).unwrap_or_else(|error| panic!("{error}"));
         for format in [ImageFormat::Png8, ImageFormat::Png16, ImageFormat::Exr] {
-            let mut store = TileStore::new(width, height, format);
+            let mut film = Film::new(width, height, format);
             for tile in tiles.iter().rev() {
-                store.insert(&tile.tile, &format.samples(&tile.pixels));
+                film.insert(&tile.tile, &format.samples(&tile.pixels));
             }
-            let ours = format.encode_samples(width, height, store.take()).unwrap_or_else(|error| panic!("{error}"));
+            let ours = format.encode_samples(width, height, film.take()).unwrap_or_else(|error| panic!("{error}"));
             let whole = encode(&image, format).unwrap_or_else(|error| panic!("{error}"));
             assert!(ours == whole, "{format:?}: the farm's file differs from the whole image's");
         }

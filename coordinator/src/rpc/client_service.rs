@@ -13,10 +13,9 @@ use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
 
+use super::upload::receive;
+use super::wire::{job_status, listing, submit_response, wire_state};
 use crate::farm::Farm;
-use crate::limits::unfinished_jobs;
-use crate::status::wire_state;
-use crate::upload::receive;
 
 /// How often a watcher is sent progress while nothing but tile counts changes.
 const WATCH_INTERVAL: Duration = Duration::from_millis(250);
@@ -41,18 +40,17 @@ impl FarmApi for ClientService {
     type FetchStream = tokio_stream::Iter<std::vec::IntoIter<Result<ResultChunk, Status>>>;
 
     async fn submit(&self, request: Request<Streaming<SubmitRequest>>) -> Result<Response<SubmitResponse>, Status> {
-        let limits = &self.farm.config.limits;
-        // A full queue refuses the upload before it is read (and again when the job would be added).
-        limits.check_queue(unfinished_jobs(&self.farm.lock()))?;
-        let (spec, bundle) = match receive(request.into_inner(), limits).await {
+        // A full queue refuses the upload before it is read; the place taken is the job's once it is queued.
+        let admission = self.farm.admit()?;
+        let (order, bundle) = match receive(request.into_inner(), &self.farm.config.limits).await {
             Ok(upload) => upload,
             Err(error) => {
                 tracing::info!(%error, "upload refused");
                 return Err(error.into());
             }
         };
-        match self.farm.submit(spec, bundle).await {
-            Ok(response) => Ok(Response::new(response)),
+        match self.farm.submit(admission, order, bundle).await {
+            Ok(submitted) => Ok(Response::new(submit_response(submitted))),
             Err(error) => {
                 tracing::info!(%error, "submission refused");
                 Err(error.into())
@@ -62,7 +60,7 @@ impl FarmApi for ClientService {
 
     async fn watch(&self, request: Request<WatchRequest>) -> Result<Response<Self::WatchStream>, Status> {
         let id = request.into_inner().job_id;
-        let first = self.farm.status(id)?;
+        let first = job_status(self.farm.status(id)?);
         let (sender, receiver) = mpsc::channel(4);
         let farm = Arc::clone(&self.farm);
         tokio::spawn(async move {
@@ -74,7 +72,7 @@ impl FarmApi for ClientService {
                 }
                 farm.wait_for_change(WATCH_INTERVAL).await;
                 status = match farm.status(id) {
-                    Ok(status) => status,
+                    Ok(summary) => job_status(summary),
                     Err(error) => {
                         let _ = sender.send(Err(error.into())).await;
                         return;
@@ -104,7 +102,7 @@ impl FarmApi for ClientService {
     }
 
     async fn list_jobs(&self, _request: Request<ListJobsRequest>) -> Result<Response<ListJobsResponse>, Status> {
-        Ok(Response::new(self.farm.list()))
+        Ok(Response::new(listing(self.farm.list(), &self.farm.counters)))
     }
 
     async fn cancel(&self, request: Request<CancelRequest>) -> Result<Response<CancelResponse>, Status> {

@@ -6,17 +6,16 @@
 //! preparation is deterministic in what it renders), so workers download it once more. A done job's image file
 //! stays in the store and is served from there.
 
-use std::cmp::Reverse;
 use std::path::Path;
 use std::sync::Arc;
 
 use farm_proto::settings::decode_settings;
 
-use super::{Change, JobStore, NullStore, SqliteStore, StoreError, StoredJob};
+use super::{end_job, Farm};
 use crate::config::CoordinatorConfig;
-use crate::farm::{stop_job, Farm};
-use crate::jobs::{Job, JobId, JobRequest, JobState};
-use crate::scene_cache::BundleHash;
+use crate::ids::{BundleHash, JobId, JobState};
+use crate::jobs::{Job, JobRequest, Restart};
+use crate::store::{Change, JobStore, NullStore, SqliteStore, StoreError, StoredJob};
 
 impl Farm {
     /// A coordinator over the store in `config.data_dir` (none: a store that keeps nothing), with every stored
@@ -39,12 +38,13 @@ impl Farm {
         let mut failed = Vec::new();
         for StoredJob { record, tiles } in stored {
             let id = record.id;
-            state.last_job = state.last_job.max(id);
             let settings = match decode_settings(&record.settings) {
                 Ok(settings) => settings,
                 Err(error) => {
                     tracing::error!(job = id, %error, "a stored job's settings do not decode; it is marked failed");
                     failed.push((id, format!("its stored settings do not decode: {error}")));
+                    // Its id is still taken.
+                    state.jobs.skip_id(id);
                     continue;
                 }
             };
@@ -55,27 +55,17 @@ impl Farm {
                 settings_bytes: record.settings,
                 tile_size: record.tile_size,
                 format: record.format,
-                scene: None,
                 bundle: record.bundle,
             };
-            let mut job = Job::new(id, request);
-            if record.state.is_finished() {
-                job.error = record.error;
-                job.done = if record.state == JobState::Done { job.tile_count() } else { 0 };
-                job.finish(record.state);
-                state.jobs.insert(id, job);
-                continue;
+            let (job, ignored) = Job::restore(id, request, record.state, record.error, &tiles);
+            if ignored > 0 {
+                tracing::warn!(job = id, ignored, "stored tiles that do not fit the job");
             }
-            let restored = tiles.iter().filter(|tile| job.restore_tile(tile)).count();
-            if restored < tiles.len() {
-                tracing::warn!(job = id, ignored = tiles.len() - restored, "stored tiles that do not fit the job");
+            if !job.state().is_finished() {
+                let (done, tiles) = (job.tiles_done(), job.tile_count());
+                tracing::info!(job = id, tiles_done = done, tiles, "job resumed from the store");
             }
-            if job.done > 0 {
-                job.state = JobState::Running;
-                job.started = Some(std::time::Instant::now());
-            }
-            tracing::info!(job = id, tiles_done = job.done, tiles = job.tile_count(), "job resumed from the store");
-            state.jobs.insert(id, job);
+            state.jobs.add(job);
         }
         drop(state);
         for (id, reason) in failed {
@@ -90,12 +80,11 @@ impl Farm {
         let mut prepare: Vec<(JobId, BundleHash)> = Vec::new();
         {
             let mut state = self.lock();
-            for job in state.jobs.values_mut().filter(|job| job.state.is_active() && job.request.scene.is_none()) {
-                if job.done == job.tile_count() {
-                    job.state = JobState::Encoding;
-                    encode.push((job.id, job.store.take()));
-                } else {
-                    prepare.push((job.id, job.request.bundle));
+            for id in state.jobs.ids() {
+                match state.jobs.update(id, Job::restart) {
+                    Some(Restart::Encode(samples)) => encode.push((id, samples)),
+                    Some(Restart::Prepare(bundle)) => prepare.push((id, bundle)),
+                    Some(Restart::Nothing) | None => {}
                 }
             }
         }
@@ -112,7 +101,7 @@ impl Farm {
                     tracing::error!(job = id, %error, "a stored job cannot be resumed; it is marked failed");
                     let reason = format!("resuming after a restart: {error}");
                     let mut state = farm.lock();
-                    stop_job(&mut state, id, JobState::Failed, Some(reason.clone()));
+                    end_job(&mut state, id, JobState::Failed, Some(reason.clone()));
                     drop(state);
                     farm.record(vec![Change::State { job: id, state: JobState::Failed, error: Some(reason) }]);
                     farm.notify_changed();
@@ -131,13 +120,9 @@ impl Farm {
         let Some(files) = loaded else { return Err("its scene bundle is not in the store".into()) };
         let (scene, _) = self.prepared_scene(bundle, Arc::new(files)).await.map_err(|error| error.to_string())?;
         let mut state = self.lock();
-        let Some(job) = state.jobs.get_mut(&id) else { return Ok(()) };
-        if !job.state.is_active() {
+        if state.jobs.update(id, |job| job.attach_scene(scene)) != Some(true) {
             return Ok(());
         }
-        job.request.scene = Some(scene);
-        let priority = job.request.priority;
-        state.runnable.insert((Reverse(priority), id));
         state.workers.announce_work();
         drop(state);
         tracing::info!(job = id, "resumed job's scene prepared; handing out its missing tiles");

@@ -1,5 +1,6 @@
-//! The `Worker` gRPC service: the wire side of [`dispatch`](crate::dispatch) and of scene downloads.
+//! The `Worker` gRPC service: the wire side of [`dispatch`](crate::farm::dispatch) and of scene downloads.
 
+use std::pin::Pin;
 use std::sync::Arc;
 
 use farm_proto::blob::{parse_hash, short_hex};
@@ -12,8 +13,10 @@ use farm_proto::version::{join_refusal, RENDERER_VERSION};
 use farm_proto::CHUNK_BYTES;
 use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
+use tokio_stream::{Stream, StreamExt};
 use tonic::{Request, Response, Status};
 
+use super::wire::{lease_id, lease_ref, lease_response, notice_event, tile_report};
 use crate::error::FarmError;
 use crate::farm::Farm;
 use crate::stats::FarmCounters;
@@ -37,7 +40,7 @@ impl WorkerService {
 
 #[tonic::async_trait]
 impl Worker for WorkerService {
-    type JoinStream = ReceiverStream<Result<WorkerEvent, Status>>;
+    type JoinStream = Pin<Box<dyn Stream<Item = Result<WorkerEvent, Status>> + Send>>;
     type FetchSceneStream = ReceiverStream<Result<SceneChunk, Status>>;
 
     async fn join(&self, request: Request<JoinRequest>) -> Result<Response<Self::JoinStream>, Status> {
@@ -55,14 +58,15 @@ impl Worker for WorkerService {
             heartbeat_interval_ms: config.heartbeat_interval.as_millis().try_into().unwrap_or(u32::MAX),
             coordinator_version: RENDERER_VERSION.to_owned(),
         };
-        let _ = events.send(Ok(WorkerEvent { event: Some(worker_event::Event::Welcome(welcome)) })).await;
+        let welcome = WorkerEvent { event: Some(worker_event::Event::Welcome(welcome)) };
         // The stream lives as long as the worker's connection: when the worker goes, its leases go back at once.
         let farm = Arc::clone(&self.farm);
         tokio::spawn(async move {
             events.closed().await;
             farm.leave(id);
         });
-        Ok(Response::new(ReceiverStream::new(receiver)))
+        let notices = ReceiverStream::new(receiver).map(notice_event);
+        Ok(Response::new(Box::pin(tokio_stream::once(Ok(welcome)).chain(notices))))
     }
 
     async fn fetch_scene(
@@ -104,21 +108,23 @@ impl Worker for WorkerService {
 
     async fn lease(&self, request: Request<LeaseRequest>) -> Result<Response<LeaseResponse>, Status> {
         let request = request.into_inner();
-        Ok(Response::new(self.farm.lease(request.worker_id, request.want)?))
+        Ok(Response::new(lease_response(self.farm.lease(request.worker_id, request.want)?)))
     }
 
     async fn complete(&self, request: Request<CompleteRequest>) -> Result<Response<CompleteResponse>, Status> {
         let request = request.into_inner();
         if !request.released.is_empty() {
-            self.farm.release(request.worker_id, request.released)?;
+            self.farm.release(request.worker_id, request.released.into_iter().map(lease_id).collect())?;
         }
-        let next = self.farm.complete(request.worker_id, request.results, request.want).await?;
-        Ok(Response::new(CompleteResponse { next: Some(next) }))
+        let results = request.results.into_iter().map(tile_report).collect();
+        let next = self.farm.complete(request.worker_id, results, request.want).await?;
+        Ok(Response::new(CompleteResponse { next: Some(lease_response(next)) }))
     }
 
     async fn heartbeat(&self, request: Request<HeartbeatRequest>) -> Result<Response<HeartbeatResponse>, Status> {
         let request = request.into_inner();
-        let lost = self.farm.heartbeat(request.worker_id, request.held)?;
-        Ok(Response::new(HeartbeatResponse { lost }))
+        let held = request.held.into_iter().map(lease_id).collect();
+        let lost = self.farm.heartbeat(request.worker_id, held)?;
+        Ok(Response::new(HeartbeatResponse { lost: lost.into_iter().map(lease_ref).collect() }))
     }
 }

@@ -1,30 +1,30 @@
 //! Receiving a `Submit` stream: the job spec, then the bundle's files in chunks, checked against the declared
-//! sizes and the bundle's limits as they arrive, so a hostile or broken client cannot make the coordinator hold
-//! more than the limits allow.
+//! sizes as they arrive, so a hostile or broken client cannot make the coordinator hold more than the limits
+//! allow; and the spec as the farm's [`JobOrder`].
 
-use std::collections::BTreeSet;
-
+use farm_core::render::RenderOverrides;
 use farm_core::scene::SceneBundle;
 use farm_proto::pb::{submit_request::Part, JobSpec, SubmitRequest};
 use tokio_stream::{Stream, StreamExt};
 use tonic::{Code, Status};
 
 use crate::error::FarmError;
+use crate::farm::submit::JobOrder;
 use crate::limits::Limits;
 
-/// Reads the whole upload: the spec and the bundle it describes, validated. Everything the spec alone can be
-/// refused for (its settings, its declared sizes, its file names) is refused before a chunk is read.
+/// Reads the whole upload: the order and the bundle it describes, validated. Everything the spec alone can be
+/// refused for ([`Limits::check_spec`], and an unknown format) is refused before a chunk is read.
 pub async fn receive(
     mut stream: impl Stream<Item = Result<SubmitRequest, Status>> + Unpin,
     limits: &Limits,
-) -> Result<(JobSpec, SceneBundle), FarmError> {
+) -> Result<(JobOrder, SceneBundle), FarmError> {
     let spec = match next_part(&mut stream, limits).await? {
         Some(Part::Spec(spec)) => spec,
         Some(Part::Chunk(_)) => return Err(FarmError::Upload("the first message must be the job spec".into())),
         None => return Err(FarmError::Upload("the stream ended before the job spec".into())),
     };
-    limits.check_overrides(&spec)?;
-    check_declared(&spec, limits)?;
+    limits.check_spec(&spec)?;
+    let order = order(&spec)?;
     let mut files: Vec<Vec<u8>> = vec![Vec::new(); spec.files.len()];
     // The file being filled: chunks come file after file, in the order declared.
     let mut current = 0;
@@ -71,7 +71,7 @@ pub async fn receive(
     }
     let names = spec.files.iter().map(|entry| entry.name.clone());
     let bundle = SceneBundle::from_memory(spec.scene_name.clone(), names.zip(files))?;
-    Ok((spec, bundle))
+    Ok((order, bundle))
 }
 
 /// The next message's content, or `None` at the end of the stream.
@@ -83,12 +83,7 @@ async fn next_part(
         None => Ok(None),
         // tonic refuses an oversized message from its length prefix, before reading it, as OUT_OF_RANGE.
         Some(Err(status)) if status.code() == Code::OutOfRange && status.message().contains("too large") => {
-            Err(FarmError::Limit(format!(
-                "a message of the scene upload exceeds --max-message-bytes ({}); send files in chunks of at \
-                 most {} bytes",
-                limits.max_message_bytes,
-                farm_proto::CHUNK_BYTES
-            )))
+            Err(limits.message_too_large())
         }
         Some(Err(status)) => Err(FarmError::Upload(format!("the stream broke: {}", status.message()))),
         Some(Ok(SubmitRequest { part: None })) => Err(FarmError::Upload("an empty message".into())),
@@ -96,31 +91,15 @@ async fn next_part(
     }
 }
 
-/// Refuses a declaration beyond the limits, or with file names no bundle may have, before any byte is received.
-fn check_declared(spec: &JobSpec, limits: &Limits) -> Result<(), FarmError> {
-    if spec.files.len() > SceneBundle::MAX_FILES {
-        return Err(FarmError::TooLarge(format!(
-            "{} files declared, more than the limit of {}",
-            spec.files.len(),
-            SceneBundle::MAX_FILES
-        )));
-    }
-    if let Some(entry) = spec.files.iter().find(|entry| entry.size > SceneBundle::MAX_FILE_BYTES) {
-        return Err(FarmError::TooLarge(format!(
-            "{}: {} bytes, more than the per-file limit of {}",
-            entry.name,
-            entry.size,
-            SceneBundle::MAX_FILE_BYTES
-        )));
-    }
-    let total = spec.files.iter().fold(0_u64, |total, entry| total.saturating_add(entry.size));
-    limits.check_declared_upload(total)?;
-    let names: BTreeSet<&str> = spec.files.iter().map(|entry| entry.name.as_str()).collect();
-    if names.len() != spec.files.len() {
-        return Err(FarmError::Upload("a file name appears twice".into()));
-    }
-    // The names and the main file, checked on an empty bundle with them.
-    let empty = spec.files.iter().map(|entry| (entry.name.clone(), Vec::new()));
-    SceneBundle::from_memory(spec.scene_name.clone(), empty)?;
-    Ok(())
+/// What the spec asks the farm to render.
+fn order(spec: &JobSpec) -> Result<JobOrder, FarmError> {
+    let format = farm_proto::format::from_wire(spec.format)
+        .ok_or_else(|| FarmError::Upload(format!("unknown output format {}", spec.format)))?;
+    Ok(JobOrder {
+        label: spec.label.clone(),
+        priority: spec.priority,
+        overrides: RenderOverrides { width: spec.width, height: spec.height, spp: spec.spp, max_depth: spec.max_depth },
+        tile_size: (spec.tile_size != 0).then_some(spec.tile_size),
+        format,
+    })
 }

@@ -11,13 +11,12 @@
 //!      └────────────────────┘ (back to the front of the queue; the next lease is attempt n + 1)
 //! ```
 //! A result for a tile that is not done is accepted whichever attempt it comes from (all attempts compute the
-//! same bytes); one for a tile already done is compared with the stored bytes (see `dispatch`).
+//! same bytes); one for a tile already done is compared with the stored bytes (see [`dispatch`](super::dispatch)).
 
 use std::collections::{HashMap, HashSet};
 use std::time::Instant;
 
-use crate::jobs::JobId;
-use crate::workers::WorkerId;
+use crate::ids::{JobId, WorkerId};
 
 /// A tile of a job.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -26,6 +25,24 @@ pub struct TileKey {
     pub job: JobId,
     /// The tile's index in the job's grid.
     pub tile: u32,
+}
+
+/// One attempt at one tile: how a worker names a lease it holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LeaseId {
+    /// The job.
+    pub job: JobId,
+    /// The tile's index in the job's grid.
+    pub tile: u32,
+    /// The attempt.
+    pub attempt: u32,
+}
+
+impl LeaseId {
+    /// The tile it leases.
+    pub fn key(&self) -> TileKey {
+        TileKey { job: self.job, tile: self.tile }
+    }
 }
 
 /// An active lease.
@@ -58,6 +75,7 @@ impl LeaseTable {
     }
 
     /// The lease of `key`, if the tile is leased.
+    #[cfg(test)]
     pub fn get(&self, key: &TileKey) -> Option<&Lease> {
         self.active.get(key)
     }

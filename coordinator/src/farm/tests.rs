@@ -1,4 +1,4 @@
-//! The lease and result rules of [`dispatch`](super), on a real [`Farm`] without the network: duplicates are
+//! The lease and result rules of [`dispatch`](super::dispatch), on a real [`Farm`] without the network: duplicates are
 //! compared and never overwrite, unknown attempts, other workers' leases and wrong sizes are refused without
 //! losing the good results of the same batch, expired and departed workers' tiles go to others, a late result
 //! of an earlier attempt still counts, the retry limits, result retention, and a restart from the store.
@@ -7,20 +7,24 @@ use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use farm_core::render::{ImageFormat, RenderOverrides};
 use farm_core::scene::SceneBundle;
-use farm_proto::pb::{JobSpec, LeaseRef, LeaseResponse, TileResult, WorkerEvent};
 use tokio::sync::mpsc;
 use tonic::{Code, Status};
 
+use super::dispatch::{Grant, TileReport};
+use super::leases::{LeaseId, TileKey};
+use super::submit::{JobOrder, Submitted};
+use super::workers::Notice;
+use super::Farm;
 use crate::config::CoordinatorConfig;
 use crate::error::FarmError;
-use crate::farm::Farm;
-use crate::jobs::JobState;
-use crate::tile_store::Comparison;
-use crate::workers::WorkerId;
+use crate::film::Comparison;
+use crate::ids::{JobId, JobState, WorkerId};
+use crate::jobs::Job;
 
 /// A worker's event stream, kept open for as long as the test runs.
-type Events = mpsc::Receiver<Result<WorkerEvent, Status>>;
+type Events = mpsc::Receiver<Notice>;
 
 /// A one-triangle scene.
 fn bundle() -> SceneBundle {
@@ -34,15 +38,33 @@ fn bundle() -> SceneBundle {
 }
 
 /// The job every test submits: four 4x4 tiles (8-bit samples: 48 bytes a tile).
-fn spec() -> JobSpec {
-    JobSpec { width: Some(8), height: Some(8), spp: Some(1), tile_size: 4, ..JobSpec::default() }
+fn order() -> JobOrder {
+    JobOrder {
+        label: String::new(),
+        priority: 0,
+        overrides: RenderOverrides { width: Some(8), height: Some(8), spp: Some(1), max_depth: None },
+        tile_size: Some(4),
+        format: ImageFormat::Png8,
+    }
+}
+
+/// Submits [`order`] on [`bundle`], as the client service does.
+async fn submit(farm: &Arc<Farm>) -> Submitted {
+    let admission = farm.admit().unwrap_or_else(|error| panic!("admit: {error}"));
+    farm.submit(admission, order(), bundle()).await.unwrap_or_else(|error| panic!("submit: {error}"))
+}
+
+/// Looks at job `id`.
+fn job<R>(farm: &Farm, id: JobId, look: impl FnOnce(&Job) -> R) -> R {
+    let state = farm.lock();
+    look(state.jobs.get(id).unwrap_or_else(|| panic!("no job {id}")))
 }
 
 /// A farm with `config`, one job, and `N` workers.
 async fn farm_with<const N: usize>(config: CoordinatorConfig) -> (Arc<Farm>, [WorkerId; N], Vec<Events>) {
     let farm = Farm::new(config);
-    let submitted = farm.submit(spec(), bundle()).await.unwrap_or_else(|error| panic!("submit: {error}"));
-    assert_eq!(submitted.job_id, 1);
+    let submitted = submit(&farm).await;
+    assert_eq!(submitted.id, 1);
     let (ids, receivers) = join::<N>(&farm);
     (farm, ids, receivers)
 }
@@ -64,20 +86,24 @@ async fn farm(lease_timeout: Duration) -> (Arc<Farm>, [WorkerId; 2], Vec<Events>
     farm_with(CoordinatorConfig::with_lease_timeout(lease_timeout)).await
 }
 
-fn result(tile: u32, attempt: u32, fill: u8) -> TileResult {
-    TileResult { job_id: 1, tile, attempt, samples: vec![fill; 48].into(), rays: 16, ..TileResult::default() }
+fn result_of(job: JobId, tile: u32, attempt: u32, fill: u8) -> TileReport {
+    TileReport { lease: LeaseId { job, tile, attempt }, rays: 16, samples: Ok(vec![fill; 48].into()) }
 }
 
-fn failure(tile: u32, attempt: u32, reason: &str) -> TileResult {
-    TileResult { job_id: 1, tile, attempt, error: reason.to_owned(), ..TileResult::default() }
+fn result(tile: u32, attempt: u32, fill: u8) -> TileReport {
+    result_of(1, tile, attempt, fill)
 }
 
-async fn complete(farm: &Arc<Farm>, worker: WorkerId, results: Vec<TileResult>) {
+fn failure(tile: u32, attempt: u32, reason: &str) -> TileReport {
+    TileReport { lease: LeaseId { job: 1, tile, attempt }, rays: 0, samples: Err(reason.to_owned()) }
+}
+
+async fn complete(farm: &Arc<Farm>, worker: WorkerId, results: Vec<TileReport>) {
     farm.complete(worker, results, 0).await.unwrap_or_else(|error| panic!("complete: {error}"));
 }
 
 /// A call that must be refused with FAILED_PRECONDITION; returns the message.
-async fn refused(farm: &Arc<Farm>, worker: WorkerId, results: Vec<TileResult>) -> String {
+async fn refused(farm: &Arc<Farm>, worker: WorkerId, results: Vec<TileReport>) -> String {
     match farm.complete(worker, results, 4).await {
         Ok(grant) => panic!("accepted, granting {grant:?}"),
         Err(error) => {
@@ -89,14 +115,14 @@ async fn refused(farm: &Arc<Farm>, worker: WorkerId, results: Vec<TileResult>) -
     }
 }
 
-fn lease(farm: &Arc<Farm>, worker: WorkerId, want: u32) -> LeaseResponse {
+fn lease(farm: &Arc<Farm>, worker: WorkerId, want: u32) -> Grant {
     farm.lease(worker, want).unwrap_or_else(|error| panic!("lease: {error}"))
 }
 
 /// Waits until job `id` reaches a finished state.
 async fn finished(farm: &Arc<Farm>, id: u64) {
     let deadline = Instant::now() + Duration::from_secs(10);
-    while !farm.lock().jobs.get(&id).is_some_and(|job| job.state.is_finished()) {
+    while !farm.lock().jobs.get(id).is_some_and(|job| job.state().is_finished()) {
         assert!(Instant::now() < deadline, "job {id} never finished");
         tokio::time::sleep(Duration::from_millis(10)).await;
     }
@@ -116,11 +142,11 @@ async fn duplicates_are_compared_and_never_overwrite() {
     let counters = &farm.counters;
     assert_eq!(counters.duplicate_results.load(Ordering::Relaxed), 1);
     assert_eq!(counters.duplicate_mismatches.load(Ordering::Relaxed), 1);
-    let state = farm.lock();
-    let job = &state.jobs[&1];
-    let tile = job.tiles[first as usize];
-    assert_eq!(job.store.compare(&tile, &[7; 48]), Comparison::Same, "the first result stays");
-    assert_eq!(job.done, 1);
+    job(&farm, 1, |job| {
+        let tile = job.tile(first).unwrap_or_else(|| panic!("no tile {first}"));
+        assert_eq!(job.film().compare(&tile, &[7; 48]), Comparison::Same, "the first result stays");
+        assert_eq!(job.tiles_done(), 1);
+    });
 }
 
 #[tokio::test]
@@ -132,12 +158,12 @@ async fn results_for_attempts_never_handed_out_or_of_the_wrong_size_are_refused(
     assert!(message.contains("2 of 2 tile results refused"), "{message}");
     assert!(message.contains("never handed out"), "{message}");
     let mut short = result(tile, 1, 1);
-    short.samples = vec![1; 47].into();
+    short.samples = Ok(vec![1; 47].into());
     assert!(refused(&farm, a, vec![short]).await.contains("47 bytes of samples"));
-    let unknown_job = TileResult { job_id: 9, ..result(tile, 1, 1) };
+    let unknown_job = result_of(9, tile, 1, 1);
     assert!(refused(&farm, a, vec![unknown_job]).await.contains("there is no job 9"));
     assert_eq!(farm.counters.results_rejected.load(Ordering::Relaxed), 4);
-    assert_eq!(farm.lock().jobs[&1].done, 0);
+    assert_eq!(job(&farm, 1, Job::tiles_done), 0);
     assert!(farm.lease(99, 1).is_err(), "an unknown worker is refused");
 }
 
@@ -151,13 +177,12 @@ async fn a_refused_result_loses_none_of_the_good_ones_in_its_batch() {
     let message = refused(&farm, a, vec![result(good, 1, 3), result(other, 1, 3)]).await;
     assert!(message.contains("1 of 2 tile results refused (the other 1 were taken)"), "{message}");
     assert!(message.contains("does not hold"), "{message}");
-    {
-        let state = farm.lock();
-        let job = &state.jobs[&1];
-        assert_eq!(job.done, 1);
-        assert_eq!(job.store.compare(&job.tiles[good as usize], &[3; 48]), Comparison::Same);
-        assert!(state.leases.holds(b, &crate::leases::TileKey { job: 1, tile: other }, 1), "b keeps its lease");
-    }
+    job(&farm, 1, |job| {
+        assert_eq!(job.tiles_done(), 1);
+        let tile = job.tile(good).unwrap_or_else(|| panic!("no tile {good}"));
+        assert_eq!(job.film().compare(&tile, &[3; 48]), Comparison::Same);
+    });
+    assert!(farm.lock().leases.holds(b, &TileKey { job: 1, tile: other }, 1), "b keeps its lease");
     assert_eq!(farm.counters.results_rejected.load(Ordering::Relaxed), 1);
     assert_eq!(farm.counters.tiles_done.load(Ordering::Relaxed), 1);
 }
@@ -172,13 +197,14 @@ async fn a_tile_that_fails_on_three_workers_fails_its_job_with_their_reasons() {
         assert_eq!(tile, first, "the failed tile goes to a worker it has not failed on first");
         assert_eq!(attempt, n as u32 + 1);
         complete(&farm, worker, vec![failure(tile, attempt, &format!("out of memory {n}"))]).await;
-        let state = farm.lock().jobs[&1].state;
+        let state = job(&farm, 1, Job::state);
         assert_eq!(state == JobState::Failed, n == 2, "after {} failures: {state:?}", n + 1);
     }
     let status = farm.status(1).unwrap_or_else(|error| panic!("{error}"));
-    assert!(status.error.contains("failed on 3 workers"), "{}", status.error);
+    let error = status.error.unwrap_or_default();
+    assert!(error.contains("failed on 3 workers"), "{error}");
     for n in 0..3 {
-        assert!(status.error.contains(&format!("out of memory {n}")), "{}", status.error);
+        assert!(error.contains(&format!("out of memory {n}")), "{error}");
     }
     assert_eq!(farm.counters.tile_failures.load(Ordering::Relaxed), 3);
     assert!(lease(&farm, workers[1], 4).leases.is_empty(), "a failed job hands out nothing");
@@ -190,12 +216,12 @@ async fn a_worker_that_fails_three_tiles_of_a_job_gets_no_more_of_it() {
     let grant = lease(&farm, a, 3);
     complete(&farm, a, grant.leases.iter().map(|lease| failure(lease.tile, lease.attempt, "no GPU")).collect()).await;
     assert!(lease(&farm, a, 4).leases.is_empty(), "a failed three tiles of job 1");
-    assert_eq!(farm.lock().jobs[&1].state, JobState::Running, "no tile failed on three workers");
+    assert_eq!(job(&farm, 1, Job::state), JobState::Running, "no tile failed on three workers");
     let retried = lease(&farm, b, 4);
     assert_eq!(retried.leases.len(), 4, "b gets the failed tiles and the last one");
     complete(&farm, b, retried.leases.iter().map(|lease| result(lease.tile, lease.attempt, 1)).collect()).await;
     finished(&farm, 1).await;
-    assert_eq!(farm.lock().jobs[&1].state, JobState::Done);
+    assert_eq!(job(&farm, 1, Job::state), JobState::Done);
 }
 
 #[tokio::test]
@@ -211,8 +237,8 @@ async fn expired_leases_go_to_another_worker_and_a_late_result_still_counts() {
     let tile = first.leases[0].tile;
     // a wakes up: its result for attempt 1 is as good as any.
     complete(&farm, a, vec![result(tile, 1, 5)]).await;
-    assert_eq!(farm.lock().jobs[&1].done, 1);
-    let held = vec![LeaseRef { job_id: 1, tile, attempt: 2 }];
+    assert_eq!(job(&farm, 1, Job::tiles_done), 1);
+    let held = vec![LeaseId { job: 1, tile, attempt: 2 }];
     let lost = farm.heartbeat(b, held.clone()).unwrap_or_else(|error| panic!("{error}"));
     assert_eq!(lost, held, "b is told its lease of the finished tile is gone");
     complete(&farm, b, vec![result(tile, 2, 5)]).await;
@@ -250,7 +276,7 @@ async fn a_late_result_for_a_done_job_is_acknowledged_and_counted() {
     finished(&farm, 1).await;
     complete(&farm, a, vec![result(grant.leases[0].tile, 1, 9)]).await;
     assert_eq!(farm.counters.late_results.load(Ordering::Relaxed), 1, "no store to compare with: counted");
-    assert_eq!(farm.lock().jobs[&1].state, JobState::Done);
+    assert_eq!(job(&farm, 1, Job::state), JobState::Done);
     assert!(farm.result(1).is_ok());
 }
 
@@ -258,10 +284,10 @@ async fn a_late_result_for_a_done_job_is_acknowledged_and_counted() {
 async fn only_the_last_results_stay_in_memory_and_older_ones_expire_without_a_store() {
     let config = CoordinatorConfig { keep_results: 1, ..CoordinatorConfig::default() };
     let (farm, [a, _], _events) = farm_with::<2>(config).await;
-    let second = farm.submit(spec(), bundle()).await.unwrap_or_else(|error| panic!("{error}")).job_id;
+    let second = submit(&farm).await.id;
     let grant = lease(&farm, a, 8);
     assert_eq!(grant.leases.len(), 8);
-    let results = grant.leases.iter().map(|lease| TileResult { job_id: lease.job_id, ..result(lease.tile, 1, 4) });
+    let results = grant.leases.iter().map(|lease| result_of(lease.job, lease.tile, 1, 4));
     complete(&farm, a, results.collect()).await;
     finished(&farm, 1).await;
     finished(&farm, second).await;
@@ -293,26 +319,23 @@ async fn a_restarted_farm_resumes_its_job_with_only_the_missing_tiles_and_serves
     let (done_tile, first_file) = {
         let farm = open();
         farm.resume();
-        let first = farm.submit(spec(), bundle()).await.unwrap_or_else(|error| panic!("{error}")).job_id;
+        let first = submit(&farm).await.id;
         let ([a], _events) = join::<1>(&farm);
         let grant = lease(&farm, a, 4);
         complete(&farm, a, grant.leases.iter().map(|lease| result(lease.tile, 1, 6)).collect()).await;
         finished(&farm, first).await;
         let (file, _) = farm.result(first).unwrap_or_else(|error| panic!("{error}"));
-        let second = farm.submit(spec(), bundle()).await.unwrap_or_else(|error| panic!("{error}")).job_id;
+        let second = submit(&farm).await.id;
         assert_eq!(second, 2);
         let grant = lease(&farm, a, 2);
-        complete(&farm, a, vec![TileResult { job_id: 2, ..result(grant.leases[0].tile, 1, 6) }]).await;
+        complete(&farm, a, vec![result_of(2, grant.leases[0].tile, 1, 6)]).await;
         // Crash: nothing is closed; the second lease is still out.
         std::mem::forget(farm);
         (grant.leases[0].tile, file)
     };
     let farm = open();
-    {
-        let state = farm.lock();
-        assert_eq!(state.jobs[&1].state, JobState::Done);
-        assert_eq!(state.jobs[&2].done, 1, "the acknowledged tile was committed");
-    }
+    assert_eq!(job(&farm, 1, Job::state), JobState::Done);
+    assert_eq!(job(&farm, 2, Job::tiles_done), 1, "the acknowledged tile was committed");
     let (file, _) = farm.result(1).unwrap_or_else(|error| panic!("job 1 from the store: {error}"));
     assert!(file == first_file, "the stored file is the one served before");
     farm.resume();
@@ -327,14 +350,14 @@ async fn a_restarted_farm_resumes_its_job_with_only_the_missing_tiles_and_serves
         tokio::time::sleep(Duration::from_millis(10)).await;
     };
     assert_eq!(grant.leases.len(), 3, "only the missing tiles: {grant:?}");
-    assert!(grant.leases.iter().all(|lease| lease.tile != done_tile && lease.job_id == 2));
-    let results = grant.leases.iter().map(|lease| TileResult { job_id: 2, ..result(lease.tile, 1, 6) }).collect();
+    assert!(grant.leases.iter().all(|lease| lease.tile != done_tile && lease.job == 2));
+    let results = grant.leases.iter().map(|lease| result_of(2, lease.tile, 1, 6)).collect();
     complete(&farm, a, results).await;
     finished(&farm, 2).await;
     let (resumed, _) = farm.result(2).unwrap_or_else(|error| panic!("{error}"));
     assert!(resumed == first_file, "the same samples make the same file, across the restart");
     assert_eq!(farm.counters.tiles_done.load(Ordering::Relaxed), 3);
-    let third = farm.submit(spec(), bundle()).await.unwrap_or_else(|error| panic!("{error}")).job_id;
+    let third = submit(&farm).await.id;
     assert_eq!(third, 3, "ids go on from the stored ones");
     farm.close();
     let _ = std::fs::remove_dir_all(&dir);

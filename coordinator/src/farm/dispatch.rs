@@ -1,5 +1,5 @@
 //! The worker side of [`Farm`]: joining and leaving, handing out leases, taking results, heartbeats and the
-//! expiry sweep. The lease life cycle is in [`leases`](crate::leases).
+//! expiry sweep. The lease life cycle is in [`leases`](super::leases), a job's tiles' in [`jobs`](crate::jobs).
 //!
 //! # Results
 //! A `Complete` call carries a batch of results, each judged on its own:
@@ -9,8 +9,7 @@
 //!   counted (`results_rejected`). The call then fails with FAILED_PRECONDITION naming the refused results,
 //!   after the others in the batch were taken and committed, so nothing good is lost; it grants no new leases
 //!   (the worker asks again).
-//! - A failure report (`error` set) puts the tile back for another worker; see [`jobs`](crate::jobs) for the
-//!   retry limits.
+//! - A failure report puts the tile back for another worker; see [`jobs`](crate::jobs) for the retry limits.
 //! - A result for a tile already done is compared with the stored samples: in memory while the job runs, from
 //!   the store while its image is encoded. A result for a finished job that cannot be compared any more, or
 //!   for a cancelled or failed one, is acknowledged and counted (`late_results`); none of them changes
@@ -20,19 +19,69 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use bytes::Bytes;
-use farm_proto::pb::{JobInfo, LeaseRef, LeaseResponse, TileLease, TileResult};
+use farm_core::render::{ImageFormat, Tile};
+use farm_proto::blob::SceneHash;
 
+use super::leases::{Lease, LeaseId, TileKey};
+use super::workers::EventSender;
+use super::{let_go, Farm, FarmState};
 use crate::error::FarmError;
-use crate::farm::{stop_job, Farm, FarmState};
-use crate::jobs::{JobId, JobState, TileState, MAX_TILE_FAILURES, MAX_WORKER_FAILURES};
-use crate::leases::{Lease, TileKey};
+use crate::film::Comparison;
+use crate::ids::{JobId, JobState, WorkerId};
+use crate::jobs::{Delivery, MAX_WORKER_FAILURES};
 use crate::stats::FarmCounters;
 use crate::store::{Change, TileRecord};
-use crate::tile_store::Comparison;
-use crate::workers::{EventSender, WorkerId};
 
 /// The most refused results a FAILED_PRECONDITION message names one by one.
 const NAMED_REFUSALS: usize = 4;
+
+/// A worker's result for one lease.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TileReport {
+    /// The lease it answers.
+    pub lease: LeaseId,
+    /// Rays traced for it.
+    pub rays: u64,
+    /// The tile's samples, in the job's image format; or why the worker could not render it.
+    pub samples: Result<Bytes, String>,
+}
+
+/// New leases for a worker, with what it needs to know about their jobs.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Grant {
+    /// The leases, each one attempt at one tile.
+    pub leases: Vec<GrantedLease>,
+    /// Each job the leases belong to, once.
+    pub jobs: Vec<JobTicket>,
+}
+
+/// One new lease.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GrantedLease {
+    /// The job.
+    pub job: JobId,
+    /// The tile's index in the job's grid.
+    pub tile: u32,
+    /// The attempt (1 for the first).
+    pub attempt: u32,
+    /// The tile's rectangle.
+    pub rect: Tile,
+}
+
+/// What a worker needs to render a job's tiles.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct JobTicket {
+    /// The job.
+    pub job: JobId,
+    /// Its prepared scene's hash, to download it by (or find it in the worker's cache).
+    pub scene_hash: SceneHash,
+    /// The prepared scene's size, which bounds the download.
+    pub scene_size: u64,
+    /// Its settings as the bytes a lease carries.
+    pub settings: Bytes,
+    /// The image format its results' samples are in.
+    pub format: ImageFormat,
+}
 
 /// What one call's results did, gathered under the lock and acted on once it is released.
 #[derive(Debug, Default)]
@@ -69,9 +118,7 @@ impl Farm {
         let name = state.workers.name(worker);
         let released = state.leases.take_worker(worker);
         for (key, _) in &released {
-            if let Some(job) = state.jobs.get_mut(&key.job) {
-                job.requeue(key.tile);
-            }
+            state.jobs.update(key.job, |job| job.give_back(key.tile));
         }
         state.workers.remove(worker);
         if !released.is_empty() {
@@ -81,7 +128,7 @@ impl Farm {
     }
 
     /// Up to `want` new leases for `worker`.
-    pub fn lease(&self, worker: WorkerId, want: u32) -> Result<LeaseResponse, FarmError> {
+    pub fn lease(&self, worker: WorkerId, want: u32) -> Result<Grant, FarmError> {
         let mut state = self.lock();
         self.heard_from(&mut state, worker)?;
         Ok(self.grant(&mut state, worker, want))
@@ -92,12 +139,12 @@ impl Farm {
     pub async fn complete(
         self: &Arc<Self>,
         worker: WorkerId,
-        results: Vec<TileResult>,
+        reports: Vec<TileReport>,
         want: u32,
-    ) -> Result<LeaseResponse, FarmError> {
-        let count = results.len();
+    ) -> Result<Grant, FarmError> {
+        let count = reports.len();
         let mut outcome = Outcome::default();
-        let (next, encode) = self.take_results(worker, results, want, &mut outcome)?;
+        let (next, encode) = self.take_results(worker, reports, want, &mut outcome)?;
         // Queued before the encoders start, so the tiles are committed before any image file of theirs.
         let committed = self.commit(std::mem::take(&mut outcome.changes));
         for (id, reason) in outcome.failed.drain(..) {
@@ -131,60 +178,46 @@ impl Farm {
     fn take_results(
         &self,
         worker: WorkerId,
-        results: Vec<TileResult>,
+        reports: Vec<TileReport>,
         want: u32,
         outcome: &mut Outcome,
-    ) -> Result<(LeaseResponse, FinishedSamples), FarmError> {
+    ) -> Result<(Grant, FinishedSamples), FarmError> {
         let mut state = self.lock();
         self.heard_from(&mut state, worker)?;
-        for result in results {
-            let (job, tile, attempt) = (result.job_id, result.tile, result.attempt);
-            if let Err(reason) = self.accept(&mut state, worker, result, outcome) {
+        for report in reports {
+            let LeaseId { job, tile, attempt } = report.lease;
+            if let Err(reason) = self.accept(&mut state, worker, report, outcome) {
                 tracing::warn!(job, tile, attempt, worker = %state.workers.name(worker), %reason, "tile result refused");
                 FarmCounters::bump(&self.counters.results_rejected);
                 outcome.refused.push(format!("job {job} tile {tile} attempt {attempt}: {reason}"));
             }
         }
-        let mut encode = Vec::new();
-        for &id in &outcome.finished {
-            if let Some(job) = state.jobs.get_mut(&id) {
-                encode.push((id, job.store.take()));
-            }
-        }
-        let next =
-            if outcome.refused.is_empty() { self.grant(&mut state, worker, want) } else { LeaseResponse::default() };
+        let encode =
+            outcome.finished.iter().filter_map(|&id| state.jobs.update(id, |job| (id, job.take_samples()))).collect();
+        let next = if outcome.refused.is_empty() { self.grant(&mut state, worker, want) } else { Grant::default() };
         Ok((next, encode))
     }
 
     /// Renews a worker's leases; returns the ones among `held` it no longer holds.
-    pub fn heartbeat(&self, worker: WorkerId, held: Vec<LeaseRef>) -> Result<Vec<LeaseRef>, FarmError> {
+    pub fn heartbeat(&self, worker: WorkerId, held: Vec<LeaseId>) -> Result<Vec<LeaseId>, FarmError> {
         let mut state = self.lock();
         self.heard_from(&mut state, worker)?;
-        let lost = held
-            .into_iter()
-            .filter(|lease| {
-                let key = TileKey { job: lease.job_id, tile: lease.tile };
-                !state.leases.holds(worker, &key, lease.attempt)
-            })
-            .collect();
-        Ok(lost)
+        Ok(held.into_iter().filter(|lease| !state.leases.holds(worker, &lease.key(), lease.attempt)).collect())
     }
 
     /// A stopping worker gives back leases it will not render: their tiles go to the others at once. Leases it
     /// no longer holds (expired, done elsewhere) are skipped.
-    pub fn release(&self, worker: WorkerId, leases: Vec<LeaseRef>) -> Result<(), FarmError> {
+    pub fn release(&self, worker: WorkerId, leases: Vec<LeaseId>) -> Result<(), FarmError> {
         let mut state = self.lock();
         self.heard_from(&mut state, worker)?;
         let mut released = 0;
         for lease in leases {
-            let key = TileKey { job: lease.job_id, tile: lease.tile };
+            let key = lease.key();
             if !state.leases.holds(worker, &key, lease.attempt) {
                 continue;
             }
             let _ = state.leases.release(&key);
-            if let Some(job) = state.jobs.get_mut(&key.job) {
-                job.requeue(key.tile);
-            }
+            state.jobs.update(key.job, |job| job.give_back(key.tile));
             released += 1;
         }
         if released > 0 {
@@ -215,10 +248,7 @@ impl Farm {
                 silent_s,
                 "lease expired; handing the tile out again"
             );
-            if let Some(job) = state.jobs.get_mut(&key.job) {
-                job.ended.insert((key.tile, lease.attempt), lease.worker);
-                job.requeue(key.tile);
-            }
+            state.jobs.update(key.job, |job| job.lease_expired(key.tile, lease.attempt, lease.worker));
             FarmCounters::bump(&self.counters.leases_expired);
         }
         state.workers.announce_work();
@@ -234,52 +264,43 @@ impl Farm {
     }
 
     /// Hands `worker` up to `want` tiles, from the runnable jobs in order.
-    fn grant(&self, state: &mut FarmState, worker: WorkerId, want: u32) -> LeaseResponse {
+    fn grant(&self, state: &mut FarmState, worker: WorkerId, want: u32) -> Grant {
         let deadline = Instant::now() + self.config.lease_timeout;
-        let mut response = LeaseResponse::default();
+        let mut grant = Grant::default();
         if self.is_stopping() {
-            return response;
+            return grant;
         }
-        let order: Vec<JobId> = state.runnable.iter().map(|(_, id)| *id).collect();
-        for id in order {
-            if response.leases.len() >= want as usize {
+        let want = want as usize;
+        let FarmState { jobs, leases, .. } = state;
+        for id in jobs.runnable() {
+            if grant.leases.len() >= want {
                 break;
             }
-            let Some(job) = state.jobs.get_mut(&id) else { continue };
-            let Some(scene) = job.request.scene.clone() else { continue };
-            if !job.accepts(worker) {
-                continue;
-            }
-            let before = response.leases.len();
-            while response.leases.len() < want as usize {
-                let Some((tile, attempt)) = job.next_tile_for(worker) else { break };
-                let Some(rect) = job.tiles.get(tile as usize) else { continue };
-                state.leases.grant(TileKey { job: id, tile }, Lease { attempt, worker, deadline });
-                FarmCounters::bump(&self.counters.tiles_leased);
-                response.leases.push(TileLease {
-                    job_id: id,
-                    tile,
-                    attempt,
-                    x: rect.x,
-                    y: rect.y,
-                    width: rect.width,
-                    height: rect.height,
-                });
-            }
-            if response.leases.len() > before {
-                response.jobs.push(JobInfo {
-                    job_id: id,
-                    scene_hash: scene.blob.hash().to_vec().into(),
+            let before = grant.leases.len();
+            let ticket = jobs.update(id, |job| {
+                while grant.leases.len() < want {
+                    let Some((tile, attempt, rect)) = job.take_tile(worker) else { break };
+                    leases.grant(TileKey { job: id, tile }, Lease { attempt, worker, deadline });
+                    FarmCounters::bump(&self.counters.tiles_leased);
+                    grant.leases.push(GrantedLease { job: id, tile, attempt, rect });
+                }
+                let scene = job.scene()?;
+                Some(JobTicket {
+                    job: id,
+                    scene_hash: *scene.blob.hash(),
                     scene_size: scene.blob.bytes().len() as u64,
-                    settings: job.request.settings_bytes.clone(),
-                    format: farm_proto::format::to_wire(job.request.format),
-                });
+                    settings: job.request().settings_bytes.clone(),
+                    format: job.request().format,
+                })
+            });
+            if grant.leases.len() > before {
+                grant.jobs.extend(ticket.flatten());
             }
         }
         if let Some(entry) = state.workers.get_mut(worker) {
-            entry.starved = response.leases.len() < want as usize;
+            entry.starved = grant.leases.len() < want;
         }
-        response
+        grant
     }
 
     /// Takes one result into `outcome`, or says why it is refused.
@@ -287,129 +308,69 @@ impl Farm {
         &self,
         state: &mut FarmState,
         worker: WorkerId,
-        result: TileResult,
+        report: TileReport,
         outcome: &mut Outcome,
     ) -> Result<(), String> {
-        let key = TileKey { job: result.job_id, tile: result.tile };
-        let Some(job) = state.jobs.get_mut(&key.job) else { return Err(format!("there is no job {}", key.job)) };
-        let (Some(slot), Some(&tile)) = (job.slots.get(key.tile as usize).copied(), job.tiles.get(key.tile as usize))
-        else {
-            return Err(format!("job {} has no tile {}", key.job, key.tile));
-        };
-        if result.attempt == 0 || result.attempt > slot.attempts {
-            return Err("that attempt was never handed out".into());
-        }
-        if matches!(job.state, JobState::Cancelled | JobState::Failed) {
-            // Stopped while the tile was on its way: nothing to do, and nothing wrong.
-            FarmCounters::bump(&self.counters.late_results);
-            return Ok(());
-        }
-        if !job.was_given(key.tile, result.attempt, worker) {
-            return Err("this worker does not hold that attempt".into());
-        }
-        if !result.error.is_empty() {
-            self.tile_failed(state, worker, key, result.attempt, result.error, outcome);
-            return Ok(());
-        }
-        if result.samples.len() != job.store.tile_bytes(&tile) {
-            return Err(format!(
-                "{} bytes of samples, but the tile's are {}",
-                result.samples.len(),
-                job.store.tile_bytes(&tile)
-            ));
-        }
-        if !job.state.is_active() {
-            // Encoding or done: the samples left memory for the encoder; the store may still have them.
-            outcome.late.push((key, result.samples));
-            return Ok(());
-        }
-        if slot.state == TileState::Done {
-            match job.store.compare(&tile, &result.samples) {
-                Comparison::Same => FarmCounters::bump(&self.counters.duplicate_results),
-                Comparison::Differs(at) => self.mismatch(
-                    key,
-                    result.attempt,
-                    &state.workers.name(worker),
-                    &format!("first differing byte {at}"),
-                ),
-            }
-            return Ok(());
-        }
-        job.store.insert(&tile, &result.samples);
-        if let Some(slot) = job.slots.get_mut(key.tile as usize) {
-            slot.state = TileState::Done;
-        }
-        job.done += 1;
-        job.rays += result.rays;
-        let _ = state.leases.release(&key);
-        FarmCounters::bump(&self.counters.tiles_done);
-        FarmCounters::add(&self.counters.rays, result.rays);
-        if let Some(entry) = state.workers.get_mut(worker) {
-            entry.tiles_done += 1;
-        }
-        if self.durable() {
-            let tile = TileRecord { tile: key.tile, rays: result.rays, samples: result.samples };
-            outcome.changes.push(Change::Tile { job: key.job, tile });
-        }
-        if job.done < job.tile_count() {
-            return Ok(());
-        }
-        job.state = JobState::Encoding;
-        job.rendered = Some(Instant::now());
-        let priority = job.request.priority;
-        state.runnable.remove(&(std::cmp::Reverse(priority), key.job));
-        outcome.finished.push(key.job);
-        outcome.changed = true;
-        Ok(())
-    }
-
-    /// A worker could not render a tile: the tile goes to another worker, unless it has now failed on
-    /// [`MAX_TILE_FAILURES`] workers, which fails the job with their reasons.
-    fn tile_failed(
-        &self,
-        state: &mut FarmState,
-        worker: WorkerId,
-        key: TileKey,
-        attempt: u32,
-        reason: String,
-        outcome: &mut Outcome,
-    ) {
-        FarmCounters::bump(&self.counters.tile_failures);
+        let TileReport { lease, rays, samples } = report;
+        let key = lease.key();
         let name = state.workers.name(worker);
-        let Some(job) = state.jobs.get_mut(&key.job) else { return };
-        let Some(&tile) = job.tiles.get(key.tile as usize) else { return };
-        tracing::warn!(job = key.job, tile = key.tile, attempt, worker = %name, %reason, "a worker failed a tile");
-        if state.leases.holds(worker, &key, attempt) {
-            let _ = state.leases.release(&key);
-            job.requeue(key.tile);
+        let lease_held = state.leases.holds(worker, &key, lease.attempt);
+        // The store keeps the worker's bytes as they came (a second reference to them, not a copy).
+        let for_store = samples.as_ref().ok().filter(|_| self.durable()).cloned();
+        let (samples, failure) = match samples {
+            Ok(samples) => (Ok((samples, rays)), None),
+            // The job's reasons name the worker.
+            Err(reason) => (Err(format!("worker {name}: {reason}")), Some(reason)),
+        };
+        let delivered =
+            state.jobs.update(key.job, |job| job.deliver(key.tile, lease.attempt, worker, samples, lease_held));
+        let Some(delivered) = delivered else { return Err(format!("there is no job {}", key.job)) };
+        match delivered? {
+            Delivery::Stopped => FarmCounters::bump(&self.counters.late_results),
+            Delivery::Failed(failed) => {
+                FarmCounters::bump(&self.counters.tile_failures);
+                let reason = failure.unwrap_or_default();
+                tracing::warn!(job = key.job, tile = key.tile, attempt = lease.attempt, worker = %name, %reason, "a worker failed a tile");
+                if lease_held {
+                    let _ = state.leases.release(&key);
+                }
+                if failed.worker_shut_out {
+                    tracing::warn!(job = key.job, worker = %name, "the worker failed {MAX_WORKER_FAILURES} tiles of the job; it gets no more of them");
+                }
+                match failed.job_failed {
+                    None => state.workers.announce_work(),
+                    Some(message) => {
+                        tracing::error!(job = key.job, %message, "job failed");
+                        // The job failed itself; its leases and workers are the farm's to let go.
+                        let_go(state, key.job);
+                        outcome.failed.push((key.job, message));
+                        outcome.changed = true;
+                    }
+                }
+            }
+            Delivery::AfterEnd(samples) => outcome.late.push((key, samples)),
+            Delivery::Duplicate(Comparison::Same) => FarmCounters::bump(&self.counters.duplicate_results),
+            Delivery::Duplicate(Comparison::Differs(at)) => {
+                self.mismatch(key, lease.attempt, &name, &format!("first differing byte {at}"));
+            }
+            Delivery::Taken { last } => {
+                let _ = state.leases.release(&key);
+                FarmCounters::bump(&self.counters.tiles_done);
+                FarmCounters::add(&self.counters.rays, rays);
+                if let Some(entry) = state.workers.get_mut(worker) {
+                    entry.tiles_done += 1;
+                }
+                if let Some(samples) = for_store {
+                    let tile = TileRecord { tile: key.tile, rays, samples };
+                    outcome.changes.push(Change::Tile { job: key.job, tile });
+                }
+                if last {
+                    outcome.finished.push(key.job);
+                    outcome.changed = true;
+                }
+            }
         }
-        let failed = job.failures.entry(key.tile).or_default();
-        if !failed.iter().any(|(by, _)| *by == worker) {
-            failed.push((worker, format!("worker {name}: {reason}")));
-        }
-        let workers_failed = failed.len();
-        let reasons: Vec<String> = failed.iter().map(|(_, reason)| reason.clone()).collect();
-        let failed_here = job.worker_failures.entry(worker).or_insert(0);
-        *failed_here += 1;
-        if *failed_here == MAX_WORKER_FAILURES {
-            tracing::warn!(job = key.job, worker = %name, "the worker failed {MAX_WORKER_FAILURES} tiles of the job; it gets no more of them");
-        }
-        let done = job.slots.get(key.tile as usize).is_some_and(|slot| slot.state == TileState::Done);
-        if workers_failed < MAX_TILE_FAILURES || done {
-            state.workers.announce_work();
-            return;
-        }
-        let message = format!(
-            "tile {} at ({}, {}) failed on {workers_failed} workers: {}",
-            key.tile,
-            tile.x,
-            tile.y,
-            reasons.join("; ")
-        );
-        tracing::error!(job = key.job, %message, "job failed");
-        stop_job(state, key.job, JobState::Failed, Some(message.clone()));
-        outcome.failed.push((key.job, message));
-        outcome.changed = true;
+        Ok(())
     }
 
     /// Compares results for tiles of finished jobs with the store's copy, where it still has one.
@@ -445,7 +406,3 @@ impl Farm {
         FarmCounters::bump(&self.counters.duplicate_mismatches);
     }
 }
-
-#[cfg(test)]
-#[path = "dispatch_tests.rs"]
-mod tests;

@@ -1,0 +1,49 @@
+//! A finished job's image file: its samples encoded by the core's encoder on a blocking thread, with the lock
+//! released, then the job marked done (or failed). Finished results are bounded in memory: the image files of
+//! the last `keep_results` done jobs are kept; older ones are read back from the store with `--data-dir`, and
+//! are reported expired without it.
+
+use std::sync::Arc;
+
+use bytes::Bytes;
+
+use super::Farm;
+use crate::ids::{JobId, JobState};
+use crate::store::Change;
+
+impl Farm {
+    /// Encodes job `id`'s image from its `samples` on a blocking thread, and marks the job done (or failed).
+    pub(super) fn spawn_encode(self: &Arc<Self>, id: JobId, samples: Vec<u8>) {
+        let farm = Arc::clone(self);
+        let Some((format, width, height)) = self.lock().jobs.get(id).map(|job| {
+            let request = job.request();
+            (request.format, request.settings.width, request.settings.height)
+        }) else {
+            return;
+        };
+        tokio::task::spawn_blocking(move || {
+            let outcome: Result<Bytes, String> =
+                format.encode_samples(width, height, samples).map(Bytes::from).map_err(|error| error.to_string());
+            let mut state = farm.lock();
+            let Some(true) = state.jobs.update(id, |job| job.encoded(outcome.clone())) else { return };
+            match outcome {
+                Ok(file) => {
+                    let running_s = state.jobs.get(id).map_or(0.0, |job| job.running_seconds());
+                    tracing::info!(job = id, bytes = file.len(), running_s, "job done");
+                    farm.record(vec![Change::Result { job: id, file }]);
+                    state.retained.push_back(id);
+                    while state.retained.len() > farm.config.keep_results.max(1) {
+                        let Some(oldest) = state.retained.pop_front() else { break };
+                        state.jobs.update(oldest, |job| job.forget_result());
+                    }
+                }
+                Err(error) => {
+                    tracing::error!(job = id, %error, "encoding the image failed");
+                    farm.record(vec![Change::State { job: id, state: JobState::Failed, error: Some(error) }]);
+                }
+            }
+            drop(state);
+            farm.notify_changed();
+        });
+    }
+}

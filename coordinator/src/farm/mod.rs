@@ -1,0 +1,319 @@
+//! [`Farm`]: the coordinator's scheduling: which job's tiles go to which worker, and what happens to the
+//! results. The gRPC services ([`rpc`](crate::rpc)) are thin layers over it, and it speaks the coordinator's own
+//! types, never the wire's.
+//!
+//! - this file: the farm's state, its life (stop, close), and what clients ask about jobs: cancel, status,
+//!   the listing, a finished job's file, a prepared scene;
+//! - [`submit`]: admitting a submission and queueing its job;
+//! - [`dispatch`]: the worker side: joining and leaving, leases, results, heartbeats and the expiry sweep;
+//! - [`encode`]: a finished job's image file, made off the lock, and how many are kept in memory;
+//! - [`resume`]: a farm opened from its store, resuming the unfinished jobs;
+//! - [`queue`], [`leases`], [`workers`]: the jobs in the order they get tiles, the lease table, the joined
+//!   workers.
+//!
+//! One mutex guards jobs, leases and workers together, so every operation sees them agree; each holds it for
+//! microseconds (a tile result is a copy of its rows). The slow steps, preparing a scene and encoding an image,
+//! run on blocking threads with the lock released, and so do the store's commits (see [`store`](crate::store)):
+//! a call waits for its commit after releasing the lock.
+
+pub mod dispatch;
+pub mod encode;
+pub mod leases;
+pub mod queue;
+pub mod resume;
+pub mod submit;
+pub mod workers;
+
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
+use std::time::Duration;
+
+use bytes::Bytes;
+use farm_core::render::ImageFormat;
+use farm_core::scene::SceneBundle;
+use farm_proto::blob::{SceneBlob, SceneHash};
+use tokio::sync::Notify;
+
+use crate::config::CoordinatorConfig;
+use crate::error::FarmError;
+use crate::ids::{BundleHash, JobId, JobState};
+use crate::jobs::JobSummary;
+use crate::scenes::{PreparedEntry, Scenes};
+use crate::stats::FarmCounters;
+use crate::store::committer::Pending;
+use crate::store::{Change, Committer, JobStore};
+use leases::LeaseTable;
+use queue::JobQueue;
+use workers::{WorkerRegistry, WorkerSummary};
+
+/// Everything the lock guards.
+#[derive(Debug, Default)]
+struct FarmState {
+    /// Every job, and the order they get tiles in.
+    jobs: JobQueue,
+    /// The active leases.
+    leases: LeaseTable,
+    /// The joined workers.
+    workers: WorkerRegistry,
+    /// The done jobs whose image file is in memory, oldest first: at most `keep_results`.
+    retained: VecDeque<JobId>,
+}
+
+/// The coordinator.
+#[derive(Debug)]
+pub struct Farm {
+    /// Jobs, leases, workers.
+    state: Mutex<FarmState>,
+    /// The tunables.
+    pub config: CoordinatorConfig,
+    /// Counters for `farm jobs`, the metrics and the tests.
+    pub counters: FarmCounters,
+    /// Woken whenever a job changes state, for the watchers.
+    changed: Notify,
+    /// The prepared scenes, each bundle prepared once.
+    scenes: Scenes,
+    /// Where jobs, scenes, tiles and results are kept across restarts, for reads.
+    store: Arc<dyn JobStore>,
+    /// The store's writer, with group commits; `None` when the store keeps nothing.
+    committer: Option<Committer>,
+    /// Set by [`Farm::stop`]: no more leases or submissions, and watchers are told to come back later.
+    stopping: AtomicBool,
+}
+
+/// Every job and worker, for `farm jobs`.
+#[derive(Debug, Clone)]
+pub struct Listing {
+    /// Every job since the coordinator started, by id.
+    pub jobs: Vec<JobSummary>,
+    /// The joined workers, by id.
+    pub workers: Vec<WorkerSummary>,
+}
+
+/// What the metrics show of the farm's state now.
+#[derive(Debug, Clone)]
+pub struct Gauges {
+    /// How many jobs are in each state, in [`JobState::ALL`]'s order.
+    pub jobs: Vec<(JobState, usize)>,
+    /// Leases held by workers.
+    pub leases: usize,
+    /// Workers joined.
+    pub workers: usize,
+}
+
+impl Farm {
+    /// A coordinator with no jobs and no workers, keeping nothing across restarts.
+    #[cfg(test)]
+    pub fn new(config: CoordinatorConfig) -> Arc<Farm> {
+        Farm::with_store(config, Arc::new(crate::store::NullStore))
+    }
+
+    /// A coordinator with no jobs and no workers over `store`.
+    fn with_store(config: CoordinatorConfig, store: Arc<dyn JobStore>) -> Arc<Farm> {
+        let committer = store.durable().then(|| Committer::start(Arc::clone(&store)));
+        let scenes = Scenes::new(config.scene_cache_entries, config.limits);
+        Arc::new(Farm {
+            state: Mutex::new(FarmState::default()),
+            config,
+            counters: FarmCounters::default(),
+            changed: Notify::new(),
+            scenes,
+            store,
+            committer,
+            stopping: AtomicBool::new(false),
+        })
+    }
+
+    /// Whether the store keeps anything (`--data-dir`).
+    pub fn durable(&self) -> bool {
+        self.committer.is_some()
+    }
+
+    /// Queues changes for the store; the wait completes once they are committed.
+    fn commit(&self, changes: Vec<Change>) -> Pending {
+        match &self.committer {
+            Some(committer) => committer.commit(changes),
+            None => Pending::nothing(),
+        }
+    }
+
+    /// Queues changes for the store without waiting for them.
+    fn record(&self, changes: Vec<Change>) {
+        if let Some(committer) = &self.committer {
+            committer.record(changes);
+        }
+    }
+
+    /// Whether [`Farm::stop`] was called.
+    pub fn is_stopping(&self) -> bool {
+        self.stopping.load(Ordering::Relaxed)
+    }
+
+    /// Begins a graceful stop: no more leases or submissions; workers are told to go (they reconnect to the
+    /// restarted coordinator), and watchers are told to come back. Results still in flight are taken and
+    /// committed; [`Farm::close`] then commits what is queued.
+    pub fn stop(&self) {
+        self.stopping.store(true, Ordering::Relaxed);
+        self.lock().workers.tell_stopping();
+        tracing::info!("stopping: no more leases; workers and watchers told to reconnect");
+        self.notify_changed();
+    }
+
+    /// Commits everything queued for the store and closes it.
+    pub fn close(&self) {
+        if let Some(committer) = &self.committer {
+            committer.close();
+        }
+    }
+
+    /// The state, locked. A panic while it was held leaves it as consistent as any single step leaves it, so a
+    /// poisoned lock is taken over rather than taking the coordinator down.
+    fn lock(&self) -> MutexGuard<'_, FarmState> {
+        self.state.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// Tells the watchers that a job changed state.
+    fn notify_changed(&self) {
+        self.changed.notify_waiters();
+    }
+
+    /// Waits until some job changes state, or `timeout` passes.
+    pub async fn wait_for_change(&self, timeout: Duration) {
+        let _ = tokio::time::timeout(timeout, self.changed.notified()).await;
+    }
+
+    /// The prepared scene of `bundle` (whose hash is `key`), counted as prepared or as a cache hit; and whether
+    /// it was cached.
+    async fn prepared_scene(
+        &self,
+        key: BundleHash,
+        bundle: Arc<SceneBundle>,
+    ) -> Result<(Arc<PreparedEntry>, bool), FarmError> {
+        let (scene, cached) = self.scenes.get_or_prepare(key, bundle).await?;
+        FarmCounters::bump(if cached { &self.counters.scene_cache_hits } else { &self.counters.scenes_prepared });
+        Ok((scene, cached))
+    }
+
+    /// Cancels a job that has not finished; returns the state it is in afterwards.
+    pub fn cancel(&self, id: JobId) -> Result<JobState, FarmError> {
+        let mut state = self.lock();
+        let job = state.jobs.get(id).ok_or(FarmError::NoJob(id))?;
+        if job.state().is_finished() {
+            return Ok(job.state());
+        }
+        end_job(&mut state, id, JobState::Cancelled, None);
+        drop(state);
+        self.record(vec![Change::State { job: id, state: JobState::Cancelled, error: None }]);
+        tracing::info!(job = id, "job cancelled");
+        self.notify_changed();
+        Ok(JobState::Cancelled)
+    }
+
+    /// A job's status now.
+    pub fn status(&self, id: JobId) -> Result<JobSummary, FarmError> {
+        if self.is_stopping() {
+            // Ends every watch, so the coordinator can stop; the clients watch the restarted one.
+            return Err(FarmError::Stopping);
+        }
+        let state = self.lock();
+        let job = state.jobs.get(id).ok_or(FarmError::NoJob(id))?;
+        let active = state.leases.workers_per_job().get(&id).copied().unwrap_or(0);
+        Ok(job.summary(active))
+    }
+
+    /// Every job and worker.
+    pub fn list(&self) -> Listing {
+        let state = self.lock();
+        let active = state.leases.workers_per_job();
+        let jobs = state.jobs.iter().map(|job| job.summary(active.get(&job.id()).copied().unwrap_or(0))).collect();
+        let mut workers: Vec<WorkerSummary> = state
+            .workers
+            .iter()
+            .map(|(id, worker)| WorkerSummary {
+                id,
+                name: worker.name.clone(),
+                threads: worker.threads,
+                leases: state.leases.count_of(id),
+                tiles_done: worker.tiles_done,
+            })
+            .collect();
+        workers.sort_by_key(|worker| worker.id);
+        Listing { jobs, workers }
+    }
+
+    /// The jobs by state, the leases and the workers, for the metrics.
+    pub fn gauges(&self) -> Gauges {
+        let state = self.lock();
+        let jobs = JobState::ALL.into_iter().map(|wanted| (wanted, state.jobs.count(wanted))).collect();
+        let leases = state.workers.iter().map(|(id, _)| state.leases.count_of(id)).sum();
+        Gauges { jobs, leases, workers: state.workers.len() }
+    }
+
+    /// A finished job's image file and format: from memory for the last `keep_results` done jobs, else from
+    /// the store.
+    pub fn result(&self, id: JobId) -> Result<(Bytes, ImageFormat), FarmError> {
+        let state = self.lock();
+        let job = state.jobs.get(id).ok_or(FarmError::NoJob(id))?;
+        let format = job.request().format;
+        match (job.result(), job.state()) {
+            (Some(file), JobState::Done) => return Ok((file.clone(), format)),
+            (None, JobState::Done) => {}
+            (_, JobState::Failed) => {
+                return Err(FarmError::WrongState(format!(
+                    "job {id} failed: {}",
+                    job.error().unwrap_or("no reason given")
+                )))
+            }
+            (_, JobState::Cancelled) => return Err(FarmError::WrongState(format!("job {id} was cancelled"))),
+            (_, state) => {
+                return Err(FarmError::WrongState(format!(
+                    "job {id} is {} ({} of {} tiles done); wait for it with `farm fetch` or `farm watch`",
+                    state.name(),
+                    job.tiles_done(),
+                    job.tile_count()
+                )))
+            }
+        }
+        drop(state);
+        let expired = || {
+            FarmError::Expired(format!(
+                "job {id}'s image has expired: this coordinator keeps the last {} results in memory \
+                 (--keep-results), and keeps older ones only with --data-dir",
+                self.config.keep_results
+            ))
+        };
+        if !self.durable() {
+            return Err(expired());
+        }
+        match self.store.result(id)? {
+            Some(file) => Ok((Bytes::from(file), format)),
+            None => Err(expired()),
+        }
+    }
+
+    /// The prepared scene with this hash, if a cached scene or a job has it.
+    pub fn blob(&self, hash: &SceneHash) -> Option<SceneBlob> {
+        if let Some(blob) = self.scenes.blob(hash) {
+            return Some(blob);
+        }
+        let state = self.lock();
+        let blob =
+            state.jobs.iter().filter_map(|job| job.scene()).map(|scene| &scene.blob).find(|blob| blob.hash() == hash);
+        blob.cloned()
+    }
+}
+
+/// Ends an unfinished job: its tiles are no longer handed out, its leases end, and its workers are told.
+fn end_job(state: &mut FarmState, id: JobId, end: JobState, error: Option<String>) {
+    state.jobs.update(id, |job| job.stop(end, error));
+    let_go(state, id);
+}
+
+/// Lets go of a job that ended: its leases end, and its workers are told to drop its tiles.
+fn let_go(state: &mut FarmState, id: JobId) {
+    let _ = state.leases.take_job(id);
+    state.workers.revoke(id);
+}
+
+#[cfg(test)]
+mod tests;

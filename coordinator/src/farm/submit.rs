@@ -1,0 +1,129 @@
+//! A submission: [`Farm::admit`] takes its place in the queue before its upload is read, and [`Farm::submit`]
+//! prepares its scene (unless the same files were prepared before), settles its settings, and queues its job.
+
+use std::sync::Arc;
+
+use bytes::Bytes;
+use farm_core::render::{ImageFormat, RenderOverrides};
+use farm_core::scene::SceneBundle;
+use farm_proto::blob::short_hex;
+use farm_proto::settings::encode_settings;
+
+use super::Farm;
+use crate::error::FarmError;
+use crate::ids::JobId;
+use crate::jobs::{Job, JobRequest, JobSummary};
+use crate::scenes::hash_bundle;
+use crate::store::Change;
+
+/// What a client asks to render (its scene comes as the bundle beside it).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct JobOrder {
+    /// How `farm jobs` names the job; empty for the scene's name.
+    pub label: String,
+    /// Higher runs first.
+    pub priority: i32,
+    /// Size, samples and depth replacing the scene file's.
+    pub overrides: RenderOverrides,
+    /// The tile side; `None` for the coordinator's `--tile-size`.
+    pub tile_size: Option<u32>,
+    /// The image file's format.
+    pub format: ImageFormat,
+}
+
+/// What a submission made.
+#[derive(Debug, Clone)]
+pub struct Submitted {
+    /// The job's id.
+    pub id: JobId,
+    /// The job as queued.
+    pub summary: JobSummary,
+    /// The scene's loading warnings.
+    pub warnings: Vec<String>,
+    /// Whether the scene was prepared already (nothing was built).
+    pub scene_cached: bool,
+}
+
+/// A submission's place in the queue, from before its upload is read until its job is queued; dropped unused
+/// (the upload or the scene was refused), it is given back.
+#[derive(Debug)]
+pub struct Admission {
+    /// The farm whose queue the place is in.
+    farm: Arc<Farm>,
+    /// Whether the place is still taken (false once its job holds it).
+    held: bool,
+}
+
+impl Drop for Admission {
+    fn drop(&mut self) {
+        if self.held {
+            self.farm.lock().jobs.unreserve();
+        }
+    }
+}
+
+impl Farm {
+    /// Takes a place in the queue for a submission, refused when `--max-queued-jobs` jobs are unfinished (or
+    /// admitted): checked before the upload is read, so a full queue costs nothing.
+    pub fn admit(self: &Arc<Self>) -> Result<Admission, FarmError> {
+        self.lock().jobs.reserve(&self.config.limits)?;
+        Ok(Admission { farm: Arc::clone(self), held: true })
+    }
+
+    /// Queues a job: prepares its scene unless a cached one was made from the same files, applies and checks
+    /// the settings, and lays out its tiles.
+    pub async fn submit(
+        self: &Arc<Self>,
+        mut admission: Admission,
+        order: JobOrder,
+        bundle: SceneBundle,
+    ) -> Result<Submitted, FarmError> {
+        if self.is_stopping() {
+            return Err(FarmError::Stopping);
+        }
+        let bundle = Arc::new(bundle);
+        let key = hash_bundle(&bundle).await?;
+        let (scene, scene_cached) = self.prepared_scene(key, Arc::clone(&bundle)).await?;
+        let settings = self.config.limits.job_settings(&order.overrides, &scene.base_settings)?;
+        let tile_size = order.tile_size.unwrap_or(self.config.default_tile_size);
+        let request = JobRequest {
+            label: if order.label.is_empty() { bundle.scene_name.clone() } else { order.label },
+            priority: order.priority,
+            settings,
+            settings_bytes: Bytes::from(encode_settings(&settings)?),
+            tile_size,
+            format: order.format,
+            bundle: key,
+        };
+        let warnings = scene.warnings.clone();
+        let id = self.lock().jobs.next_id();
+        let job = Job::new(id, request, Arc::clone(&scene));
+        // The job is on disk before the client hears of it, so a restart resumes what the client is watching.
+        if self.durable() {
+            let changes = vec![Change::Bundle { hash: key, bundle: Arc::clone(&bundle) }, Change::Job(job.record())];
+            self.commit(changes).committed().await?;
+        }
+        tracing::info!(
+            job = id,
+            label = %job.request().label,
+            width = settings.width,
+            height = settings.height,
+            spp = settings.spp,
+            tiles = job.tile_count(),
+            tile_size,
+            scene = %short_hex(scene.blob.hash()),
+            scene_cached,
+            "job queued"
+        );
+        let summary = job.summary(0);
+        let mut state = self.lock();
+        state.jobs.add(job);
+        // The job holds its place now.
+        state.jobs.unreserve();
+        admission.held = false;
+        state.workers.announce_work();
+        drop(state);
+        self.notify_changed();
+        Ok(Submitted { id, summary, warnings, scene_cached })
+    }
+}
