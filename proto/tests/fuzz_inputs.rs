@@ -10,7 +10,7 @@
 //! reproducible; a failing case is written to `target/fuzz-failure.bin`):
 //!
 //! ```sh
-//! FARM_FUZZ_SECONDS=300 FARM_FUZZ_SEED=7 cargo test --release -p farm-proto --test fuzz_inputs -- --nocapture
+//! FARM_FUZZ_SECONDS=300 FARM_FUZZ_SEED=7 cargo test --release -p farm-proto --test proto fuzz_inputs -- --nocapture
 //! ```
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
