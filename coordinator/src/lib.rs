@@ -3,17 +3,17 @@
 //!
 //! # Layout
 //! Following a job from `farm submit` to its image file:
-//! - [`rpc`]: the gRPC edge: the server ([`run`]), the `Farm` service for clients and the `Worker` service for
+//! - `rpc/`: the gRPC edge: the server ([`run`]), the `Farm` service for clients and the `Worker` service for
 //!   workers, the token check, receiving an upload, and the mapping between wire messages and the types below.
-//! - [`limits`]: every check a submission passes, and what one request may make the coordinator hold.
-//! - [`scenes`]: each bundle loaded, prepared (octree and caustics) and serialized once, and cached.
-//! - [`farm`]: the scheduling: admitting and queueing jobs, the job queue in priority order, leases, the joined
+//! - `limits.rs`: every check a submission passes, and what one request may make the coordinator hold.
+//! - `scenes.rs`: each bundle loaded, prepared (octree and caustics) and serialized once, and cached.
+//! - `farm/`: the scheduling: admitting and queueing jobs, the job queue in priority order, leases, the joined
 //!   workers, taking results, encoding the finished image, resuming after a restart.
-//! - [`jobs`]: a job and every change of its state; [`film`]: its finished tiles as the image file's samples;
-//!   [`tile_order`]: centre-first tile order.
-//! - [`store`]: the job store behind `--data-dir` (SQLite) and its group commits.
-//! - [`ids`]: the ids and states everything shares; [`config`]: the tunables; [`error`](mod@error): errors with
-//!   their gRPC codes; [`stats`]: counters; [`metrics`]: the Prometheus endpoint (`--metrics`).
+//! - `jobs.rs`: a job and every change of its state; `film.rs`: its finished tiles as the image file's samples;
+//!   `tile_order.rs`: centre-first tile order.
+//! - `store/`: the job store behind `--data-dir` (SQLite) and its group commits.
+//! - `ids.rs`: the ids and states everything shares; `config.rs`: the tunables; `error.rs`: errors with
+//!   their gRPC codes; `stats.rs`: counters; `metrics.rs`: the Prometheus endpoint (`--metrics`).
 //!
 //! The binary (`src/main.rs`) parses `farm-coordinator`'s flags into a [`CoordinatorConfig`] and
 //! [`ServeOptions`] and calls [`run`]; nothing else is public.

@@ -10,7 +10,8 @@
 //! - [`camera`]: the pinhole camera's primary rays.
 //! - [`tile`]: [`Tile`] and [`render_tile`], the sampling of each pixel.
 //! - [`image`](mod@image): [`Image`], the assembled linear image.
-//! - [`encode`](mod@encode): PNG and EXR files.
+//! - [`encode`](mod@encode): the one encoder: a tile's or an image's pixels as the file's samples, and the PNG
+//!   or EXR file from an image's samples.
 //! - [`local`]: [`render_image`], every tile on this machine's cores.
 //! - [`default_scene`](mod@default_scene): the built-in Cornell box.
 //! - [`error`](mod@error): [`RenderError`].
