@@ -150,7 +150,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         ..CoordinatorConfig::with_lease_timeout(Duration::from_millis(cli.lease_timeout_ms))
     };
     let security = &cli.security;
-    let token = security.token.token()?;
+    let token = security.token.resolve()?;
     let tls = match (&security.tls_cert, &security.tls_key) {
         (Some(cert), Some(key)) => Some(Identity::from_pem(read_pem(cert, "--tls-cert")?, read_pem(key, "--tls-key")?)),
         _ => None,

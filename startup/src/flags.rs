@@ -22,7 +22,7 @@ pub struct TokenArgs {
 
 impl TokenArgs {
     /// The token the flags (or the environment) give; `None` if none is set.
-    pub fn token(&self) -> anyhow::Result<Option<Token>> {
+    pub fn resolve(&self) -> anyhow::Result<Option<Token>> {
         Ok(Token::resolve(self.token.as_deref(), self.token_file.as_deref())?)
     }
 }
@@ -44,7 +44,7 @@ pub struct CoordinatorArgs {
 impl CoordinatorArgs {
     /// The coordinator and how to reach it, with the token and the CA read.
     pub fn dial(&self) -> anyhow::Result<Dial> {
-        let token = self.token.token()?;
+        let token = self.token.resolve()?;
         let tls_ca = self.tls_ca.as_deref().map(|path| read_pem(path, "--tls-ca")).transpose()?;
         Ok(Dial { url: self.coordinator.clone(), token, tls_ca })
     }
