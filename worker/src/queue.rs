@@ -11,11 +11,10 @@
 use std::collections::{HashSet, VecDeque};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
 
-use farm_core::render::PreparedScene;
+use farm_core::render::{ImageFormat, PreparedScene};
 use farm_core::scene::RenderSettings;
 use farm_proto::blob::SceneHash;
 use farm_proto::pb::{LeaseRef, TileLease, TileResult};
-use farm_proto::samples::SampleFormat;
 
 /// What every tile of one job needs.
 #[derive(Debug)]
@@ -30,8 +29,8 @@ pub struct JobContext {
     pub scene_hash: SceneHash,
     /// The job's settings.
     pub settings: RenderSettings,
-    /// The samples results carry.
-    pub format: SampleFormat,
+    /// The image file's format, whose samples results carry.
+    pub format: ImageFormat,
 }
 
 /// A rendered tile on its way back, with the coordinator instance whose lease it answers: a session joined to

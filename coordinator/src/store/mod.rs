@@ -3,29 +3,27 @@
 //!
 //! The coordinator writes through [`Committer`], which groups the changes of concurrent calls into one
 //! transaction, and answers a call only once its changes are committed: a tile acknowledged to a worker is on
-//! disk. On start it reads everything back ([`JobStore::jobs`]) and resumes the unfinished jobs.
+//! disk. On start the farm reads everything back ([`JobStore::jobs`]) and resumes the unfinished jobs
+//! ([`farm::resume`](crate::farm::resume)).
 //!
 //! - [`sqlite`]: [`SqliteStore`], an embedded SQLite database (WAL mode) in `--data-dir`.
 //! - [`NullStore`]: keeps nothing, for a coordinator without `--data-dir`.
 //! - [`committer`]: the writer thread and its group commits.
-//! - [`resume`]: a coordinator started from its store, resuming the unfinished jobs.
 //!
 //! The trait is small on purpose: a server database (several coordinators sharing one store) implements the
 //! same six methods.
 
 pub mod committer;
-pub mod resume;
 pub mod sqlite;
 
 use std::fmt::Debug;
 use std::sync::Arc;
 
 use bytes::Bytes;
+use farm_core::render::ImageFormat;
 use farm_core::scene::SceneBundle;
-use farm_proto::samples::SampleFormat;
 
-use crate::jobs::{JobId, JobState};
-use crate::scene_cache::BundleHash;
+use crate::ids::{BundleHash, InstanceId, JobId, JobState};
 
 pub use committer::Committer;
 pub use sqlite::SqliteStore;
@@ -68,8 +66,8 @@ pub struct JobRecord {
     pub settings: Bytes,
     /// The tile side.
     pub tile_size: u32,
-    /// The samples tiles come back as.
-    pub format: SampleFormat,
+    /// The image file's format, whose samples the tiles come back as.
+    pub format: ImageFormat,
     /// The bundle the scene is prepared from again after a restart.
     pub bundle: BundleHash,
     /// Where it is.
@@ -154,9 +152,6 @@ pub trait JobStore: Send + Sync + Debug {
     /// A finished tile's samples, while its job has no image file yet.
     fn tile(&self, job: JobId, tile: u32) -> Result<Option<Vec<u8>>, StoreError>;
 }
-
-/// A coordinator instance's id: never 0, which on the wire names no instance.
-pub type InstanceId = u64;
 
 /// A new instance id, from the standard library's per-process random hash keys (seeded by the operating system)
 /// mixed with the time: unique across restarts and machines for all practical purposes.

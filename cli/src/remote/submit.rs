@@ -1,0 +1,137 @@
+//! `farm submit`: reads the scene file and every file it references (on this machine: the coordinator never
+//! opens a path a client names), uploads them as a bundle, follows the job with a progress bar and writes the
+//! image, byte for byte what `farm render` writes for the same scene and settings.
+
+use std::time::Instant;
+
+use anyhow::{bail, Context};
+use bytes::Bytes;
+use farm_core::render::default_scene_bundle;
+use farm_core::scene::SceneBundle;
+use farm_proto::dial::Dial;
+use farm_proto::pb::{submit_request::Part, FileChunk, FileEntry, JobSpec, SubmitRequest};
+use farm_proto::CHUNK_BYTES;
+
+use super::connect::{connect, status_error};
+use super::fetch::{download, follow_reconnecting};
+use super::job_ref::JobRef;
+use super::progress::require_done;
+use crate::image_args::ImageArgs;
+
+/// What `farm submit` was asked.
+#[derive(Debug, Clone)]
+pub struct SubmitArgs {
+    /// The coordinator, and how to reach it.
+    pub coordinator: Dial,
+    /// The scene, the image file and the settings replacing the scene file's, as `farm render` takes them.
+    pub image: ImageArgs,
+    /// Tile side; `None` leaves it to the coordinator.
+    pub tile_size: Option<u32>,
+    /// Higher runs first.
+    pub priority: i32,
+    /// Queue the job, print its id and return, instead of following it.
+    pub detach: bool,
+}
+
+/// What happened, for the summary line.
+#[derive(Debug, Clone)]
+pub enum SubmitOutcome {
+    /// `--detach`: the job, to name in later commands.
+    Queued(JobRef),
+    /// The image was written.
+    Written {
+        /// The job.
+        job: JobRef,
+        /// The summary line.
+        summary: String,
+    },
+}
+
+/// Submits the job, and unless detached, waits for it and writes the image.
+pub async fn run(args: &SubmitArgs) -> anyhow::Result<SubmitOutcome> {
+    let started = Instant::now();
+    let format = args.image.format()?;
+    let label = args.image.scene_name();
+    let bundle = match &args.image.scene {
+        Some(path) => SceneBundle::from_scene_file(path)?,
+        None => default_scene_bundle().context("the built-in default scene")?,
+    };
+    let upload_bytes = bundle.total_bytes();
+    let mut client = connect(&args.coordinator).await?;
+    let spec = JobSpec {
+        scene_name: bundle.scene_name.clone(),
+        files: bundle
+            .files
+            .iter()
+            .map(|(name, bytes)| FileEntry { name: name.clone(), size: bytes.len() as u64 })
+            .collect(),
+        width: args.image.width,
+        height: args.image.height,
+        spp: args.image.spp,
+        max_depth: args.image.max_depth,
+        tile_size: args.tile_size.unwrap_or(0),
+        format: farm_proto::format::to_wire(format),
+        priority: args.priority,
+        label,
+    };
+    let response = client.submit(tokio_stream::iter(upload_messages(spec, bundle))).await.map_err(status_error)?;
+    let response = response.into_inner();
+    for warning in &response.warnings {
+        eprintln!("farm: warning: {warning}");
+    }
+    let id = response.job_id;
+    let job = JobRef::new(id, response.coordinator_instance);
+    if let Some(status) = &response.status {
+        eprintln!(
+            "farm: job {id} queued: {}x{} at {} spp, {} tiles of {} px; scene {} ({upload_bytes} bytes uploaded)",
+            status.width,
+            status.height,
+            status.spp,
+            status.tiles_total,
+            status.tile_size,
+            if response.scene_cached { "already prepared" } else { "prepared" },
+        );
+    }
+    if args.detach {
+        return Ok(SubmitOutcome::Queued(job));
+    }
+    let followed = tokio::select! {
+        status = follow_reconnecting(&mut client, job) => status?,
+        _ = tokio::signal::ctrl_c() => bail!(
+            "interrupted; job {id} goes on: `farm fetch {job} -o {}` collects it, `farm cancel {job}` stops it",
+            args.image.output.display()
+        ),
+    };
+    require_done(&followed)?;
+    let bytes = download(&mut client, job, &args.image.output).await?;
+    let seconds = followed.render_s.max(1e-9);
+    let summary = format!(
+        "job {id}: {}x{} at {} spp, {} tiles; {:.1} Mrays rendered in {:.3} s = {:.2} Mrays/s; job {:.3} s \
+         (encoding included); wall {:.3} s; wrote {} ({bytes} bytes)",
+        followed.width,
+        followed.height,
+        followed.spp,
+        followed.tiles_total,
+        followed.rays as f64 / 1e6,
+        followed.render_s,
+        followed.rays as f64 / seconds / 1e6,
+        followed.running_s,
+        started.elapsed().as_secs_f64(),
+        args.image.output.display(),
+    );
+    Ok(SubmitOutcome::Written { job, summary })
+}
+
+/// The upload stream: the spec, then every file in the spec's order in chunks of at most [`CHUNK_BYTES`].
+fn upload_messages(spec: JobSpec, bundle: SceneBundle) -> Vec<SubmitRequest> {
+    let mut messages = vec![SubmitRequest { part: Some(Part::Spec(spec)) }];
+    for (index, (_, bytes)) in bundle.files.into_iter().enumerate() {
+        let bytes = Bytes::from(bytes);
+        for start in (0..bytes.len()).step_by(CHUNK_BYTES) {
+            let end = (start + CHUNK_BYTES).min(bytes.len());
+            let chunk = FileChunk { file: index as u32, data: bytes.slice(start..end) };
+            messages.push(SubmitRequest { part: Some(Part::Chunk(chunk)) });
+        }
+    }
+    messages
+}

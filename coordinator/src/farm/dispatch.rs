@@ -1,0 +1,408 @@
+//! The worker side of [`Farm`]: joining and leaving, handing out leases, taking results, heartbeats and the
+//! expiry sweep. The lease life cycle is in [`leases`](super::leases), a job's tiles' in [`jobs`](crate::jobs).
+//!
+//! # Results
+//! A `Complete` call carries a batch of results, each judged on its own:
+//! - A result for a lease the worker holds (or held: an expired lease's late result counts too) is taken, and
+//!   committed to the store before the call answers: an acknowledged tile survives a crash.
+//! - One that names a job, tile or attempt this worker was never given, or has the wrong size, is refused and
+//!   counted (`results_rejected`). The call then fails with FAILED_PRECONDITION naming the refused results,
+//!   after the others in the batch were taken and committed, so nothing good is lost; it grants no new leases
+//!   (the worker asks again).
+//! - A failure report puts the tile back for another worker; see [`jobs`](crate::jobs) for the retry limits.
+//! - A result for a tile already done is compared with the stored samples: in memory while the job runs, from
+//!   the store while its image is encoded. A result for a finished job that cannot be compared any more, or
+//!   for a cancelled or failed one, is acknowledged and counted (`late_results`); none of them changes
+//!   anything.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use bytes::Bytes;
+use farm_core::render::{ImageFormat, Tile};
+use farm_proto::blob::SceneHash;
+
+use super::leases::{Lease, LeaseId, TileKey};
+use super::workers::EventSender;
+use super::{let_go, Farm, FarmState};
+use crate::error::FarmError;
+use crate::film::Comparison;
+use crate::ids::{JobId, JobState, WorkerId};
+use crate::jobs::{Delivery, MAX_WORKER_FAILURES};
+use crate::stats::FarmCounters;
+use crate::store::{Change, TileRecord};
+
+/// The most refused results a FAILED_PRECONDITION message names one by one.
+const NAMED_REFUSALS: usize = 4;
+
+/// A worker's result for one lease.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TileReport {
+    /// The lease it answers.
+    pub lease: LeaseId,
+    /// Rays traced for it.
+    pub rays: u64,
+    /// The tile's samples, in the job's image format; or why the worker could not render it.
+    pub samples: Result<Bytes, String>,
+}
+
+/// New leases for a worker, with what it needs to know about their jobs.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Grant {
+    /// The leases, each one attempt at one tile.
+    pub leases: Vec<GrantedLease>,
+    /// Each job the leases belong to, once.
+    pub jobs: Vec<JobTicket>,
+}
+
+/// One new lease.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct GrantedLease {
+    /// The job.
+    pub job: JobId,
+    /// The tile's index in the job's grid.
+    pub tile: u32,
+    /// The attempt (1 for the first).
+    pub attempt: u32,
+    /// The tile's rectangle.
+    pub rect: Tile,
+}
+
+/// What a worker needs to render a job's tiles.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct JobTicket {
+    /// The job.
+    pub job: JobId,
+    /// Its prepared scene's hash, to download it by (or find it in the worker's cache).
+    pub scene_hash: SceneHash,
+    /// The prepared scene's size, which bounds the download.
+    pub scene_size: u64,
+    /// Its settings as the bytes a lease carries.
+    pub settings: Bytes,
+    /// The image format its results' samples are in.
+    pub format: ImageFormat,
+}
+
+/// What one call's results did, gathered under the lock and acted on once it is released.
+#[derive(Debug, Default)]
+struct Outcome {
+    /// Accepted tiles, for the store.
+    changes: Vec<Change>,
+    /// Jobs whose last tile came in, to encode.
+    finished: Vec<JobId>,
+    /// Jobs that failed, with the reason, for the store.
+    failed: Vec<(JobId, String)>,
+    /// Results for tiles of jobs being encoded or done, to compare with the store's copy.
+    late: Vec<(TileKey, Bytes)>,
+    /// Why each refused result was refused.
+    refused: Vec<String>,
+    /// Whether a job changed state, for the watchers.
+    changed: bool,
+}
+
+/// The samples of the jobs whose last tile came in, by job, for the encoder.
+type FinishedSamples = Vec<(JobId, Vec<u8>)>;
+
+impl Farm {
+    /// Registers a worker whose renderer matched; returns its id.
+    pub fn join(&self, name: String, threads: u32, events: EventSender) -> WorkerId {
+        let mut state = self.lock();
+        let id = state.workers.add(name.clone(), threads, events);
+        tracing::info!(worker = id, %name, threads, workers = state.workers.len(), "worker joined");
+        id
+    }
+
+    /// A worker's event stream closed: it is gone, and its tiles go to the others at once.
+    pub fn leave(&self, worker: WorkerId) {
+        let mut state = self.lock();
+        let name = state.workers.name(worker);
+        let released = state.leases.take_worker(worker);
+        for (key, _) in &released {
+            state.jobs.update(key.job, |job| job.give_back(key.tile));
+        }
+        state.workers.remove(worker);
+        if !released.is_empty() {
+            state.workers.announce_work();
+        }
+        tracing::info!(worker = %name, released = released.len(), workers = state.workers.len(), "worker left");
+    }
+
+    /// Up to `want` new leases for `worker`.
+    pub fn lease(&self, worker: WorkerId, want: u32) -> Result<Grant, FarmError> {
+        let mut state = self.lock();
+        self.heard_from(&mut state, worker)?;
+        Ok(self.grant(&mut state, worker, want))
+    }
+
+    /// Takes a worker's results (committing them before answering) and hands it up to `want` new leases. See
+    /// the module documentation for how a batch with refused results is answered.
+    pub async fn complete(
+        self: &Arc<Self>,
+        worker: WorkerId,
+        reports: Vec<TileReport>,
+        want: u32,
+    ) -> Result<Grant, FarmError> {
+        let count = reports.len();
+        let mut outcome = Outcome::default();
+        let (next, encode) = self.take_results(worker, reports, want, &mut outcome)?;
+        // Queued before the encoders start, so the tiles are committed before any image file of theirs.
+        let committed = self.commit(std::mem::take(&mut outcome.changes));
+        for (id, reason) in outcome.failed.drain(..) {
+            self.record(vec![Change::State { job: id, state: JobState::Failed, error: Some(reason) }]);
+        }
+        for (id, samples) in encode {
+            self.spawn_encode(id, samples);
+        }
+        if outcome.changed {
+            self.notify_changed();
+        }
+        committed.committed().await?;
+        self.compare_late(std::mem::take(&mut outcome.late));
+        if outcome.refused.is_empty() {
+            return Ok(next);
+        }
+        let refused = outcome.refused.len();
+        let mut named: Vec<String> = outcome.refused.into_iter().take(NAMED_REFUSALS).collect();
+        if refused > NAMED_REFUSALS {
+            named.push(format!("and {} more", refused - NAMED_REFUSALS));
+        }
+        Err(FarmError::WrongState(format!(
+            "{refused} of {count} tile results refused (the other {} were taken): {}",
+            count - refused,
+            named.join("; ")
+        )))
+    }
+
+    /// The locked part of [`Farm::complete`]: judges every result, takes the samples of jobs whose last tile
+    /// came in (to encode), and grants new leases unless a result was refused.
+    fn take_results(
+        &self,
+        worker: WorkerId,
+        reports: Vec<TileReport>,
+        want: u32,
+        outcome: &mut Outcome,
+    ) -> Result<(Grant, FinishedSamples), FarmError> {
+        let mut state = self.lock();
+        self.heard_from(&mut state, worker)?;
+        for report in reports {
+            let LeaseId { job, tile, attempt } = report.lease;
+            if let Err(reason) = self.accept(&mut state, worker, report, outcome) {
+                tracing::warn!(job, tile, attempt, worker = %state.workers.name(worker), %reason, "tile result refused");
+                FarmCounters::bump(&self.counters.results_rejected);
+                outcome.refused.push(format!("job {job} tile {tile} attempt {attempt}: {reason}"));
+            }
+        }
+        let encode =
+            outcome.finished.iter().filter_map(|&id| state.jobs.update(id, |job| (id, job.take_samples()))).collect();
+        let next = if outcome.refused.is_empty() { self.grant(&mut state, worker, want) } else { Grant::default() };
+        Ok((next, encode))
+    }
+
+    /// Renews a worker's leases; returns the ones among `held` it no longer holds.
+    pub fn heartbeat(&self, worker: WorkerId, held: Vec<LeaseId>) -> Result<Vec<LeaseId>, FarmError> {
+        let mut state = self.lock();
+        self.heard_from(&mut state, worker)?;
+        Ok(held.into_iter().filter(|lease| !state.leases.holds(worker, &lease.key(), lease.attempt)).collect())
+    }
+
+    /// A stopping worker gives back leases it will not render: their tiles go to the others at once. Leases it
+    /// no longer holds (expired, done elsewhere) are skipped.
+    pub fn release(&self, worker: WorkerId, leases: Vec<LeaseId>) -> Result<(), FarmError> {
+        let mut state = self.lock();
+        self.heard_from(&mut state, worker)?;
+        let mut released = 0;
+        for lease in leases {
+            let key = lease.key();
+            if !state.leases.holds(worker, &key, lease.attempt) {
+                continue;
+            }
+            let _ = state.leases.release(&key);
+            state.jobs.update(key.job, |job| job.give_back(key.tile));
+            released += 1;
+        }
+        if released > 0 {
+            FarmCounters::add(&self.counters.leases_released, released);
+            state.workers.announce_work();
+            tracing::info!(worker = %state.workers.name(worker), released, "leases given back by a stopping worker");
+        }
+        Ok(())
+    }
+
+    /// Takes back every lease whose deadline has passed.
+    pub fn expire(&self, now: Instant) {
+        let mut state = self.lock();
+        let expired = state.leases.take_expired(now);
+        if expired.is_empty() {
+            return;
+        }
+        for (key, lease) in &expired {
+            let silent_s = state
+                .workers
+                .get_mut(lease.worker)
+                .map_or(0.0, |entry| now.saturating_duration_since(entry.last_seen).as_secs_f64());
+            tracing::warn!(
+                job = key.job,
+                tile = key.tile,
+                attempt = lease.attempt,
+                worker = %state.workers.name(lease.worker),
+                silent_s,
+                "lease expired; handing the tile out again"
+            );
+            state.jobs.update(key.job, |job| job.lease_expired(key.tile, lease.attempt, lease.worker));
+            FarmCounters::bump(&self.counters.leases_expired);
+        }
+        state.workers.announce_work();
+    }
+
+    /// Any call from a worker proves it alive: its leases are renewed.
+    fn heard_from(&self, state: &mut FarmState, worker: WorkerId) -> Result<(), FarmError> {
+        let now = Instant::now();
+        let entry = state.workers.get_mut(worker).ok_or(FarmError::NoWorker(worker))?;
+        entry.last_seen = now;
+        state.leases.renew(worker, now + self.config.lease_timeout);
+        Ok(())
+    }
+
+    /// Hands `worker` up to `want` tiles, from the runnable jobs in order.
+    fn grant(&self, state: &mut FarmState, worker: WorkerId, want: u32) -> Grant {
+        let deadline = Instant::now() + self.config.lease_timeout;
+        let mut grant = Grant::default();
+        if self.is_stopping() {
+            return grant;
+        }
+        let want = want as usize;
+        let FarmState { jobs, leases, .. } = state;
+        for id in jobs.runnable() {
+            if grant.leases.len() >= want {
+                break;
+            }
+            let before = grant.leases.len();
+            let ticket = jobs.update(id, |job| {
+                while grant.leases.len() < want {
+                    let Some((tile, attempt, rect)) = job.take_tile(worker) else { break };
+                    leases.grant(TileKey { job: id, tile }, Lease { attempt, worker, deadline });
+                    FarmCounters::bump(&self.counters.tiles_leased);
+                    grant.leases.push(GrantedLease { job: id, tile, attempt, rect });
+                }
+                let scene = job.scene()?;
+                Some(JobTicket {
+                    job: id,
+                    scene_hash: *scene.blob.hash(),
+                    scene_size: scene.blob.bytes().len() as u64,
+                    settings: job.request().settings_bytes.clone(),
+                    format: job.request().format,
+                })
+            });
+            if grant.leases.len() > before {
+                grant.jobs.extend(ticket.flatten());
+            }
+        }
+        if let Some(entry) = state.workers.get_mut(worker) {
+            entry.starved = grant.leases.len() < want;
+        }
+        grant
+    }
+
+    /// Takes one result into `outcome`, or says why it is refused.
+    fn accept(
+        &self,
+        state: &mut FarmState,
+        worker: WorkerId,
+        report: TileReport,
+        outcome: &mut Outcome,
+    ) -> Result<(), String> {
+        let TileReport { lease, rays, samples } = report;
+        let key = lease.key();
+        let name = state.workers.name(worker);
+        let lease_held = state.leases.holds(worker, &key, lease.attempt);
+        // The store keeps the worker's bytes as they came (a second reference to them, not a copy).
+        let for_store = samples.as_ref().ok().filter(|_| self.durable()).cloned();
+        let (samples, failure) = match samples {
+            Ok(samples) => (Ok((samples, rays)), None),
+            // The job's reasons name the worker.
+            Err(reason) => (Err(format!("worker {name}: {reason}")), Some(reason)),
+        };
+        let delivered =
+            state.jobs.update(key.job, |job| job.deliver(key.tile, lease.attempt, worker, samples, lease_held));
+        let Some(delivered) = delivered else { return Err(format!("there is no job {}", key.job)) };
+        match delivered? {
+            Delivery::Stopped => FarmCounters::bump(&self.counters.late_results),
+            Delivery::Failed(failed) => {
+                FarmCounters::bump(&self.counters.tile_failures);
+                let reason = failure.unwrap_or_default();
+                tracing::warn!(job = key.job, tile = key.tile, attempt = lease.attempt, worker = %name, %reason, "a worker failed a tile");
+                if lease_held {
+                    let _ = state.leases.release(&key);
+                }
+                if failed.worker_shut_out {
+                    tracing::warn!(job = key.job, worker = %name, "the worker failed {MAX_WORKER_FAILURES} tiles of the job; it gets no more of them");
+                }
+                match failed.job_failed {
+                    None => state.workers.announce_work(),
+                    Some(message) => {
+                        tracing::error!(job = key.job, %message, "job failed");
+                        // The job failed itself; its leases and workers are the farm's to let go.
+                        let_go(state, key.job);
+                        outcome.failed.push((key.job, message));
+                        outcome.changed = true;
+                    }
+                }
+            }
+            Delivery::AfterEnd(samples) => outcome.late.push((key, samples)),
+            Delivery::Duplicate(Comparison::Same) => FarmCounters::bump(&self.counters.duplicate_results),
+            Delivery::Duplicate(Comparison::Differs(at)) => {
+                self.mismatch(key, lease.attempt, &name, &format!("first differing byte {at}"));
+            }
+            Delivery::Taken { last } => {
+                let _ = state.leases.release(&key);
+                FarmCounters::bump(&self.counters.tiles_done);
+                FarmCounters::add(&self.counters.rays, rays);
+                if let Some(entry) = state.workers.get_mut(worker) {
+                    entry.tiles_done += 1;
+                }
+                if let Some(samples) = for_store {
+                    let tile = TileRecord { tile: key.tile, rays, samples };
+                    outcome.changes.push(Change::Tile { job: key.job, tile });
+                }
+                if last {
+                    outcome.finished.push(key.job);
+                    outcome.changed = true;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Compares results for tiles of finished jobs with the store's copy, where it still has one.
+    fn compare_late(&self, late: Vec<(TileKey, Bytes)>) {
+        for (key, samples) in late {
+            let stored = if self.durable() { self.store.tile(key.job, key.tile) } else { Ok(None) };
+            match stored {
+                Ok(Some(stored)) if stored == samples => FarmCounters::bump(&self.counters.duplicate_results),
+                Ok(Some(stored)) => {
+                    let at = stored.iter().zip(&samples[..]).position(|(a, b)| a != b).unwrap_or(0);
+                    self.mismatch(key, 0, "(late, after the job's end)", &format!("first differing byte {at}"));
+                }
+                Ok(None) => FarmCounters::bump(&self.counters.late_results),
+                Err(error) => {
+                    tracing::warn!(job = key.job, tile = key.tile, %error, "cannot read a stored tile to compare");
+                    FarmCounters::bump(&self.counters.late_results);
+                }
+            }
+        }
+    }
+
+    /// A duplicate result differs from the stored tile: a worker renders differently. Logged loudly and
+    /// counted; the stored tile is kept.
+    fn mismatch(&self, key: TileKey, attempt: u32, worker: &str, difference: &str) {
+        tracing::error!(
+            job = key.job,
+            tile = key.tile,
+            attempt,
+            worker,
+            difference,
+            "DUPLICATE TILE RESULT DIFFERS from the stored one: a worker renders differently; the stored tile is kept"
+        );
+        FarmCounters::bump(&self.counters.duplicate_mismatches);
+    }
+}

@@ -1,0 +1,132 @@
+//! Starting a coordinator from its store: [`Farm::open`] reads every job back before the coordinator serves,
+//! and [`Farm::resume`] prepares the unfinished jobs' scenes again from their stored bundles, then hands out
+//! only the tiles the store does not have.
+//!
+//! A resumed job keeps its id, settings and finished tiles; its prepared scene is built anew (the same image:
+//! preparation is deterministic in what it renders), so workers download it once more. A done job's image file
+//! stays in the store and is served from there.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use farm_proto::settings::decode_settings;
+
+use super::{end_job, Farm};
+use crate::config::CoordinatorConfig;
+use crate::ids::{BundleHash, JobId, JobState};
+use crate::jobs::{Job, JobRequest, Restart};
+use crate::store::{Change, JobStore, NullStore, SqliteStore, StoreError, StoredJob};
+
+impl Farm {
+    /// A coordinator over the store in `config.data_dir` (none: a store that keeps nothing), with every stored
+    /// job read back. Call [`Farm::resume`] from the runtime to restart the unfinished ones.
+    pub fn open(config: CoordinatorConfig) -> Result<Arc<Farm>, StoreError> {
+        let store: Arc<dyn JobStore> = match &config.data_dir {
+            Some(dir) => Arc::new(SqliteStore::open(Path::new(dir))?),
+            None => Arc::new(NullStore::new()),
+        };
+        let stored = store.jobs()?;
+        let farm = Farm::with_store(config, store);
+        farm.restore(stored);
+        Ok(farm)
+    }
+
+    /// Puts the stored jobs back: finished ones as they were, unfinished ones with their tiles, waiting for
+    /// their scene.
+    fn restore(&self, stored: Vec<StoredJob>) {
+        let mut state = self.lock();
+        let mut failed = Vec::new();
+        for StoredJob { record, tiles } in stored {
+            let id = record.id;
+            let settings = match decode_settings(&record.settings) {
+                Ok(settings) => settings,
+                Err(error) => {
+                    tracing::error!(job = id, %error, "a stored job's settings do not decode; it is marked failed");
+                    failed.push((id, format!("its stored settings do not decode: {error}")));
+                    // Its id is still taken.
+                    state.jobs.skip_id(id);
+                    continue;
+                }
+            };
+            let request = JobRequest {
+                label: record.label,
+                priority: record.priority,
+                settings,
+                settings_bytes: record.settings,
+                tile_size: record.tile_size,
+                format: record.format,
+                bundle: record.bundle,
+            };
+            let (job, ignored) = Job::restore(id, request, record.state, record.error, &tiles);
+            if ignored > 0 {
+                tracing::warn!(job = id, ignored, "stored tiles that do not fit the job");
+            }
+            if !job.state().is_finished() {
+                let (done, tiles) = (job.tiles_done(), job.tile_count());
+                tracing::info!(job = id, tiles_done = done, tiles, "job resumed from the store");
+            }
+            state.jobs.add(job);
+        }
+        drop(state);
+        for (id, reason) in failed {
+            self.record(vec![Change::State { job: id, state: JobState::Failed, error: Some(reason) }]);
+        }
+    }
+
+    /// Restarts every unfinished restored job: those with every tile go straight to encoding; the others get
+    /// their scene prepared again, in the background, and then tiles are handed out.
+    pub fn resume(self: &Arc<Self>) {
+        let mut encode = Vec::new();
+        let mut prepare: Vec<(JobId, BundleHash)> = Vec::new();
+        {
+            let mut state = self.lock();
+            for id in state.jobs.ids() {
+                match state.jobs.update(id, Job::restart) {
+                    Some(Restart::Encode(samples)) => encode.push((id, samples)),
+                    Some(Restart::Prepare(bundle)) => prepare.push((id, bundle)),
+                    Some(Restart::Nothing) | None => {}
+                }
+            }
+        }
+        for (id, samples) in encode {
+            self.spawn_encode(id, samples);
+        }
+        if prepare.is_empty() {
+            return;
+        }
+        let farm = Arc::clone(self);
+        tokio::spawn(async move {
+            for (id, bundle) in prepare {
+                if let Err(error) = farm.resume_job(id, bundle).await {
+                    tracing::error!(job = id, %error, "a stored job cannot be resumed; it is marked failed");
+                    let reason = format!("resuming after a restart: {error}");
+                    let mut state = farm.lock();
+                    end_job(&mut state, id, JobState::Failed, Some(reason.clone()));
+                    drop(state);
+                    farm.record(vec![Change::State { job: id, state: JobState::Failed, error: Some(reason) }]);
+                    farm.notify_changed();
+                }
+            }
+        });
+    }
+
+    /// Prepares a resumed job's scene from its stored bundle and makes the job runnable.
+    async fn resume_job(&self, id: JobId, bundle: BundleHash) -> Result<(), String> {
+        let store = Arc::clone(&self.store);
+        let loaded = tokio::task::spawn_blocking(move || store.bundle(&bundle))
+            .await
+            .map_err(|error| format!("reading the scene bundle: {error}"))?
+            .map_err(|error| error.to_string())?;
+        let Some(files) = loaded else { return Err("its scene bundle is not in the store".into()) };
+        let (scene, _) = self.prepared_scene(bundle, Arc::new(files)).await.map_err(|error| error.to_string())?;
+        let mut state = self.lock();
+        if state.jobs.update(id, |job| job.attach_scene(scene)) != Some(true) {
+            return Ok(());
+        }
+        state.workers.announce_work();
+        drop(state);
+        tracing::info!(job = id, "resumed job's scene prepared; handing out its missing tiles");
+        self.notify_changed();
+        Ok(())
+    }
+}

@@ -1,0 +1,123 @@
+//! The `Farm` gRPC service for clients: submit, watch, fetch, list, cancel.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use farm_proto::pb::farm_server::Farm as FarmApi;
+use farm_proto::pb::{
+    CancelRequest, CancelResponse, FetchRequest, JobState as WireState, JobStatus, ListJobsRequest, ListJobsResponse,
+    ResultChunk, SubmitRequest, SubmitResponse, WatchRequest,
+};
+use farm_proto::CHUNK_BYTES;
+use tokio::sync::mpsc;
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::{Request, Response, Status, Streaming};
+
+use super::upload::receive;
+use super::wire::{job_status, listing, submit_response, wire_state};
+use crate::farm::Farm;
+
+/// How often a watcher is sent progress while nothing but tile counts changes.
+const WATCH_INTERVAL: Duration = Duration::from_millis(250);
+
+/// The service, over the shared farm.
+#[derive(Debug, Clone)]
+pub struct ClientService {
+    /// The coordinator's state.
+    farm: Arc<Farm>,
+}
+
+impl ClientService {
+    /// The service for `farm`.
+    pub fn new(farm: Arc<Farm>) -> ClientService {
+        ClientService { farm }
+    }
+}
+
+#[tonic::async_trait]
+impl FarmApi for ClientService {
+    type WatchStream = ReceiverStream<Result<JobStatus, Status>>;
+    type FetchStream = tokio_stream::Iter<std::vec::IntoIter<Result<ResultChunk, Status>>>;
+
+    async fn submit(&self, request: Request<Streaming<SubmitRequest>>) -> Result<Response<SubmitResponse>, Status> {
+        // A full queue refuses the upload before it is read; the place taken is the job's once it is queued.
+        let admission = self.farm.admit()?;
+        let (order, bundle) = match receive(request.into_inner(), &self.farm.config.limits).await {
+            Ok(upload) => upload,
+            Err(error) => {
+                tracing::info!(%error, "upload refused");
+                return Err(error.into());
+            }
+        };
+        match self.farm.submit(admission, order, bundle).await {
+            Ok(submitted) => Ok(Response::new(submit_response(submitted))),
+            Err(error) => {
+                tracing::info!(%error, "submission refused");
+                Err(error.into())
+            }
+        }
+    }
+
+    async fn watch(&self, request: Request<WatchRequest>) -> Result<Response<Self::WatchStream>, Status> {
+        let request = request.into_inner();
+        let id = request.job_id;
+        self.farm.check_instance(id, request.coordinator_instance)?;
+        let first = job_status(self.farm.status(id)?);
+        let (sender, receiver) = mpsc::channel(4);
+        let farm = Arc::clone(&self.farm);
+        tokio::spawn(async move {
+            let mut status = first;
+            loop {
+                let finished = is_finished(&status);
+                if sender.send(Ok(status)).await.is_err() || finished {
+                    return;
+                }
+                farm.wait_for_change(WATCH_INTERVAL).await;
+                status = match farm.status(id) {
+                    Ok(summary) => job_status(summary),
+                    Err(error) => {
+                        let _ = sender.send(Err(error.into())).await;
+                        return;
+                    }
+                };
+            }
+        });
+        Ok(Response::new(ReceiverStream::new(receiver)))
+    }
+
+    async fn fetch(&self, request: Request<FetchRequest>) -> Result<Response<Self::FetchStream>, Status> {
+        let request = request.into_inner();
+        self.farm.check_instance(request.job_id, request.coordinator_instance)?;
+        let (file, format) = self.farm.result(request.job_id)?;
+        let total_size = file.len() as u64;
+        let chunks: Vec<Result<ResultChunk, Status>> = (0..file.len().max(1))
+            .step_by(CHUNK_BYTES)
+            .map(|offset| {
+                let end = (offset + CHUNK_BYTES).min(file.len());
+                Ok(ResultChunk {
+                    total_size,
+                    format: farm_proto::format::to_wire(format),
+                    offset: offset as u64,
+                    data: file.slice(offset.min(end)..end),
+                })
+            })
+            .collect();
+        Ok(Response::new(tokio_stream::iter(chunks)))
+    }
+
+    async fn list_jobs(&self, _request: Request<ListJobsRequest>) -> Result<Response<ListJobsResponse>, Status> {
+        Ok(Response::new(listing(self.farm.list(), &self.farm.counters)))
+    }
+
+    async fn cancel(&self, request: Request<CancelRequest>) -> Result<Response<CancelResponse>, Status> {
+        let request = request.into_inner();
+        self.farm.check_instance(request.job_id, request.coordinator_instance)?;
+        let state = self.farm.cancel(request.job_id)?;
+        Ok(Response::new(CancelResponse { state: wire_state(state).into() }))
+    }
+}
+
+/// Whether a status is final.
+fn is_finished(status: &JobStatus) -> bool {
+    matches!(status.state(), WireState::Done | WireState::Failed | WireState::Cancelled)
+}
