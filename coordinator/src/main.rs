@@ -172,22 +172,27 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             None => None,
         };
         let metrics_address = metrics.as_ref().map(TcpListener::local_addr).transpose()?;
-        // The first line of stdout, for scripts and tests that listen on port 0; the metrics address second.
-        println!("farm-coordinator listening on {address}");
-        if let Some(metrics_address) = metrics_address {
-            println!("farm-coordinator metrics on http://{metrics_address}/metrics");
-        }
-        tracing::info!(
-            %address,
-            lease_timeout_ms = cli.lease_timeout_ms,
-            tile_size = cli.tile_size,
-            token = token.is_some(),
-            tls = tls.is_some(),
-            metrics = ?metrics_address,
-            jobs_survive_restart = cli.data_dir.is_some(),
-            "coordinator started"
-        );
-        let options = ServeOptions { token, tls, metrics };
+        let (lease_timeout_ms, tile_size) = (cli.lease_timeout_ms, cli.tile_size);
+        let (has_token, has_tls, durable) = (token.is_some(), tls.is_some(), cli.data_dir.is_some());
+        // Said once the store, the stored jobs, TLS and the ports are all ready, never before.
+        let on_ready = Box::new(move || {
+            // The first line of stdout, for scripts and tests that listen on port 0; the metrics address second.
+            println!("farm-coordinator listening on {address}");
+            if let Some(metrics_address) = metrics_address {
+                println!("farm-coordinator metrics on http://{metrics_address}/metrics");
+            }
+            tracing::info!(
+                %address,
+                lease_timeout_ms,
+                tile_size,
+                token = has_token,
+                tls = has_tls,
+                metrics = ?metrics_address,
+                jobs_survive_restart = durable,
+                "coordinator started"
+            );
+        });
+        let options = ServeOptions { token, tls, metrics, on_ready: Some(on_ready) };
         farm_coordinator::run(listener, config, options, shutdown_signal()).await?;
         tracing::info!("coordinator stopped");
         Ok(())

@@ -14,10 +14,20 @@ pub fn parse<C: clap::Parser>(program: &str) -> C {
         // Help and version are not errors; clap prints them as they are.
         Err(error) if !error.use_stderr() => error.exit(),
         Err(error) => {
-            // clap's own message spans several lines (usage, a hint); its first line says what is wrong.
+            // clap's own message spans several lines (usage, a hint); its first line says what is wrong, and
+            // the indented lines right after it name what it is about (the missing flags), when there are any.
             let rendered = error.render().to_string();
-            let first = rendered.lines().next().unwrap_or("bad arguments");
-            eprintln!("{program}: {} (see {program} --help)", first.trim_start_matches("error: "));
+            let mut lines = rendered.lines();
+            let first = lines.next().unwrap_or("bad arguments").trim_start_matches("error: ");
+            let named: Vec<&str> = lines
+                .take_while(|line| line.starts_with(char::is_whitespace) && !line.trim().is_empty())
+                .map(str::trim)
+                .collect();
+            let message = match named.is_empty() {
+                true => first.to_owned(),
+                false => format!("{} {}", first, named.join(", ")),
+            };
+            eprintln!("{program}: {message} (see {program} --help)");
             std::process::exit(2);
         }
     }

@@ -444,3 +444,35 @@ fn tls_mistakes_name_their_cause_and_fix_and_a_worker_stops_on_them() {
         assert!(worker.log().contains(why), "{url}: the worker says {why:?}: {}", worker.log());
     }
 }
+
+#[test]
+fn the_coordinator_says_it_listens_only_once_tls_the_store_and_the_port_are_ready() {
+    let certificates = TempDir::new("start-up-certificates");
+    let tls = make_certificates(certificates.path());
+    let not_a_dir = certificates.path().join("plain-file");
+    std::fs::write(&not_a_dir, b"x").unwrap_or_else(|error| panic!("{error}"));
+    let data_dir = not_a_dir.join("data");
+    let (cert, key) = (tls.cert.display().to_string(), tls.key.display().to_string());
+    let cases: [(&[&str], &str); 4] = [
+        (&["--tls-cert", &key, "--tls-key", &cert], "--tls-key"),
+        (&["--tls-cert", &cert], "--tls-key"),
+        (&["--tls-key", &key], "--tls-cert"),
+        (&["--data-dir", &data_dir.display().to_string()], "data"),
+    ];
+    for (args, mention) in cases {
+        let output = Command::new(binary("farm-coordinator"))
+            .args(["--listen", "127.0.0.1:0"])
+            .args(args)
+            .env_remove("FARM_TOKEN")
+            .env_remove("FARM_DATA_DIR")
+            .stdin(Stdio::null())
+            .output()
+            .unwrap_or_else(|error| panic!("running farm-coordinator: {error}"));
+        let (stdout, stderr) = (String::from_utf8_lossy(&output.stdout), String::from_utf8_lossy(&output.stderr));
+        assert!(!output.status.success(), "{args:?} must fail: {stderr}");
+        assert!(!stdout.contains("listening"), "{args:?}: no listening line before it is ready: {stdout}");
+        assert!(!stderr.contains("coordinator started"), "{args:?}: {stderr}");
+        let last = stderr.lines().last().unwrap_or_default();
+        assert!(last.contains(mention), "{args:?}: the error names {mention:?}: {stderr}");
+    }
+}

@@ -23,7 +23,7 @@ use crate::config::CoordinatorConfig;
 use crate::farm::Farm;
 
 /// What `farm-coordinator`'s security and operations flags add to the server.
-#[derive(Debug, Default)]
+#[derive(Default)]
 pub struct ServeOptions {
     /// The shared token every `Farm` and `Worker` call must carry; `None` lets every call in.
     pub token: Option<Token>,
@@ -31,6 +31,20 @@ pub struct ServeOptions {
     pub tls: Option<Identity>,
     /// Where to serve the Prometheus metrics, if anywhere.
     pub metrics: Option<TcpListener>,
+    /// Called once the store is open, the stored jobs resumed and TLS set up, just before serving: what
+    /// `farm-coordinator` prints as "listening" is said only then, so a start-up that fails never claims it.
+    pub on_ready: Option<Box<dyn FnOnce() + Send>>,
+}
+
+impl std::fmt::Debug for ServeOptions {
+    fn fmt(&self, formatter: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        formatter
+            .debug_struct("ServeOptions")
+            .field("token", &self.token)
+            .field("tls", &self.tls.is_some())
+            .field("metrics", &self.metrics)
+            .finish_non_exhaustive()
+    }
 }
 
 /// Why the server stopped with an error.
@@ -45,6 +59,12 @@ pub enum ServerError {
     /// The job store (`--data-dir`) could not be opened or read.
     #[error("{0}")]
     Store(#[from] crate::store::StoreError),
+    /// The TLS certificate and key do not make a TLS configuration (swapped, mismatched, not PEM).
+    #[error(
+        "the TLS certificate (--tls-cert) and key (--tls-key) cannot be used: {0}; --tls-cert must name the \
+         certificate chain and --tls-key its private key, both PEM"
+    )]
+    Tls(String),
 }
 
 /// Serves a coordinator with `config` on `listener` until `shutdown` completes. Its store is opened (and the
@@ -114,7 +134,12 @@ async fn serve(
         .http2_keepalive_interval(Some(KEEPALIVE_INTERVAL))
         .http2_keepalive_timeout(Some(KEEPALIVE_TIMEOUT));
     if let Some(identity) = options.tls {
-        builder = builder.tls_config(ServerTlsConfig::new().identity(identity))?;
+        builder = builder
+            .tls_config(ServerTlsConfig::new().identity(identity))
+            .map_err(|error| ServerError::Tls(farm_proto::dial::error_chain(&error)))?;
+    }
+    if let Some(ready) = options.on_ready {
+        ready();
     }
     // Workers' event streams and clients' watches never end by themselves, and graceful shutdown waits for every
     // open call: after SHUTDOWN_GRACE the server stops without them (their peers see the connection close and
