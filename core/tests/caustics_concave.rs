@@ -4,9 +4,7 @@
 //! flux the pass reports. The same cap with smooth normals (each vertex's pointing at the centre) focuses every
 //! beam itself, down to slivers near the focus: the bound on concentration must keep those finite too.
 
-mod caustics_support;
-
-use caustics_support::{caustic_at, diffuse, floor, mirror, params, scene, triangle};
+use crate::support::caustics::{caustic_at, diffuse, floor, mirror, params, scene, triangle};
 use farm_core::caustics::IrradianceMode;
 use farm_core::render::{render_image, LocalOptions, PreparedScene};
 use farm_core::scene::{Camera, Triangle};

@@ -3,9 +3,7 @@
 //! stands on the floor's edge, and its top edge reflects onto the floor's far corners). The caustic triangles
 //! must hold I times the mirror triangles' solid angles, 9.063617, with no flux lost.
 
-mod caustics_support;
-
-use caustics_support::{diffuse, floor, mirror, params, scene, stored_flux, wall_mirror};
+use crate::support::caustics::{diffuse, floor, mirror, params, scene, stored_flux, wall_mirror};
 use farm_core::caustics::{IrradianceMode, PassOutcome};
 use farm_core::render::PreparedScene;
 use glam::Vec3;

@@ -14,9 +14,9 @@
 //! reflection has the irradiance the direct term gives at the mirror, `Il cos(theta_mirror)`, spread by the
 //! ratio of the areas: `Il cos(theta_floor) (d_mirror / d_floor)^2` with both distances from the mirrored light.
 
-mod caustics_support;
-
-use caustics_support::{caustic_at, covering, diffuse, mirror, params, scene, triangle, triangle_mean, wall_mirror};
+use crate::support::caustics::{
+    caustic_at, covering, diffuse, mirror, params, scene, triangle, triangle_mean, wall_mirror,
+};
 use farm_core::caustics::IrradianceMode;
 use farm_core::render::PreparedScene;
 use farm_core::scene::{Falloff, Scene};

@@ -4,9 +4,7 @@
 //! - the lookup on a receiver holding thousands of caustic triangles finds exactly the ones covering a point;
 //! - a caustic shows only on the side of a receiver the light arrives on, and it shows in a mirror too.
 
-mod caustics_support;
-
-use caustics_support::{caustic_at, diffuse, floor, glass, mirror, params, scene, settings, wall_mirror};
+use crate::support::caustics::{caustic_at, diffuse, floor, glass, mirror, params, scene, settings, wall_mirror};
 use farm_core::caustics::{CausticParams, IrradianceMode, PassOutcome};
 use farm_core::render::{render_tile, PreparedScene, Tile};
 use farm_core::scene::{Camera, CausticsMode, Scene};
@@ -89,7 +87,7 @@ fn a_caustic_shows_on_the_lit_side_only_and_in_a_mirror() {
     scene.materials.push(mirror());
     // The square [1, 3] x [-1, 1] at z = 3, facing down.
     let corner = Vec3::new(1.0, -1.0, 3.0);
-    scene.triangles.extend(caustics_support::grid(
+    scene.triangles.extend(crate::support::caustics::grid(
         corner,
         Vec3::new(0.0, 2.0, 0.0),
         Vec3::new(2.0, 0.0, 0.0),

@@ -3,9 +3,7 @@
 //! of the mirror casts a shadow into that caustic. Inside the shadow (seen from the mirrored light) the caustic
 //! must be exactly zero; outside it, the caustic is there.
 
-mod caustics_support;
-
-use caustics_support::{caustic_at, cuboid, diffuse, mirror, params, scene, triangle, wall_mirror};
+use crate::support::caustics::{caustic_at, cuboid, diffuse, mirror, params, scene, triangle, wall_mirror};
 use farm_core::caustics::IrradianceMode;
 use farm_core::render::PreparedScene;
 use glam::{DVec3, Vec3};

@@ -11,9 +11,7 @@
 //! The slab's top face, where the beams start, is a grid of `n` x `n` cells; its bottom face is two triangles,
 //! so beams refracted into the slab land across its diagonal (coplanar neighbours, one surface for a beam).
 
-mod caustics_support;
-
-use caustics_support::{black, caustic_at, diffuse, floor, glass, grid, params, scene};
+use crate::support::caustics::{black, caustic_at, diffuse, floor, glass, grid, params, scene};
 use farm_core::caustics::IrradianceMode;
 use farm_core::render::PreparedScene;
 use farm_core::scene::Triangle;

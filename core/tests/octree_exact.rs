@@ -1,9 +1,7 @@
 //! The robust traversal returns exactly what testing every triangle returns: the same triangle at the same `t`,
 //! on 10^5 random rays per shared model, and on primary rays.
 
-mod common;
-
-use common::{load_model, primary_rays, random_rays};
+use crate::support::models::{load_model, primary_rays, random_rays};
 use farm_core::geometry::{Ray, TriangleTest};
 use farm_core::octree::{BruteForce, Octree, OctreeParams, RayScratch, Traversal};
 use glam::Vec3;

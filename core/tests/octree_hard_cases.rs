@@ -1,8 +1,6 @@
 //! The hard cases of the octree and the triangle tests, each against brute force (same triangle, same `t`).
 
-mod common;
-
-use common::{bounds, load_model, random_rays, Rng};
+use crate::support::models::{bounds, load_model, random_rays, Rng};
 use farm_core::geometry::{Hit, Ray, TriangleTest};
 use farm_core::octree::{BruteForce, Octree, OctreeParams, RayScratch, Traversal};
 use glam::Vec3;

@@ -1,9 +1,7 @@
 //! No cracks: rays from inside a closed mesh aimed exactly at its edges and vertices must all hit (the default
 //! watertight test, through the octree), as raykit's `--kind watertight` rays do for the benchmark.
 
-mod common;
-
-use common::{bounds, load_model, Rng};
+use crate::support::models::{bounds, load_model, Rng};
 use farm_core::geometry::{Ray, TriangleTest};
 use farm_core::octree::{Octree, OctreeParams, RayScratch, Traversal};
 use glam::{DVec3, Vec3};

@@ -1,11 +1,9 @@
 //! No shadow acne far from the origin: a flat diffuse floor 1e5 away, under a light that sees all of it, has
 //! no pixel in shadow. A fixed epsilon offset (1e-4, say) fails this, since at 1e5 one ulp is 0.0078.
 
-mod render_support;
-
+use crate::support::render::{camera, diffuse, light, scene, settings, triangle};
 use farm_core::scene::Scene;
 use glam::Vec3;
-use render_support::{camera, diffuse, light, scene, settings, triangle};
 
 const AMBIENT: f32 = 0.1;
 const KD: f32 = 0.8;
@@ -39,7 +37,7 @@ fn floor_scene(centre: Vec3, cells: u32) -> Scene {
 /// floor (the light is 500 above the centre, the floor's corners about 1414 away sideways).
 fn assert_no_acne(centre: Vec3, cells: u32) {
     let scene = floor_scene(centre, cells);
-    let image = render_support::render(&scene);
+    let image = crate::support::render::render(&scene);
     let ambient_only = KD * AMBIENT;
     let weakest = KD * 500.0 / (500.0f32 * 500.0 + 2.0 * 1000.0 * 1000.0).sqrt();
     let mut floor = 0;

@@ -2,12 +2,10 @@
 //! one ray meets it at a chosen angle, against the background alone (no lights, no ambient), so the pixel is
 //! `(weight_r + weight_t) * background` and the ray counts show which rays were traced.
 
-mod render_support;
-
+use crate::support::render::{black, quad, scene, settings};
 use farm_core::render::{render_tile, PreparedScene, Tile, TilePixels};
 use farm_core::scene::{Camera, Material};
 use glam::Vec3;
-use render_support::{black, quad, scene, settings};
 
 const KR: f32 = 0.25;
 const KT: f32 = 0.5;

@@ -2,12 +2,10 @@
 //! other term) must see exactly what it sees looking through an empty frame at the world mirrored in the
 //! mirror's plane.
 
-mod render_support;
-
+use crate::support::render::{black, camera, diffuse, light, quad, scene, settings, triangle};
 use farm_core::render::Image;
 use farm_core::scene::{Scene, Triangle};
 use glam::Vec3;
-use render_support::{black, camera, diffuse, light, quad, scene, settings, triangle};
 
 const WIDTH: u32 = 64;
 const HEIGHT: u32 = 48;
@@ -71,8 +69,8 @@ fn differs(a: [f32; 3], b: [f32; 3]) -> bool {
 
 #[test]
 fn a_mirror_shows_the_mirrored_scene() {
-    let in_mirror = render_support::render(&world(true));
-    let mirrored = render_support::render(&world(false));
+    let in_mirror = crate::support::render::render(&world(true));
+    let mirrored = crate::support::render::render(&world(false));
     // Most of the view is the mirrored objects, floor and wall, in light and in shadow; the background shows
     // only below the floor's near edge.
     let background = world(false).render.background.to_array();

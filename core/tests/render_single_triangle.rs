@@ -1,12 +1,10 @@
 //! One triangle under one point light: every pixel against the shading formula evaluated independently, in
 //! `f64`, from the camera model's definition (row 0 at the top, pixel centres at `x + 0.5`).
 
-mod render_support;
-
+use crate::support::render::{camera, scene, settings, triangle};
 use farm_core::render::Image;
 use farm_core::scene::{Falloff, Material, PointLight, Scene};
 use glam::{DVec3, Vec3};
-use render_support::{camera, scene, settings, triangle};
 
 const WIDTH: u32 = 48;
 const HEIGHT: u32 = 36;
@@ -162,7 +160,7 @@ fn lights() -> Vec<PointLight> {
 #[test]
 fn every_pixel_matches_the_formula_without_falloff() {
     let scene = test_scene(Falloff::None, None, lights());
-    let image = render_support::render(&scene);
+    let image = crate::support::render::render(&scene);
     let on_triangle = check(&scene, &image);
     assert!(on_triangle > 400, "only {on_triangle} pixels on the triangle");
 }
@@ -172,7 +170,7 @@ fn every_pixel_matches_the_formula_with_inverse_square_falloff() {
     let mut lights = lights();
     lights[0].intensity = 9.0;
     let scene = test_scene(Falloff::InverseSquare, None, lights);
-    let image = render_support::render(&scene);
+    let image = crate::support::render::render(&scene);
     assert!(check(&scene, &image) > 400);
 }
 
@@ -185,6 +183,6 @@ fn smooth_normals_are_interpolated_with_u_for_the_second_corner() {
         Vec3::new(0.0, -0.7, 1.0).normalize(),
     ];
     let scene = test_scene(Falloff::None, Some(normals), lights());
-    let image = render_support::render(&scene);
+    let image = crate::support::render::render(&scene);
     assert!(check(&scene, &image) > 400);
 }

@@ -2,13 +2,11 @@
 //! Phong exponent, a camera inside a glass object. None may give a NaN, an infinity or a negative pixel, and
 //! where the answer is defined it must be the defined one.
 
-mod render_support;
-
+use crate::support::render::{all_finite, black, camera, cuboid, diffuse, light, quad, scene, settings};
 use farm_core::scene::{Material, Scene, Triangle};
 use farm_core::shading::directions::refract;
 use farm_core::shading::fresnel::dielectric;
 use glam::Vec3;
-use render_support::{all_finite, black, camera, cuboid, diffuse, light, quad, scene, settings};
 
 /// A glass material: kr = kt = 1, so with Fresnel it splits light without creating any.
 fn glass(fresnel: bool) -> Material {
@@ -54,13 +52,13 @@ fn same(a: &farm_core::render::Image, b: &farm_core::render::Image, tolerance: f
 
 #[test]
 fn unusable_vertex_normals_fall_back_to_the_geometric_normal() {
-    let flat = render_support::render(&floor_with_normals(None));
+    let flat = crate::support::render::render(&floor_with_normals(None));
     assert!(all_finite(&flat));
     let nan = Vec3::new(f32::NAN, 0.0, 1.0);
     for (what, normals) in
         [("zero", [Vec3::ZERO; 3]), ("NaN", [nan; 3]), ("infinite", [Vec3::new(0.0, f32::INFINITY, 0.0); 3])]
     {
-        let image = render_support::render(&floor_with_normals(Some(normals)));
+        let image = crate::support::render::render(&floor_with_normals(Some(normals)));
         assert!(all_finite(&image), "{what} normals");
         assert!(same(&image, &flat, 0.0), "{what} normals");
     }
@@ -69,8 +67,8 @@ fn unusable_vertex_normals_fall_back_to_the_geometric_normal() {
 #[test]
 fn vertex_normals_on_the_other_side_are_flipped_to_the_viewer() {
     // Pointing down, away from the camera and the light: shading must still be that of the upward normal.
-    let flat = render_support::render(&floor_with_normals(None));
-    let down = render_support::render(&floor_with_normals(Some([-Vec3::Y; 3])));
+    let flat = crate::support::render::render(&floor_with_normals(None));
+    let down = crate::support::render::render(&floor_with_normals(Some([-Vec3::Y; 3])));
     assert!(all_finite(&down));
     assert!(same(&down, &flat, 1e-6));
 }
@@ -85,7 +83,7 @@ fn vertex_normals_that_cancel_or_mix_give_finite_pixels() {
         // Nearly tangent to the surface.
         [Vec3::new(1.0, 1e-6, 0.0).normalize(); 3],
     ] {
-        let image = render_support::render(&floor_with_normals(Some(normals)));
+        let image = crate::support::render::render(&floor_with_normals(Some(normals)));
         assert!(all_finite(&image), "{normals:?}");
     }
 }
@@ -99,15 +97,15 @@ fn a_huge_phong_exponent_gives_no_nan() {
     // 1e6, and exponents that are not integers, for which a negative R.V would give NaN if not clamped.
     for ns in [1e6, 999_999.5, 30.5] {
         scene.materials[0].ns = ns;
-        let image = render_support::render(&scene);
+        let image = crate::support::render::render(&scene);
         assert!(all_finite(&image), "ns {ns}");
         assert!(image.pixels().iter().flatten().all(|v| *v <= bound), "ns {ns}");
     }
     // So sharp that the highlight covers (nearly) no pixel: the image is that without a highlight.
     scene.materials[0].ns = 999_999.5;
-    let sharp = render_support::render(&scene);
+    let sharp = crate::support::render::render(&scene);
     scene.materials[0].ks = Vec3::ZERO;
-    let dull = render_support::render(&scene);
+    let dull = crate::support::render::render(&scene);
     let differing = sharp
         .pixels()
         .iter()
@@ -118,7 +116,7 @@ fn a_huge_phong_exponent_gives_no_nan() {
     scene.materials[0].ks = Vec3::ONE;
     // An exponent of 0 is a constant highlight, not a NaN (0^0 = 1).
     scene.materials[0].ns = 0.0;
-    assert!(all_finite(&render_support::render(&scene)));
+    assert!(all_finite(&crate::support::render::render(&scene)));
 }
 
 #[test]
@@ -151,7 +149,7 @@ fn grazing_incidence_on_glass_is_finite() {
                 vec![glass(fresnel)],
                 triangles,
             );
-            assert!(all_finite(&render_support::render(&scene)), "eye {eye}");
+            assert!(all_finite(&crate::support::render::render(&scene)), "eye {eye}");
         }
     }
 }
@@ -177,7 +175,7 @@ fn inside_glass(fresnel: bool, max_depth: u32) -> Scene {
 fn a_camera_inside_glass_sees_finite_pixels() {
     for fresnel in [false, true] {
         for max_depth in [0, 5, 12] {
-            let image = render_support::render(&inside_glass(fresnel, max_depth));
+            let image = crate::support::render::render(&inside_glass(fresnel, max_depth));
             assert!(all_finite(&image), "fresnel {fresnel}, depth {max_depth}");
         }
     }
@@ -195,7 +193,7 @@ fn fresnel_glass_creates_no_energy() {
     scene.camera.eye = Vec3::new(0.3, 0.2, 6.0);
     scene.camera.look_at = Vec3::ZERO;
     scene.camera.fov_y_degrees = 30.0;
-    let image = render_support::render(&scene);
+    let image = crate::support::render::render(&scene);
     let brightest = image.pixels().iter().flatten().fold(0.0f32, |a, &b| a.max(b));
     assert!(brightest <= 1.0 + 1e-5, "{brightest}");
     // And the glass is in view: some light is lost to the depth limit and to the diffuse floor.

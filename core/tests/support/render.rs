@@ -1,9 +1,10 @@
 //! What the render and shading tests share: scenes built in code (no files), and rendering them whole.
-#![allow(dead_code)]
 
 use farm_core::render::{render_tile, Image, PreparedScene, Tile};
 use farm_core::scene::{Camera, CausticsMode, Falloff, Material, PointLight, RenderSettings, Scene, ToneMap, Triangle};
 use glam::Vec3;
+
+pub use super::{black, triangle};
 
 /// Render settings with every term visible: no ambient or background unless a test sets them.
 pub fn settings(width: u32, height: u32) -> RenderSettings {
@@ -31,29 +32,9 @@ pub fn light(position: Vec3, intensity: f32) -> PointLight {
     PointLight { position, color: Vec3::ONE, intensity }
 }
 
-/// A material with nothing but the terms a test sets.
-pub fn black() -> Material {
-    Material {
-        name: "test".into(),
-        ka: Vec3::ZERO,
-        kd: Vec3::ZERO,
-        ks: Vec3::ZERO,
-        ns: 1.0,
-        kr: Vec3::ZERO,
-        kt: Vec3::ZERO,
-        ior: 1.5,
-        fresnel: false,
-    }
-}
-
 /// A diffuse material of colour `kd`, with the same ambient reflectance.
 pub fn diffuse(kd: Vec3) -> Material {
     Material { ka: kd, kd, ..black() }
-}
-
-/// A flat triangle of material `material`.
-pub fn triangle(positions: [Vec3; 3], material: u32) -> Triangle {
-    Triangle { positions, normals: None, material, degenerate: false }
 }
 
 /// The quad `a b c d` (in order around it) as two triangles sharing the diagonal `a c`.

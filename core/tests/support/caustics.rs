@@ -1,6 +1,5 @@
 //! What the caustics tests share: the closed-form scenes of issue 4 built in code (I = 10, inverse-square
 //! falloff, a diffuse floor z = 0), and the caustic irradiance at a point, looked up as the shader does.
-#![allow(dead_code)]
 
 use farm_core::caustics::{CausticParams, CausticTriangle, IrradianceMode};
 use farm_core::geometry::Ray;
@@ -9,6 +8,8 @@ use farm_core::render::PreparedScene;
 use farm_core::scene::{Camera, CausticsMode, Falloff, Material, PointLight, RenderSettings, Scene, ToneMap, Triangle};
 use farm_core::shading::normal::SurfaceNormals;
 use glam::Vec3;
+
+pub use super::{black, triangle};
 
 /// The light's intensity in every check point of the issue.
 pub const INTENSITY: f32 = 10.0;
@@ -26,21 +27,6 @@ pub fn settings() -> RenderSettings {
         caustics: CausticsMode::Auto,
         exposure: 0.0,
         tone_map: ToneMap::None,
-    }
-}
-
-/// A material with no term at all; tests set the ones they need.
-pub fn black() -> Material {
-    Material {
-        name: "test".into(),
-        ka: Vec3::ZERO,
-        kd: Vec3::ZERO,
-        ks: Vec3::ZERO,
-        ns: 1.0,
-        kr: Vec3::ZERO,
-        kt: Vec3::ZERO,
-        ior: 1.5,
-        fresnel: false,
     }
 }
 
@@ -74,11 +60,6 @@ pub fn grid(corner: Vec3, edge_u: Vec3, edge_v: Vec3, nu: u32, nv: u32, material
         }
     }
     triangles
-}
-
-/// A flat triangle.
-pub fn triangle(positions: [Vec3; 3], material: u32) -> Triangle {
-    Triangle { positions, normals: None, material, degenerate: false }
 }
 
 /// The floor z = 0 over `[x0, x1] x [y0, y1]`, facing up, as two triangles.

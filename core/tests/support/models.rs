@@ -1,5 +1,4 @@
 //! What the octree tests share: the shared models, a seeded random number generator, and ray makers.
-#![allow(dead_code)]
 
 use std::path::PathBuf;
 
