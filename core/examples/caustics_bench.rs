@@ -233,8 +233,9 @@ fn grid(corner: Vec3, u: Vec3, v: Vec3, nu: u32, nv: u32, material: u32) -> Vec<
 /// A check-point scene: I = 10 at `light`, inverse-square falloff, caustics on.
 fn check_scene(light: Vec3, materials: Vec<Material>, triangles: Vec<Triangle>) -> Scene {
     Scene {
-        camera: Camera { eye: Vec3::new(4.0, -3.0, 4.0), look_at: Vec3::ZERO, up: Vec3::Z, fov_y_degrees: 60.0 },
+        anchor: glam::DVec3::ZERO,
         render: RenderSettings {
+            camera: Camera { eye: Vec3::new(4.0, -3.0, 4.0), look_at: Vec3::ZERO, up: Vec3::Z, fov_y_degrees: 60.0 },
             width: 64,
             height: 48,
             spp: 1,

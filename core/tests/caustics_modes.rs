@@ -97,9 +97,9 @@ fn a_caustic_shows_on_the_lit_side_only_and_in_a_mirror() {
         1,
         second,
     ));
-    scene.camera =
-        Camera { eye: Vec3::new(2.0, 0.0, 1.5), look_at: Vec3::new(2.0, 0.0, 3.0), up: Vec3::X, fov_y_degrees: 20.0 };
     scene.render = settings();
+    scene.render.camera =
+        Camera { eye: Vec3::new(2.0, 0.0, 1.5), look_at: Vec3::new(2.0, 0.0, 3.0), up: Vec3::X, fov_y_degrees: 20.0 };
     scene.render.width = 8;
     scene.render.height = 8;
     let with = PreparedScene::prepare(scene.clone());

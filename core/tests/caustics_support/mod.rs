@@ -16,6 +16,12 @@ pub const INTENSITY: f32 = 10.0;
 /// Settings of the check points: inverse-square falloff, caustics on, nothing else lighting the image.
 pub fn settings() -> RenderSettings {
     RenderSettings {
+        camera: Camera {
+            eye: Vec3::new(4.0, -3.0, 4.0),
+            look_at: Vec3::new(0.5, 0.0, 0.0),
+            up: Vec3::Z,
+            fov_y_degrees: 60.0,
+        },
         width: 48,
         height: 36,
         spp: 1,
@@ -109,12 +115,7 @@ pub fn wall_mirror(height: f32, ny: u32, nz: u32, material: u32) -> Vec<Triangle
 /// A scene of these triangles and materials, lit by one white light of [`INTENSITY`].
 pub fn scene(light: Vec3, materials: Vec<Material>, triangles: Vec<Triangle>) -> Scene {
     Scene {
-        camera: Camera {
-            eye: Vec3::new(4.0, -3.0, 4.0),
-            look_at: Vec3::new(0.5, 0.0, 0.0),
-            up: Vec3::Z,
-            fov_y_degrees: 60.0,
-        },
+        anchor: glam::DVec3::ZERO,
         render: settings(),
         lights: vec![PointLight { position: light, color: Vec3::ONE, intensity: INTENSITY }],
         materials,
