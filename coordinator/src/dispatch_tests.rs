@@ -372,10 +372,15 @@ async fn a_job_another_renderer_began_starts_over_and_one_whose_settings_it_cann
         assert_eq!(state.jobs[&1].done, 0, "the other renderer's two tiles are not used");
         assert!(!state.jobs.contains_key(&2), "job 2 cannot be laid out again");
     }
+    // The failure is committed in the background.
     let reread = crate::store::SqliteStore::open(&dir).unwrap_or_else(|error| panic!("{error}"));
-    let failed = crate::store::JobStore::jobs(&reread).unwrap_or_else(|error| panic!("{error}"));
-    let reason = failed[1].record.error.clone().unwrap_or_default();
-    assert_eq!(failed[1].record.state, JobState::Failed);
+    let stored = || crate::store::JobStore::jobs(&reread).unwrap_or_else(|error| panic!("{error}"));
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while stored()[1].record.state != JobState::Failed {
+        assert!(Instant::now() < deadline, "job 2 was never marked failed in the store");
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    let reason = stored()[1].record.error.clone().unwrap_or_default();
     for words in ["started by renderer 0.1.0", farm_proto::version::RENDERER_VERSION, "submit it again"] {
         assert!(reason.contains(words), "{reason:?} should say {words:?}");
     }
@@ -395,7 +400,6 @@ async fn a_job_another_renderer_began_starts_over_and_one_whose_settings_it_cann
     finished(&farm, 1).await;
     assert!(farm.result(1).is_ok());
     farm.close();
-    let stored = crate::store::JobStore::jobs(&reread).unwrap_or_else(|error| panic!("{error}"));
-    assert_eq!(stored[0].record.renderer, farm_proto::version::RENDERER_VERSION, "restarted by this renderer");
+    assert_eq!(stored()[0].record.renderer, farm_proto::version::RENDERER_VERSION, "restarted by this renderer");
     let _ = std::fs::remove_dir_all(&dir);
 }

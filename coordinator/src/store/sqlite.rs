@@ -365,4 +365,30 @@ mod tests {
         assert!(store.bundle(&[0; 32]).ok().flatten().is_none());
         let _ = std::fs::remove_dir_all(&dir);
     }
+
+    #[test]
+    fn a_store_of_the_previous_layout_is_migrated_and_its_jobs_have_no_renderer() {
+        let dir = temp_dir("migrate");
+        std::fs::create_dir_all(&dir).unwrap_or_else(|error| panic!("{error}"));
+        {
+            let old =
+                rusqlite::Connection::open(dir.join(super::DATABASE_FILE)).unwrap_or_else(|error| panic!("{error}"));
+            old.execute_batch(
+                "CREATE TABLE jobs (id INTEGER PRIMARY KEY, label TEXT NOT NULL, priority INTEGER NOT NULL, \
+                 settings BLOB NOT NULL, tile_size INTEGER NOT NULL, format INTEGER NOT NULL, bundle BLOB NOT NULL, \
+                 state TEXT NOT NULL, error TEXT); \
+                 CREATE TABLE tiles (job INTEGER NOT NULL, tile INTEGER NOT NULL, rays INTEGER NOT NULL, \
+                 samples BLOB NOT NULL, PRIMARY KEY (job, tile)); \
+                 INSERT INTO jobs VALUES (1, 'old', 0, x'00', 16, 0, zeroblob(32), 'running', NULL); \
+                 PRAGMA user_version = 1;",
+            )
+            .unwrap_or_else(|error| panic!("{error}"));
+        }
+        let store = SqliteStore::open(&dir).unwrap_or_else(|error| panic!("{error}"));
+        let jobs = store.jobs().unwrap_or_else(|error| panic!("{error}"));
+        assert_eq!((jobs.len(), jobs[0].record.renderer.as_str()), (1, ""), "stored before renderers were recorded");
+        drop(store);
+        assert!(SqliteStore::open(&dir).is_ok(), "and opens again at the new layout");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
