@@ -92,15 +92,26 @@ impl std::str::FromStr for TriangleTest {
     }
 }
 
+/// How far from its triangle a hit a triangle test reports can lie, in world units: what the octree grows a
+/// voxel by when it decides whether to store the triangle in it, and brute force the triangle's bounding box.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Margin {
+    /// Beside the triangle, in its plane.
+    pub along_plane: f64,
+    /// Off the triangle's plane.
+    pub across_plane: f64,
+}
+
 impl TriangleTest {
-    /// How far outside `corners` a hit this test reports can lie, in world units: what the octree grows its
-    /// voxels by when it stores the triangle, and brute force the triangle's bounding box. `reach` is the largest
-    /// coordinate a ray's origin is expected to have (the octree's root box), which only the Glassner test's
-    /// error depends on.
-    pub fn margin(self, corners: &[Vec3; 3], reach: f32) -> f64 {
+    /// The margin of this test's hits on `corners`. `reach` is the largest coordinate a ray's origin is expected
+    /// to have (the octree's root box), which only the Glassner test's error depends on.
+    pub fn margin(self, corners: &[Vec3; 3], reach: f32) -> Margin {
         match self {
             TriangleTest::Watertight => watertight::watertight_margin(corners),
-            TriangleTest::Glassner => glassner::glassner_margin(corners, reach),
+            TriangleTest::Glassner => {
+                let margin = glassner::glassner_margin(corners, reach);
+                Margin { along_plane: margin, across_plane: margin }
+            }
         }
     }
 }

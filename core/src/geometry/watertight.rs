@@ -26,23 +26,22 @@
 
 use glam::{DVec3, Vec3};
 
-use super::Ray;
+use super::{Margin, Ray};
 
-/// The per-ray constants of the test, computed once per ray and shared by every triangle it meets.
-///
-/// The permutation and shear are folded into two row vectors, so a vertex's sheared coordinates are dot
-/// products: `x' = p[kx] - sx p[kz]` becomes `p . (e_kx - sx e_kz)`. The extra terms are exact zeros, so the
-/// values are those of the paper's formulas bit for bit, and no coordinate is picked by a run-time index.
+/// The per-ray constants of the test, computed once per ray and shared by every triangle it meets: the axis
+/// permutation, the origin permuted, and the shear.
 #[derive(Debug, Clone, Copy)]
 pub struct WatertightRay {
-    /// The ray's origin, subtracted from each vertex before shearing (exactly, in f64).
-    origin: DVec3,
+    /// The axes the sheared x, y and z are taken from: kz is the axis of the direction's largest component.
+    axes: [usize; 3],
+    /// The ray's origin, permuted, subtracted from each vertex before shearing (exactly, in f64).
+    origin: [f64; 3],
+    /// The shear: `d[kx] / d[kz]` and `d[ky] / d[kz]`.
+    shear: [f64; 2],
+    /// The ray's origin, for the plane crossing.
+    start: DVec3,
     /// The ray's direction, for the plane crossing.
     direction: DVec3,
-    /// Sheared x: `e_kx - sx e_kz`, where kz is the axis of the direction's largest component.
-    row_x: DVec3,
-    /// Sheared y: `e_ky - sy e_kz`.
-    row_y: DVec3,
 }
 
 /// The bound on the relative rounding of the plane crossing's few f64 operations: 2^-48, 32 times the unit
@@ -51,8 +50,8 @@ const CROSSING_ERROR: f64 = 1.0 / 281_474_976_710_656.0;
 
 impl WatertightRay {
     pub fn new(ray: &Ray) -> WatertightRay {
-        let d = ray.direction.as_dvec3();
-        let abs = d.abs();
+        let d = ray.direction.to_array();
+        let abs = ray.direction.abs();
         let kz = if abs.x >= abs.y && abs.x >= abs.z {
             0
         } else if abs.y >= abs.z {
@@ -66,13 +65,14 @@ impl WatertightRay {
         if d[kz] < 0.0 {
             std::mem::swap(&mut kx, &mut ky);
         }
-        let unit = |axis: usize| DVec3::AXES[axis];
-        let (sx, sy) = (d[kx] / d[kz], d[ky] / d[kz]);
+        let o = ray.origin.to_array().map(f64::from);
+        let d64 = d.map(f64::from);
         WatertightRay {
-            origin: ray.origin.as_dvec3(),
-            direction: d,
-            row_x: unit(kx) - unit(kz) * sx,
-            row_y: unit(ky) - unit(kz) * sy,
+            axes: [kx, ky, kz],
+            origin: [o[kx], o[ky], o[kz]],
+            shear: [d64[kx] / d64[kz], d64[ky] / d64[kz]],
+            start: DVec3::from_array(o),
+            direction: DVec3::from_array(d64),
         }
     }
 
@@ -80,13 +80,17 @@ impl WatertightRay {
     /// `u` and `v` are the barycentric weights of the second and third corner.
     #[inline(always)]
     pub fn intersect(&self, corners: &[Vec3; 3], t_max: f32) -> Option<(f32, f32, f32)> {
-        let shear = |p: Vec3| {
-            let p = p.as_dvec3() - self.origin;
-            (dot(p, self.row_x) as f32, dot(p, self.row_y) as f32)
+        let [kx, ky, kz] = self.axes;
+        let [ox, oy, oz] = self.origin;
+        let [sx, sy] = self.shear;
+        let shear = |p: &Vec3| {
+            let p = p.to_array();
+            let (x, y, z) = (f64::from(p[kx]) - ox, f64::from(p[ky]) - oy, f64::from(p[kz]) - oz);
+            ((x - sx * z) as f32, (y - sy * z) as f32)
         };
-        let (ax, ay) = shear(corners[0]);
-        let (bx, by) = shear(corners[1]);
-        let (cx, cy) = shear(corners[2]);
+        let (ax, ay) = shear(&corners[0]);
+        let (bx, by) = shear(&corners[1]);
+        let (cx, cy) = shear(&corners[2]);
         let mut u = cx * by - cy * bx;
         let mut v = ax * cy - ay * cx;
         let mut w = bx * ay - by * ax;
@@ -128,7 +132,7 @@ impl WatertightRay {
         let (zx, xy2, yx) = (e1.x * e2.z, e1.x * e2.y, e1.y * e2.x);
         let normal = DVec3::new(xy - xz, yz - zx, xy2 - yx);
         let scale = DVec3::new(xy.abs() + xz.abs(), yz.abs() + zx.abs(), xy2.abs() + yx.abs());
-        let to_corner = a - self.origin;
+        let to_corner = a - self.start;
         let along = dot(normal, self.direction);
         let t = dot(normal, to_corner) / along;
         if !t.is_finite() {
@@ -140,23 +144,24 @@ impl WatertightRay {
     }
 }
 
-/// How far outside a triangle a hit the watertight test reports can lie from it, in any direction: rounding
-/// a sheared corner to f32 moves it by half an ulp of its distance across the ray (at most the triangle's size
-/// for any ray that comes near it), and the edge functions' own rounding is a few ulps of that again. 2^-20 (16
-/// unit roundoffs) of the sum of the bounding box's sides covers both with room; `2^-40` of the corners' largest
-/// coordinate covers the f64 translation for rays from up to 2^10 times as far away as the triangle is from the
-/// origin, which for a triangle near the origin the absolute floor does.
-pub fn watertight_margin(corners: &[Vec3; 3]) -> f64 {
+/// How far from a triangle a hit the watertight test reports can lie. Beside it, in its plane: rounding a
+/// sheared corner to f32 moves it by half an ulp of its distance across the ray (at most the triangle's size for
+/// any ray that comes near it), and the edge functions' own rounding is a few ulps of that again; 2^-20 (16 unit
+/// roundoffs) of the sum of the bounding box's sides covers both with room. Off its plane: nothing, since the
+/// distance is the exact ray's crossing of the plane up to f64 rounding, which `2^-40` of the corners' largest
+/// coordinate covers (as it covers the f64 translation beside the triangle, for rays from up to 2^10 times as
+/// far away as the triangle is from the origin; the absolute floor does it for a triangle at the origin).
+pub fn watertight_margin(corners: &[Vec3; 3]) -> Margin {
     let [a, b, c] = corners.map(|p| p.as_dvec3());
     let lo = a.min(b).min(c);
     let hi = a.max(b).max(c);
     let size = (hi - lo).element_sum();
-    let magnitude = lo.abs().max(hi.abs()).max_element();
-    size * (1.0 / 1_048_576.0) + magnitude * (1.0 / 1_099_511_627_776.0) + 1e-30
+    let rounding = lo.abs().max(hi.abs()).max_element() * (1.0 / 1_099_511_627_776.0) + 1e-30;
+    Margin { along_plane: size * (1.0 / 1_048_576.0) + rounding, across_plane: rounding }
 }
 
 /// A dot product in a fixed order of operations (glam's may use SIMD shuffles whose rounding order differs
-/// between builds): the shared-edge guarantee needs each vertex sheared the same way every time.
+/// between builds), so the crossing is the same bits for the octree and brute force.
 #[inline(always)]
 fn dot(a: DVec3, b: DVec3) -> f64 {
     a.x * b.x + a.y * b.y + a.z * b.z

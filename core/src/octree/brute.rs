@@ -54,6 +54,7 @@ impl BruteForce {
             brute.corners.push(*corners);
             brute.projected.push(ProjectedTriangle::new(corners).unwrap_or(ProjectedTriangle::MISS));
             let margin = test.margin(corners, reach);
+            let margin = margin.along_plane.max(margin.across_plane);
             for axis in 0..3 {
                 let (lo, hi) = corners
                     .iter()

@@ -5,8 +5,8 @@
 //! # Margins of each triangle's own size
 //! A triangle test can report a hit a little outside its triangle (rounding); the voxels holding the triangle
 //! must hold that point too, so a voxel is grown, for each triangle tested against it, by
-//! [`TriangleTest::margin`] of that triangle: for the watertight test a multiple of the triangle's own size,
-//! whatever its distance from the origin. The voxels' planes are computed in f32 exactly as the traversal
+//! [`TriangleTest::margin`] of that triangle: for the watertight test a multiple of the triangle's own size
+//! along its plane (and next to nothing across it), whatever its distance from the origin. The voxels' planes are computed in f32 exactly as the traversal
 //! computes them (a child's center is its parent's plus or minus half its half-size), so the build and the
 //! traversal agree on every wall to the bit and no margin is spent on that. What the traversal's own rounding
 //! does (which side of a wall a ray is on) is its concern: [`super::robust`] visits every voxel it cannot
@@ -29,7 +29,7 @@ use serde::{Deserialize, Serialize};
 use super::{LeafTriangle, Node, Octree, CHILD_SIDE};
 use crate::geometry::glassner::ProjectedTriangle;
 use crate::geometry::overlap::triangle_overlaps_box;
-use crate::geometry::{is_degenerate, Aabb, TriangleTest};
+use crate::geometry::{is_degenerate, Aabb, Margin, TriangleTest};
 
 /// The two knobs of the seed's octree, and the triangle test its leaves are prepared for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -92,7 +92,7 @@ const REFERENCES_PER_TRIANGLE_CAP: usize = 256;
 struct Builder<'a> {
     triangles: &'a [[Vec3; 3]],
     /// Per scene triangle, its error margin (0 for the degenerate ones, which are never inserted).
-    margins: Vec<f64>,
+    margins: Vec<Margin>,
     leaf_threshold: u32,
     depth_limit: u32,
     nodes: Vec<Node>,
@@ -146,22 +146,24 @@ impl Octree {
             bounds = Aabb { min: Vec3::ZERO, max: Vec3::ZERO };
         }
         let reach = bounds.magnitude();
-        let mut margins = vec![0.0; triangles.len()];
+        let mut margins = vec![Margin { along_plane: 0.0, across_plane: 0.0 }; triangles.len()];
         let (mut lower, mut upper) = (bounds.min.as_dvec3(), bounds.max.as_dvec3());
         for &index in &kept {
             let corners = &triangles[index as usize];
             let margin = params.test.margin(corners, reach);
             margins[index as usize] = margin;
+            let grow = DVec3::splat(margin.along_plane.max(margin.across_plane));
             for p in corners {
-                lower = lower.min(p.as_dvec3() - DVec3::splat(margin));
-                upper = upper.max(p.as_dvec3() + DVec3::splat(margin));
+                lower = lower.min(p.as_dvec3() - grow);
+                upper = upper.max(p.as_dvec3() + grow);
             }
         }
         let grown = Aabb { min: round_down(lower), max: round_up(upper) };
-        // A flat scene (a planar mesh) still needs a box with volume for the slab tests and the split.
+        // No side shorter than a quarter of the longest, so voxels stay within 4:1 at every depth: a flat scene
+        // (a floor 10^5 wide under a small object) would otherwise split into ever thinner slabs, and a planar
+        // mesh's box would have no volume for the slab tests.
         let largest = grown.extent().max_element().max(f32::MIN_POSITIVE);
-        let padding =
-            Vec3::select(grown.extent().cmplt(Vec3::splat(largest * 1e-3)), Vec3::splat(largest * 1e-3), Vec3::ZERO);
+        let padding = (Vec3::splat(largest * 0.25) - grown.extent()).max(Vec3::ZERO) * 0.5;
         let root = Aabb { min: grown.min - padding, max: grown.max + padding };
         let depth_limit = match params.max_depth {
             Some(depth) => depth.min(DEPTH_LIMIT),
@@ -235,7 +237,7 @@ impl Octree {
     }
 }
 
-/// The adaptive depth limit: the depth at which a voxel of the root's largest side is no larger than the median
+/// The adaptive depth limit: the depth at which a voxel of the root's side is no larger than the median
 /// triangle's largest side, within [`DEFAULT_DEPTH`] ..= [`DEPTH_LIMIT`].
 fn adaptive_depth(triangles: &[[Vec3; 3]], kept: &[u32], root_side: f32) -> u32 {
     let mut sizes: Vec<f32> = kept
@@ -302,10 +304,7 @@ impl Builder<'_> {
                 let inside = triangles
                     .iter()
                     .copied()
-                    .filter(|&t| {
-                        let margin = DVec3::splat(self.margins[t as usize]);
-                        triangle_overlaps_box(&self.triangles[t as usize], min - margin, max + margin)
-                    })
+                    .filter(|&t| triangle_overlaps_box(&self.triangles[t as usize], min, max, self.margins[t as usize]))
                     .collect();
                 (child, inside)
             })

@@ -86,7 +86,7 @@ impl Node {
 /// are read from consecutive memory.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Octree {
-    /// The root voxel: the triangles' bounds, padded so no axis is flat, grown by the margin.
+    /// The root voxel: the triangles' bounds grown by their margins, no side under a quarter of the longest.
     bounds: Aabb,
     /// Every node; the root is node 0.
     nodes: Vec<Node>,

@@ -9,15 +9,16 @@
 //!
 //! # Rounding
 //! A computed crossing is off by at most a few ulps of itself (one rounding each for `mid - o`, `1 / d` and the
-//! product), whatever the coordinates: [`crossing_error`] bounds it relative to `t`. Every interval is widened
-//! by that bound (the part before a plane ends at its crossing plus the bound, the part after starts at its
-//! crossing minus it), so a voxel's interval always contains the exact one, and the root's box is clipped the
-//! same way. When two crossings are so close that their widened intervals overlap, the order of the children
-//! between them is not known; such a voxel (rare: the ray passes within a few ulps of `t` of an edge or
-//! corner of the split) is expanded by testing all 8 children's widened intervals instead, and every child that
-//! may hold part of the ray is visited, in order of its entry.
+//! product), whatever the coordinates. So before a plane is compared with a voxel's interval (whose ends are
+//! earlier crossings), the interval is widened by a bound on both errors relative to `t` ([`WIDEN`]): a plane crossed within rounding of the voxel's entry or exit counts as crossed, and each child
+//! the exact ray may pass through is visited. The root's box is clipped the same way ([`clip_widened`]). When two
+//! crossings are closer than their errors, the order of the children between them is not known; such a voxel
+//! (rare: the ray passes within a few ulps of `t` of an edge or corner of the split) has all its occupied
+//! children visited over its whole interval, each then sorting out its own planes. Neighbouring intervals
+//! overlap by the widening, so a voxel entered just beyond the nearest hit so far is skipped, and the traversal
+//! ends only at one entered well beyond it.
 
-use glam::{BVec3A, Vec3, Vec3A};
+use glam::{Vec3, Vec3A};
 
 use super::build::{REFERENCE_SHARED, REFERENCE_TRIANGLE};
 use super::{LeafTriangle, Octree, RayScratch, CHILD_SIDE};
@@ -98,34 +99,26 @@ pub(super) fn clip_to_box(ray: &Ray, inv_dir: Vec3, min: Vec3, max: Vec3, t_max:
     (t_enter <= t_exit).then_some((t_enter, t_exit))
 }
 
-/// The bound on a computed crossing's error, relative to the crossing: 2^-22, four unit roundoffs, where its
-/// three roundings make at most 1.5 (the absolute floor only matters for results in the subnormal range).
-const CROSSING_RELATIVE: f32 = 1.0 / 4_194_304.0;
+/// The widening of an interval against a crossing, relative: 2^-20. A crossing's three roundings (`mid - o`,
+/// `1 / d` and the product) make at most 1.5 ulps of itself, and an interval's ends are crossings too, so this
+/// covers both with room.
+const WIDEN: f32 = 1.0 / 1_048_576.0;
 
-/// The bound on the error of crossings `t`, each component on its own; never infinite, so that `t - error` and
-/// `t + error` of an infinite `t` stay infinite instead of becoming NaN.
-#[inline(always)]
-fn crossing_error(t: Vec3A) -> Vec3A {
-    (t.abs() * CROSSING_RELATIVE).min(Vec3A::splat(f32::MAX)) + Vec3A::splat(f32::MIN_POSITIVE)
-}
-
-/// The ray's interval inside a box as [`clip_to_box`] computes it, widened by the crossings' error bound (and
-/// `t_max` by its own), so it contains the exact interval; `None` when even that is empty.
+/// The ray's interval inside a box as [`clip_to_box`] computes it, widened by its crossings' error bound (and
+/// `t_max` by its own), so it contains the exact interval; `None` when even that is empty. The entry and exit
+/// are each one of the crossings, so widening them by [`WIDEN`] covers their error.
 fn clip_widened(ray: &Ray, inv_dir: Vec3A, min: Vec3A, max: Vec3A, t_max: f32) -> Option<(f32, f32)> {
     let origin = Vec3A::from(ray.origin);
-    let direction = Vec3A::from(ray.direction);
-    let zero = direction.cmpeq(Vec3A::ZERO);
+    let zero = Vec3A::from(ray.direction).cmpeq(Vec3A::ZERO);
     if (zero & (origin.cmplt(min) | origin.cmpgt(max))).any() {
         return None;
     }
     let near = (min - origin) * inv_dir;
     let far = (max - origin) * inv_dir;
-    let (first, last) = (near.min(far), near.max(far));
-    let first = Vec3A::select(zero, Vec3A::NEG_INFINITY, first - crossing_error(first));
-    let last = Vec3A::select(zero, Vec3A::INFINITY, last + crossing_error(last));
-    let widened_max = t_max + (t_max * CROSSING_RELATIVE).min(f32::MAX);
-    let t_enter = first.max_element().max(0.0);
-    let t_exit = last.min_element().min(widened_max);
+    let first = Vec3A::select(zero, Vec3A::NEG_INFINITY, near.min(far));
+    let last = Vec3A::select(zero, Vec3A::INFINITY, near.max(far));
+    let t_enter = (first.max_element() * (1.0 - WIDEN) - f32::MIN_POSITIVE).max(0.0);
+    let t_exit = (last.min_element().min(t_max) * (1.0 + WIDEN) + f32::MIN_POSITIVE).min(f32::MAX);
     (t_enter <= t_exit).then_some((t_enter, t_exit))
 }
 
@@ -144,12 +137,13 @@ fn hit_slack(octree: &Octree, ray: &Ray) -> f32 {
     }
 }
 
-/// The relative part of the skip condition: the rounding of a hit's `t` to f32 and the f64 crossing's own
-/// error, for rays not within about 2^-26 radians of the triangle's plane.
-const HIT_RELATIVE: f32 = 1.0 / 1_048_576.0;
+/// The relative part of the skip condition: a voxel's entry's own error, the rounding of a hit's `t` to f32 and
+/// the f64 crossing's error, for rays not within about 2^-26 radians of the triangle's plane.
+const HIT_RELATIVE: f32 = 1.0 / 524_288.0;
 
-/// The most children a voxel expanded child by child can push.
-const CHILDREN: usize = 8;
+/// Beyond this relative distance past the nearest hit the traversal ends: the stack is in order of entry up to
+/// one widening per level (32 at most), which this covers.
+const END_RELATIVE: f32 = 1.0 / 4096.0;
 
 impl Octree {
     /// The nearest hit with `0 < t < t_max`, exactly as brute force would find it.
@@ -198,8 +192,10 @@ impl Octree {
         // with a lower triangle index still reaches the tie-break.
         let mut limit = t_max;
         let mut found = false;
-        // Voxels entered beyond this cannot hold a hit before the best one.
-        let mut beyond = f32::INFINITY;
+        // Voxels entered beyond this cannot hold a hit before the best one; nor can anything left on the stack
+        // once a voxel is entered beyond `done`, unless a voxel's children went on the stack out of order.
+        let (mut beyond, mut done) = (f32::INFINITY, f32::INFINITY);
+        let mut unordered = false;
 
         let stack = &mut scratch.stack;
         stack.clear();
@@ -212,9 +208,13 @@ impl Octree {
             half: (self.bounds.extent() * 0.5).into(),
         });
         while let Some(voxel) = next.take().or_else(|| stack.pop()) {
-            // Not a `break`: widened intervals of neighbouring voxels overlap, so the stack is in entry order
-            // only up to the widening.
+            // Widened intervals of neighbouring voxels overlap, so the stack is in entry order only up to the
+            // widening: a voxel just beyond the hit is skipped, one well beyond it ends the traversal (if no
+            // voxel's children were pushed unordered).
             if voxel.t_enter > beyond {
+                if voxel.t_enter > done && !unordered {
+                    break;
+                }
                 continue;
             }
             scratch.stats.voxels_visited += 1;
@@ -237,19 +237,21 @@ impl Octree {
                             }
                             limit = t.next_up();
                             beyond = t + t * HIT_RELATIVE + slack;
+                            done = t + t * END_RELATIVE + slack;
                         }
                     }
                 }
                 continue;
             }
 
-            // Each mid plane's crossing, with its error bound; a plane counts as crossed when its crossing,
-            // widened by the bound, meets the voxel's interval.
+            // Each mid plane's crossing. The voxel's interval (itself made of earlier crossings) is widened by
+            // `WIDEN` before they are compared: a plane counts as crossed if it may be, and the widening, a
+            // multiplication of the interval alone, runs while the crossings are being computed.
             let plane_t = (voxel.center - origin) * inv_dir;
-            let error = crossing_error(plane_t);
-            let (enter, exit) = (Vec3A::splat(voxel.t_enter), Vec3A::splat(voxel.t_exit));
-            let crossed = !zero & (plane_t - error).cmple(exit) & (plane_t + error).cmpge(enter);
-            let past = (plane_t + error).cmplt(enter);
+            let lowest = Vec3A::splat(voxel.t_enter * (1.0 - WIDEN) - f32::MIN_POSITIVE);
+            let highest = Vec3A::splat(voxel.t_exit * (1.0 + WIDEN) + f32::MIN_POSITIVE);
+            let crossed = !zero & plane_t.cmple(highest) & plane_t.cmpge(lowest);
+            let past = plane_t.cmplt(lowest);
             let above_when_still = origin.cmpge(voxel.center);
             let first = ((zero & above_when_still) | (!zero & !(past ^ positive))).bitmask();
             // Crossings outside the voxel move to infinity and sort last; `count` says how many are real.
@@ -257,12 +259,24 @@ impl Octree {
             let count = crossed.bitmask().count_ones() as usize;
             let mut crossings = [(crossing_t.x, 1u32), (crossing_t.y, 2), (crossing_t.z, 4)];
             sort3(&mut crossings);
-            let sorted = Vec3A::new(crossings[0].0, crossings[1].0, crossings[2].0);
-            let sorted_error = crossing_error(sorted);
-            let (lower, upper) = (sorted - sorted_error, sorted + sorted_error);
-            let overlapping = (count >= 2 && upper.x >= lower.y) | (count >= 3 && upper.y >= lower.z);
+            // Two crossings closer than their errors: the order of the children between them is not known.
+            let close = |a: f32, b: f32| b - a <= (a.abs() + b.abs()) * WIDEN;
+            let overlapping = (count >= 2 && close(crossings[0].0, crossings[1].0))
+                | (count >= 3 && close(crossings[1].0, crossings[2].0));
             if overlapping || (!zero & plane_t.is_nan_mask()).any() {
-                next = self.expand_every_child(&voxel, node, plane_t, error, positive, zero, above_when_still, stack);
+                // Rare: every occupied child, each over the whole interval. Each then sorts out its own
+                // planes, and those the ray misses cost a few compares; but the stack is no longer in order
+                // of entry, so from here on the traversal does not end early.
+                unordered = true;
+                let half = voxel.half * 0.5;
+                for child in (0..8).rev().filter(|&child| node.child_occupied(child)) {
+                    stack.push(Pending {
+                        node: node.first + child,
+                        center: voxel.center + CHILD_SIDE[child as usize] * half,
+                        half,
+                        ..voxel
+                    });
+                }
                 continue;
             }
 
@@ -278,10 +292,10 @@ impl Octree {
             for k in (1..=count).rev() {
                 let child = children[k];
                 if node.child_occupied(child) {
-                    let t_exit = if k == count { voxel.t_exit } else { upper[k].min(voxel.t_exit) };
+                    let t_exit = if k == count { voxel.t_exit } else { crossings[k].0 };
                     stack.push(Pending {
                         node: node.first + child,
-                        t_enter: lower[k - 1].max(voxel.t_enter),
+                        t_enter: crossings[k - 1].0,
                         t_exit,
                         center: child_center(child),
                         half,
@@ -289,7 +303,7 @@ impl Octree {
                 }
             }
             if node.child_occupied(first) {
-                let t_exit = if count == 0 { voxel.t_exit } else { upper[0].min(voxel.t_exit) };
+                let t_exit = if count == 0 { voxel.t_exit } else { crossings[0].0 };
                 next = Some(Pending {
                     node: node.first + first,
                     t_enter: voxel.t_enter,
@@ -300,78 +314,6 @@ impl Octree {
             }
         }
         found.then_some(best)
-    }
-
-    /// The slow path for a voxel whose crossings are too close to order: each occupied child's widened
-    /// interval from the half-spaces it lies in (before a plane: up to its crossing plus the error; after it:
-    /// from its crossing minus the error), and every child whose interval is not empty, in order of entry. The
-    /// first is returned to be visited next, the others are pushed.
-    #[allow(clippy::too_many_arguments)]
-    #[cold]
-    fn expand_every_child(
-        &self,
-        voxel: &Pending,
-        node: super::Node,
-        plane_t: Vec3A,
-        error: Vec3A,
-        positive: BVec3A,
-        zero: BVec3A,
-        above_when_still: BVec3A,
-        stack: &mut Vec<Pending>,
-    ) -> Option<Pending> {
-        let mut found = [(0.0f32, 0.0f32, 0u32); CHILDREN];
-        let mut count = 0;
-        let (positive, zero, above) = (positive.bitmask(), zero.bitmask(), above_when_still.bitmask());
-        for child in 0..CHILDREN as u32 {
-            if !node.child_occupied(child) {
-                continue;
-            }
-            let (mut enter, mut exit) = (voxel.t_enter, voxel.t_exit);
-            let mut possible = true;
-            for axis in 0..3 {
-                let bit = 1 << axis;
-                let upper_half = child & bit != 0;
-                if zero & bit != 0 {
-                    possible &= upper_half == (above & bit != 0);
-                    continue;
-                }
-                let (t, e) = (plane_t[axis], error[axis]);
-                if t.is_nan() {
-                    continue;
-                }
-                // The half before the plane is the lower one for a positive direction.
-                if upper_half == (positive & bit == 0) {
-                    exit = exit.min(t + e);
-                } else {
-                    enter = enter.max(t - e);
-                }
-            }
-            if possible && enter <= exit {
-                found[count] = (enter, exit, child);
-                count += 1;
-            }
-        }
-        let found = &mut found[..count];
-        // Insertion sort by entry: at most 8, and this path is rare.
-        for i in 1..found.len() {
-            let mut j = i;
-            while j > 0 && found[j].0 < found[j - 1].0 {
-                found.swap(j, j - 1);
-                j -= 1;
-            }
-        }
-        let half = voxel.half * 0.5;
-        let pending = |&(t_enter, t_exit, child): &(f32, f32, u32)| Pending {
-            node: node.first + child,
-            t_enter,
-            t_exit,
-            center: voxel.center + CHILD_SIDE[(child & 7) as usize] * half,
-            half,
-        };
-        for entry in found.iter().skip(1).rev() {
-            stack.push(pending(entry));
-        }
-        found.first().map(pending)
     }
 }
 
