@@ -17,6 +17,8 @@
 //! sits whole in one leaf. Without an explicit `max_depth` the limit is the depth at which a voxel is as small
 //! as the median triangle (its bounding box's largest side), at least [`DEFAULT_DEPTH`] and at most
 //! [`DEPTH_LIMIT`]; splitting still stops at `leaf_threshold` triangles, so only crowded voxels go that deep.
+//! Whatever the limit, a voxel is not split once it is only a few ulps of its own coordinates wide (far from the
+//! origin, where f32 cannot place its children's planes apart).
 //!
 //! The build is sequential and visits children in a fixed order, so the same triangles give the same tree,
 //! byte for byte, on any machine and thread count.
@@ -79,6 +81,10 @@ pub const DEPTH_LIMIT: u32 = 32;
 /// The least depth limit the adaptive rule gives: the leaf-threshold by depth table of BENCHMARKS.md favours it
 /// for single models, whose triangles are large against their extent.
 pub const DEFAULT_DEPTH: u32 = 10;
+
+/// The smallest half-size a voxel is split at, relative to its coordinates: 2^-21, 4 ulps of f32, so that its
+/// children's planes stay distinct numbers.
+const FINEST_RELATIVE: f32 = 1.0 / 2_097_152.0;
 
 /// The seed traversal's step past a voxel wall, relative to the root's largest extent.
 const SEED_STEP_RELATIVE: f32 = 1e-5;
@@ -293,7 +299,10 @@ fn mark_shared_references(references: &mut [u32], triangle_count: usize) {
 impl Builder<'_> {
     fn subdivide(&mut self, node: usize, voxel: Voxel, triangles: Vec<u32>, depth: u32) {
         self.depth = self.depth.max(depth);
-        if triangles.len() <= self.leaf_threshold as usize || depth >= self.depth_limit {
+        // A voxel only a few ulps of its own coordinates wide cannot be split: its children's planes would
+        // round onto each other.
+        let too_fine = voxel.half.min_element() <= voxel.center.abs().max_element() * FINEST_RELATIVE;
+        if triangles.len() <= self.leaf_threshold as usize || depth >= self.depth_limit || too_fine {
             self.make_leaf(node, &triangles);
             return;
         }
