@@ -82,9 +82,9 @@ pub const DEPTH_LIMIT: u32 = 32;
 /// for single models, whose triangles are large against their extent.
 pub const DEFAULT_DEPTH: u32 = 10;
 
-/// The smallest half-size a voxel is split at, relative to its coordinates: 2^-21, 4 ulps of f32, so that its
+/// The smallest half-size a voxel is split at, relative to its coordinates: 2^-22, at least 2 ulps of f32, so that its
 /// children's planes stay distinct numbers.
-const FINEST_RELATIVE: f32 = 1.0 / 2_097_152.0;
+const FINEST_RELATIVE: f32 = 1.0 / 4_194_304.0;
 
 /// The seed traversal's step past a voxel wall, relative to the root's largest extent.
 const SEED_STEP_RELATIVE: f32 = 1e-5;
