@@ -259,7 +259,7 @@ fn floor_caustic(prepared: &PreparedScene, x: f32, y: f32) -> f64 {
     let Some(hit) = prepared.octree().nearest_robust(&ray, f32::INFINITY, &mut scratch) else { return f64::NAN };
     let Some(triangle) = prepared.scene().triangles.get(hit.triangle as usize) else { return f64::NAN };
     let front = SurfaceNormals::at(triangle, hit.u, hit.v, ray.direction).front;
-    f64::from(prepared.caustics().irradiance(hit.triangle, hit.u, hit.v, front).x)
+    f64::from(prepared.caustics().irradiance(hit.triangle, hit.u.into(), hit.v.into(), front).x)
 }
 
 /// The mirror of the pointwise check (x = -1, y in [-1, 1], z in [0, 3]) as `ny` x `nz` cells, over one large

@@ -25,7 +25,7 @@ fn caustic_at(prepared: &PreparedScene, point: Vec3, towards: Vec3) -> f32 {
     let Some(hit) = prepared.octree().nearest_robust(&ray, f32::INFINITY, &mut scratch) else { panic!("no hit") };
     let Some(triangle) = prepared.scene().triangles.get(hit.triangle as usize) else { panic!("no triangle") };
     let front = SurfaceNormals::at(triangle, hit.u, hit.v, ray.direction).front;
-    prepared.caustics().irradiance(hit.triangle, hit.u, hit.v, front).x
+    prepared.caustics().irradiance(hit.triangle, hit.u.into(), hit.v.into(), front).x
 }
 
 /// The whole image as one tile.

@@ -86,6 +86,17 @@ impl SurfacePoint {
             .unwrap_or_else(|| SurfacePoint::from_barycentrics(corners, u, v))
     }
 
+    /// The point's barycentric weights of the second and third of `corners` (of the triangle it lies on), in
+    /// f64: on a large triangle the hit's own f32 weights place it only to 2^-24 of the triangle's size (6
+    /// thousandths on a floor 10^5 wide), these to the point's own precision.
+    pub fn barycentrics(&self, corners: &[Vec3; 3]) -> (f64, f64) {
+        let [a, b, c] = corners.map(|p| p.as_dvec3());
+        let (e1, e2, offset) = (b - a, c - a, self.point.as_dvec3() - a);
+        let normal = e1.cross(e2);
+        let squared = normal.length_squared();
+        (offset.cross(e2).dot(normal) / squared, e1.cross(offset).dot(normal) / squared)
+    }
+
     /// Where a ray leaving the point towards `direction` starts: moved along the unit geometric `normal` by the
     /// error bound's projection on it, to the side `direction` goes, then each coordinate rounded one more ulp
     /// away from the point so that the move is not lost to rounding.

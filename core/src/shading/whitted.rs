@@ -107,7 +107,8 @@ impl<'a> Whitted<'a> {
         colour += self.direct(&surface, view, material, scratch, rays);
         if let Some(caustics) = self.caustics {
             if material.kd != Vec3::ZERO {
-                colour += material.kd * caustics.irradiance(hit.triangle, hit.u, hit.v, surface.normals.front);
+                let (u, v) = surface.at.barycentrics(&triangle.positions);
+                colour += material.kd * caustics.irradiance(hit.triangle, u, v, surface.normals.front);
             }
         }
         if depth >= self.settings.max_depth {
