@@ -8,8 +8,8 @@
 //! hit point, [`crate::geometry::SurfacePoint::barycentrics`]).
 //!
 //! Each receiver has a quadtree over those bounds: a cell holding more than [`LEAF_TRIANGLES`] caustic triangles
-//! is split in four (down to [`MAX_DEPTH`] levels, and while splitting separates them), each caustic triangle
-//! listed in every leaf it overlaps. A lookup walks down to the leaf holding the point and tests its few
+//! is split in four (down to [`MAX_DEPTH`] levels, and while a split separates them without more than doubling
+//! their references), each caustic triangle listed in every leaf it overlaps. A lookup walks down to the leaf holding the point and tests its few
 //! triangles, however many the receiver holds and however unevenly they are spread (a focused spot of tiny
 //! triangles beside a few huge dim ones fanned out across a large floor), and allocates nothing.
 
@@ -76,11 +76,11 @@ pub(crate) struct ReceivedCaustic {
 }
 
 /// A quadtree cell holding more caustic triangles than this is split.
-pub const LEAF_TRIANGLES: usize = 8;
+pub const LEAF_TRIANGLES: usize = 4;
 /// The deepest a receiver's quadtree goes: cells of 2^-24 of the caustics' bounds.
 pub const MAX_DEPTH: u32 = 24;
 /// A cap on the references one receiver's quadtree may make, per caustic triangle, so that overlapping huge
-/// triangles cannot make it grow as 4^depth.
+/// triangles cannot make it grow as 4^depth (a split is also not made when it would more than double them).
 const REFERENCES_PER_TRIANGLE: usize = 256;
 
 /// Every receiver's caustic triangles, and what the pass that made them did.
@@ -185,6 +185,9 @@ impl CausticMap {
                 .collect();
             let references: usize = children.iter().map(|(_, held)| held.len()).sum();
             let separates = children.iter().any(|(_, held)| held.len() < inside.len());
+            // A split that makes more than twice the references mostly copies triangles larger than its cells
+            // (a fan around a shared corner, which no split below the fan's size separates).
+            let separates = separates && references <= 2 * inside.len();
             if separates && references <= *budget {
                 *budget -= references;
                 let first = self.nodes.len();

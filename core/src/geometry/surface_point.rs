@@ -52,20 +52,22 @@ impl SurfacePoint {
     pub fn on_plane(origin: Vec3, direction: Vec3, corners: &[Vec3; 3]) -> Option<SurfacePoint> {
         let (o, d) = (origin.as_dvec3(), direction.as_dvec3());
         let [a, b, c] = corners.map(|p| p.as_dvec3());
-        let normal = (b - a).cross(c - a);
+        let (e1, e2) = (b - a, c - a);
+        let normal = e1.cross(e2);
         let to_corner = a - o;
-        let along = normal.dot(d);
-        let t = normal.dot(to_corner) / along;
+        let inverse = 1.0 / normal.dot(d);
+        let t = normal.dot(to_corner) * inverse;
         if !t.is_finite() {
             return None;
         }
-        let point = o + d * t;
+        let travel = d * t;
+        let point = o + travel;
         // The cross product's components err by a few ulps of the products they are made of, bounded by the
         // edges' lengths; the dot products by a few ulps of their terms.
-        let edges = (b - a).abs().max_element() * (c - a).abs().max_element() * 2.0;
+        let edges = e1.abs().max_element() * e2.abs().max_element() * 2.0;
         let t_error =
-            F64_ERROR * edges * (to_corner.abs().element_sum() + t.abs() * d.abs().element_sum()) / along.abs();
-        let error = d.abs() * t_error + (o.abs() + (d * t).abs()) * F64_ERROR;
+            F64_ERROR * edges * (to_corner.abs().element_sum() + t.abs() * d.abs().element_sum()) * inverse.abs();
+        let error = d.abs() * t_error + (o.abs() + travel.abs()) * F64_ERROR;
         point.is_finite().then(|| SurfacePoint::from_f64(point, error))
     }
 
