@@ -133,13 +133,13 @@ impl WatertightRay {
         let normal = DVec3::new(xy - xz, yz - zx, xy2 - yx);
         let scale = DVec3::new(xy.abs() + xz.abs(), yz.abs() + zx.abs(), xy2.abs() + yx.abs());
         let to_corner = a - self.start;
-        let along = dot(normal, self.direction);
-        let t = dot(normal, to_corner) / along;
+        let inverse = 1.0 / dot(normal, self.direction);
+        let t = dot(normal, to_corner) * inverse;
         if !t.is_finite() {
             return None;
         }
         let bound =
-            CROSSING_ERROR * (dot(scale, to_corner.abs()) + t.abs() * dot(scale, self.direction.abs())) / along.abs();
+            CROSSING_ERROR * (dot(scale, to_corner.abs()) + t.abs() * dot(scale, self.direction.abs())) * inverse.abs();
         (t > bound).then_some(t)
     }
 }
