@@ -129,7 +129,7 @@ fn split_rays(triangles: &[[Vec3; 3]]) -> Vec<LocalRay> {
             origin = c;
         }
         let mut dir = rng.direction();
-        if rng.next_u64() % 2 == 0 {
+        if rng.next_u64().is_multiple_of(2) {
             for axis in 0..=pinned.min(1) {
                 dir[axis] = 0.0;
             }

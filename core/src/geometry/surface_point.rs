@@ -6,8 +6,9 @@
 //! wall or the floor under an object standing on it).
 //!
 //! # Which point
-//! pbrt forms the point from the hit's barycentrics, `b0 p0 + b1 p1 + b2 p2`, with the bound `gamma(7) (|b0 p0|
-//! + |b1 p1| + |b2 p2|)` ([`SurfacePoint::from_barycentrics`]). That bound follows the corners' coordinates: on
+//! pbrt forms the point from the hit's barycentrics, `b0 p0 + b1 p1 + b2 p2`, with the bound
+//! `gamma(7) (|b0 p0| + |b1 p1| + |b2 p2|)` ([`SurfacePoint::from_barycentrics`]), which covers the
+//! interpolation's rounding but not the error of the weights themselves. It follows the corners' coordinates: on
 //! a floor 10^5 wide seen near its middle it is 10^-2 in the floor's plane, a noticeable shift of a contact
 //! shadow against a 1-unit object (only the off-plane part, which is small, moves the ray's start). So the
 //! renderer takes the ray's crossing of the triangle's plane instead, computed in f64 and rounded once to f32
