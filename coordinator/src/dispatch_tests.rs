@@ -278,6 +278,19 @@ async fn only_the_last_results_stay_in_memory_and_older_ones_expire_without_a_st
     }
 }
 
+/// Up to 8 leases for `worker`, waiting until a resumed job has its scene prepared again and is runnable.
+async fn leases_once_runnable(farm: &Arc<Farm>, worker: WorkerId) -> LeaseResponse {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        let grant = lease(farm, worker, 8);
+        if !grant.leases.is_empty() {
+            return grant;
+        }
+        assert!(Instant::now() < deadline, "the resumed job never became runnable");
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+}
+
 /// A fresh directory for a store.
 fn data_dir(name: &str) -> std::path::PathBuf {
     let dir = std::env::temp_dir().join(format!("farm-dispatch-{}-{name}", std::process::id()));
@@ -317,15 +330,7 @@ async fn a_restarted_farm_resumes_its_job_with_only_the_missing_tiles_and_serves
     assert!(file == first_file, "the stored file is the one served before");
     farm.resume();
     let ([a], _events) = join::<1>(&farm);
-    let deadline = Instant::now() + Duration::from_secs(10);
-    let grant = loop {
-        let grant = lease(&farm, a, 8);
-        if !grant.leases.is_empty() {
-            break grant;
-        }
-        assert!(Instant::now() < deadline, "the resumed job never became runnable");
-        tokio::time::sleep(Duration::from_millis(10)).await;
-    };
+    let grant = leases_once_runnable(&farm, a).await;
     assert_eq!(grant.leases.len(), 3, "only the missing tiles: {grant:?}");
     assert!(grant.leases.iter().all(|lease| lease.tile != done_tile && lease.job_id == 2));
     let results = grant.leases.iter().map(|lease| TileResult { job_id: 2, ..result(lease.tile, 1, 6) }).collect();
@@ -386,15 +391,7 @@ async fn a_job_another_renderer_began_starts_over_and_one_whose_settings_it_cann
     }
     farm.resume();
     let ([a], _events) = join::<1>(&farm);
-    let deadline = Instant::now() + Duration::from_secs(10);
-    let grant = loop {
-        let grant = lease(&farm, a, 8);
-        if !grant.leases.is_empty() {
-            break grant;
-        }
-        assert!(Instant::now() < deadline, "the restarted job never became runnable");
-        tokio::time::sleep(Duration::from_millis(10)).await;
-    };
+    let grant = leases_once_runnable(&farm, a).await;
     assert_eq!(grant.leases.len(), 4, "every tile again: {grant:?}");
     complete(&farm, a, grant.leases.iter().map(|lease| result(lease.tile, 1, 6)).collect()).await;
     finished(&farm, 1).await;
