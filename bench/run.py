@@ -7,7 +7,7 @@
 It builds the release binaries and examples it drives (`cargo build --release --locked -p farm-core
 -p farm-coordinator -p farm-worker --bins --examples`), makes the peer's venv `.peers` when it is missing
 (`python3 -m venv .peers && .peers/bin/pip install embreex numpy matplotlib`: Embree 4 for table 1, numpy for
-raykit's rays, matplotlib for the plots), then measures tables 1 to 8 in that order. Ray files, images and the raw
+raykit's rays, matplotlib for the plots), then measures tables 1 to 11 in that order. Ray files, images and the raw
 results go to bench-out/ (ray files are seeded and kept between runs; `--fresh` removes bench-out/ first).
 bench/long-runs.md, the runs too long for this command, is included verbatim under its own heading.
 """
@@ -24,6 +24,7 @@ import time
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import common  # noqa: E402
+import tables_far  # noqa: E402
 import tables_farm  # noqa: E402
 import tables_rays  # noqa: E402
 import tables_render  # noqa: E402
@@ -44,9 +45,12 @@ TABLES = [
     ("precision", tables_rays.precision),
     ("farm", tables_farm.farm_table),
     ("render_throughput", tables_render.render_throughput),
+    ("far_rays", tables_far.far_rays),
+    ("hard_cases", tables_far.hard_cases),
+    ("far_renders", tables_far.far_renders),
 ]
 ORDER = ["triangle_tests", "traversals", "octree_parameters", "anti_aliasing", "caustic_errors", "caustic_passes",
-         "precision", "farm", "scaling", "render_throughput"]
+         "precision", "farm", "scaling", "render_throughput", "far_rays", "hard_cases", "far_renders"]
 
 
 def log(message):

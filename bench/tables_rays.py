@@ -119,7 +119,7 @@ def traversals():
                "the ray meets, the reference of `core/tests/octree_exact.rs`). Random rays as raykit's (seed 1), "
                "primary rays as raykit's camera; \"wrong\" is another triangle or another `t` bit pattern than brute "
                "force's, \"missed\" no hit where brute force has one. The translated rows move the model by (1.5e5, "
-               "1.5e5, 1.5e5): there the culling boxes cover the whole mesh, so brute force is slow."]
+               "1.5e5, 1.5e5) in f32."]
     runs = [("fandisk", "random", 100_000, 0), ("fandisk", "primary", 99_856, 0), ("suzanne", "random", 100_000, 0),
             ("stanford-bunny", "random", 10_000, 0), ("fandisk", "random", 5_000, 150_000),
             ("fandisk", "primary", 4_900, 150_000)]
@@ -140,15 +140,13 @@ def traversals():
                    f"{seed_errors}, at {min(ratio):.2f}x to {max(ratio):.2f}x the robust one's speed (it descends "
                    "from the root after every step). The robust traversal is the default: never wrong, and faster.")
     far = [r for r in data if r["offset"] != 0]
-    near = [r for r in data if r["offset"] == 0 and r["model"] == "fandisk"]
-    if far and near:
-        slow = near[0]["robust_mrays_per_s"] / far[0]["robust_mrays_per_s"]
-        t.notes.append(f"**Far from the origin the octree stops paying**: fandisk moved by 1.5e5 traces {slow:.0f}x "
-                       f"slower than at the origin, the robust traversal only {far[0]['robust_mrays_per_s'] / far[0]['brute_mrays_per_s']:.1f}x "
-                       f"faster than brute force and the seed's {far[0]['seed_mrays_per_s'] / far[0]['brute_mrays_per_s']:.2f}x. "
-                       "The likely cause (not profiled): voxels are grown by a rounding-error margin of 2^-17 of the "
-                       "largest coordinate (octree/build.rs), about 1.1 units at 1.5e5, wider than the leaves of this "
-                       "5-unit mesh, so each leaf holds a large share of its triangles.")
+    near = {(r["model"], r["kind"]): r for r in data if r["offset"] == 0}
+    for r in far:
+        base = near.get((r["model"], r["kind"]))
+        if base:
+            t.notes.append(f"{r['model']} {r['kind']} moved by {r['offset']:g} (f32 coordinates, a step of 0.016 "
+                           f"there): the robust traversal at {r['robust_mrays_per_s'] / base['robust_mrays_per_s']:.2f}x "
+                           "its speed at the origin (table 9 for meshes moved by 1e5 in their OBJ files).")
     t.data = {"rows": data}
     return t.done()
 
@@ -187,44 +185,49 @@ def octree_parameters():
 
 
 def precision():
-    """Table 6: f32 hit points against an f64 recomputation, near and far from the origin."""
-    t = Table("precision", "6. Precision: f32 hit points against an f64 recomputation",
-              ["measured", "scene", "hits", "point", "error median / p99 / max (ulps)",
-               "off the plane median / p99 / max (ulps)", "largest off-plane / shader offset", "cost ns per hit",
-               "command"])
-    t.intro = ["`core/examples/precision_bench.rs`, one thread, random rays (raykit's kind; 2*10^5, or 2*10^4 far from the origin, where tracing is slow: table 2). For each hit the "
-               "plane's `t` and the point `origin + t * direction` are recomputed in f64 from the same f32 triangle "
-               "and ray (exact at f32's scale). Errors are in ulps of the point's largest coordinate; \"off the "
-               "plane\" is the distance from the triangle's plane, what decides self-intersection; the shader's "
-               "offset is 256 ulps of the triangle's largest corner coordinate (shading/offset.rs). Costs are per "
-               "hit, against the traversal's time per ray in the last column's row."]
+    """Table 6: the hit points' error bounds, the offsets of the rays leaving them, and their cost per hit."""
+    t = Table("precision", "6. Precision: hit points, their error bounds and the offsets of the rays leaving them",
+              ["measured", "scene", "hits", "point", "error median / p99 / max (ulps)", "bound median / p99 / max (ulps)",
+               "hits whose error exceeds the bound", "offset off the plane median / p99 / max (ulps)",
+               "cost ns per hit", "command"])
+    t.intro = ["`core/examples/precision_bench.rs`, one thread, random rays (raykit's kind; 2*10^5). For each hit two "
+               "points and their per-coordinate error bounds (`core/src/geometry/surface_point.rs`) are compared with "
+               "the hit recomputed in f64 (the ray against the triangle's plane, exact at f32's scale): the "
+               "renderer's, the plane crossing in f64 rounded to f32 (bound: half an ulp of each coordinate and the "
+               "f64 computation's error), and pbrt-v4's barycentric point (bound `gamma(7)` of the corners' weighted "
+               "magnitudes, which covers its interpolation but not the error of the f32 weights it is given). Errors "
+               "and bounds are in ulps of the point's largest coordinate; the offset is how far the spawned ray's "
+               "origin sits off the triangle's plane (the bound's projection on the normal, rounded away). The cost "
+               "is per hit of forming the point and one ray's origin: the renderer's, against the barycentric point "
+               "with the previous offset of 256 ulps of the triangle's largest corner coordinate."]
     data = []
-    for name, offset, n in [("fandisk", 0, 200_000), ("stanford-bunny", 0, 200_000), ("fandisk", 150_000, 20_000)]:
+    for name, offset, n in [("fandisk", 0, 200_000), ("stanford-bunny", 0, 200_000), ("fandisk", 150_000, 200_000)]:
         cmd = [os.path.join(EXAMPLES, "precision_bench"), model(name), "--rays", n, "--offset", offset]
         r = run_json(cmd)
         data.append(r)
         where = name if offset == 0 else f"{name} moved by {offset:g}"
-        for key, label, cost in [("barycentric", "f32, barycentric (the shader's)", r["barycentric_ns_per_hit"]),
-                                 ("along_ray", "f32, origin + t * direction", None),
-                                 ("f32_reprojection", "f32 re-projected onto the plane", r["f32_reprojection_ns_per_hit"]),
-                                 ("f64_refinement", "f64 recomputed, rounded to f32", r["f64_refinement_ns_per_hit"])]:
+        for key, label, cost in [("plane", "plane crossing, f64 (the renderer's)", r["bounded_ns_per_hit"]),
+                                 ("barycentric", "barycentric, f32 (pbrt-v4's)", r["old_ns_per_hit"])]:
             e = r[key]
-            t.row("hit point error", where, r["hits"], label,
-                  f"{e['point_median_ulps']:.2f} / {e['point_p99_ulps']:.1f} / {e['point_max_ulps']:.1f}",
-                  f"{e['plane_median_ulps']:.2f} / {e['plane_p99_ulps']:.1f} / {e['plane_max_ulps']:.1f}",
-                  f"{e['plane_max_of_offset']:.4f}", "-" if cost is None else f"{cost:.1f} (trace {r['trace_ns_per_ray']:.0f} per ray)",
+            t.row("hit point error, bound, offset", where, r["hits"], label,
+                  f"{e['error_median_ulps']:.2f} / {e['error_p99_ulps']:.2f} / {e['error_max_ulps']:.2f}",
+                  f"{e['bound_median_ulps']:.2f} / {e['bound_p99_ulps']:.2f} / {e['bound_max_ulps']:.2f}",
+                  e["violations"],
+                  f"{e['offset_median_ulps']:.2f} / {e['offset_p99_ulps']:.2f} / {e['offset_max_ulps']:.2f}",
+                  f"{cost:.1f} (trace {r['trace_ns_per_ray']:.0f} per ray)" + ("" if key == "plane" else
+                                                                                ", with the 256-ulp offset"),
                   code(cmd))
-    worst = max(r["barycentric"]["plane_max_of_offset"] for r in data)
-    refine = max(r["f64_refinement_ns_per_hit"] for r in data)
-    trace = min(r["trace_ns_per_ray"] for r in data)
-    point = max(r["barycentric"]["point_max_ulps"] for r in data)
-    t.notes.append(f"The shader's f32 points are at most {point:.1f} ulps from the exact point and lie off their "
-                   f"plane by at most {worst:.4f} of the ray offset (256 ulps), near the origin and at 1.5e5"
-                   + (": the offset covers the error many times over. " if worst < 0.1 else ". ")
-                   + f"Doing better costs at most {refine:.1f} ns per hit for the f64 recomputation (error 0.5 ulp, "
-                   f"the best an f32 can hold), against at least {trace:.0f} ns to trace a ray; the f32 re-projection "
-                   "is as dear and moves grazing points far along the ray. The renderer keeps its f32 points: the "
-                   "offset, not the point, is what keeps a secondary ray off its surface.")
+    violations = sum(r["plane"]["violations"] for r in data)
+    extra = [r["bounded_ns_per_hit"] - r["old_ns_per_hit"] for r in data]
+    t.notes.append(f"The renderer's points are within their bounds on every hit ({violations} exceed them) and at most "
+                   f"{max(r['plane']['error_max_ulps'] for r in data):.2f} ulps from the exact point; the rays leaving "
+                   f"them start at most {max(r['plane']['offset_max_ulps'] for r in data):.1f} ulps off the plane, "
+                   "against 256 ulps of the largest corner coordinate before (the shadows' contact and thin walls "
+                   "of table 11 and `core/tests/precision_offsets.rs`).")
+    t.notes.append(f"Carrying the bounds costs {min(extra):.0f} to {max(extra):.0f} ns more per hit than the "
+                   "barycentric point and the fixed offset, against "
+                   f"{min(r['trace_ns_per_ray'] for r in data):.0f} to {max(r['trace_ns_per_ray'] for r in data):.0f} ns "
+                   "to trace a ray here.")
     t.data = {"rows": data}
     return t.done()
 

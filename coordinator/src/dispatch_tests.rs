@@ -278,6 +278,19 @@ async fn only_the_last_results_stay_in_memory_and_older_ones_expire_without_a_st
     }
 }
 
+/// Up to 8 leases for `worker`, waiting until a resumed job has its scene prepared again and is runnable.
+async fn leases_once_runnable(farm: &Arc<Farm>, worker: WorkerId) -> LeaseResponse {
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        let grant = lease(farm, worker, 8);
+        if !grant.leases.is_empty() {
+            return grant;
+        }
+        assert!(Instant::now() < deadline, "the resumed job never became runnable");
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+}
+
 /// A fresh directory for a store.
 fn data_dir(name: &str) -> std::path::PathBuf {
     let dir = std::env::temp_dir().join(format!("farm-dispatch-{}-{name}", std::process::id()));
@@ -317,15 +330,7 @@ async fn a_restarted_farm_resumes_its_job_with_only_the_missing_tiles_and_serves
     assert!(file == first_file, "the stored file is the one served before");
     farm.resume();
     let ([a], _events) = join::<1>(&farm);
-    let deadline = Instant::now() + Duration::from_secs(10);
-    let grant = loop {
-        let grant = lease(&farm, a, 8);
-        if !grant.leases.is_empty() {
-            break grant;
-        }
-        assert!(Instant::now() < deadline, "the resumed job never became runnable");
-        tokio::time::sleep(Duration::from_millis(10)).await;
-    };
+    let grant = leases_once_runnable(&farm, a).await;
     assert_eq!(grant.leases.len(), 3, "only the missing tiles: {grant:?}");
     assert!(grant.leases.iter().all(|lease| lease.tile != done_tile && lease.job_id == 2));
     let results = grant.leases.iter().map(|lease| TileResult { job_id: 2, ..result(lease.tile, 1, 6) }).collect();
@@ -337,5 +342,61 @@ async fn a_restarted_farm_resumes_its_job_with_only_the_missing_tiles_and_serves
     let third = farm.submit(spec(), bundle()).await.unwrap_or_else(|error| panic!("{error}")).job_id;
     assert_eq!(third, 3, "ids go on from the stored ones");
     farm.close();
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[tokio::test]
+async fn a_job_another_renderer_began_starts_over_and_one_whose_settings_it_cannot_read_fails_with_the_reason() {
+    let dir = data_dir("renderer");
+    let config = CoordinatorConfig { data_dir: Some(dir.clone()), ..CoordinatorConfig::default() };
+    let open = || Farm::open(config.clone()).unwrap_or_else(|error| panic!("opening the store: {error}"));
+    {
+        let farm = open();
+        farm.resume();
+        for expected in [1, 2] {
+            let id = farm.submit(spec(), bundle()).await.unwrap_or_else(|error| panic!("{error}")).job_id;
+            assert_eq!(id, expected);
+        }
+        let ([a], _events) = join::<1>(&farm);
+        let grant = lease(&farm, a, 2);
+        assert!(grant.leases.iter().all(|lease| lease.job_id == 1));
+        complete(&farm, a, grant.leases.iter().map(|lease| result(lease.tile, 1, 6)).collect()).await;
+        std::mem::forget(farm);
+    }
+    // As if renderer 0.1.0 had begun both jobs; job 2's settings are in a layout this renderer does not read.
+    let database = rusqlite::Connection::open(dir.join(crate::store::sqlite::DATABASE_FILE))
+        .unwrap_or_else(|error| panic!("{error}"));
+    let edit = |sql: &str| database.execute(sql, []).unwrap_or_else(|error| panic!("{sql}: {error}"));
+    edit("UPDATE jobs SET renderer = '0.1.0'");
+    edit("UPDATE jobs SET settings = x'ff' WHERE id = 2");
+    drop(database);
+
+    let farm = open();
+    {
+        let state = farm.lock();
+        assert_eq!(state.jobs[&1].done, 0, "the other renderer's two tiles are not used");
+        assert!(!state.jobs.contains_key(&2), "job 2 cannot be laid out again");
+    }
+    // The failure is committed in the background.
+    let reread = crate::store::SqliteStore::open(&dir).unwrap_or_else(|error| panic!("{error}"));
+    let stored = || crate::store::JobStore::jobs(&reread).unwrap_or_else(|error| panic!("{error}"));
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while stored()[1].record.state != JobState::Failed {
+        assert!(Instant::now() < deadline, "job 2 was never marked failed in the store");
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    let reason = stored()[1].record.error.clone().unwrap_or_default();
+    for words in ["started by renderer 0.1.0", farm_proto::version::RENDERER_VERSION, "submit it again"] {
+        assert!(reason.contains(words), "{reason:?} should say {words:?}");
+    }
+    farm.resume();
+    let ([a], _events) = join::<1>(&farm);
+    let grant = leases_once_runnable(&farm, a).await;
+    assert_eq!(grant.leases.len(), 4, "every tile again: {grant:?}");
+    complete(&farm, a, grant.leases.iter().map(|lease| result(lease.tile, 1, 6)).collect()).await;
+    finished(&farm, 1).await;
+    assert!(farm.result(1).is_ok());
+    farm.close();
+    assert_eq!(stored()[0].record.renderer, farm_proto::version::RENDERER_VERSION, "restarted by this renderer");
     let _ = std::fs::remove_dir_all(&dir);
 }

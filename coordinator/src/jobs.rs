@@ -208,6 +208,7 @@ impl Job {
             bundle: self.request.bundle,
             state: self.state,
             error: self.error.clone(),
+            renderer: farm_proto::version::RENDERER_VERSION.to_owned(),
         }
     }
 

@@ -159,7 +159,7 @@ impl Default for Limits {
 
 #[cfg(test)]
 mod tests {
-    use farm_core::scene::{CausticsMode, Falloff, RenderSettings};
+    use farm_core::scene::{Camera, CausticsMode, Falloff, RenderSettings};
     use glam::Vec3;
     use tonic::{Code, Status};
 
@@ -174,6 +174,7 @@ mod tests {
     /// Settings with this size, samples and depth.
     fn settings(width: u32, height: u32, spp: u32, max_depth: u32) -> RenderSettings {
         RenderSettings {
+            camera: Camera { eye: Vec3::ZERO, look_at: Vec3::Z, up: Vec3::Y, fov_y_degrees: 40.0 },
             width,
             height,
             spp,

@@ -233,8 +233,9 @@ fn grid(corner: Vec3, u: Vec3, v: Vec3, nu: u32, nv: u32, material: u32) -> Vec<
 /// A check-point scene: I = 10 at `light`, inverse-square falloff, caustics on.
 fn check_scene(light: Vec3, materials: Vec<Material>, triangles: Vec<Triangle>) -> Scene {
     Scene {
-        camera: Camera { eye: Vec3::new(4.0, -3.0, 4.0), look_at: Vec3::ZERO, up: Vec3::Z, fov_y_degrees: 60.0 },
+        anchor: glam::DVec3::ZERO,
         render: RenderSettings {
+            camera: Camera { eye: Vec3::new(4.0, -3.0, 4.0), look_at: Vec3::ZERO, up: Vec3::Z, fov_y_degrees: 60.0 },
             width: 64,
             height: 48,
             spp: 1,
@@ -258,7 +259,7 @@ fn floor_caustic(prepared: &PreparedScene, x: f32, y: f32) -> f64 {
     let Some(hit) = prepared.octree().nearest_robust(&ray, f32::INFINITY, &mut scratch) else { return f64::NAN };
     let Some(triangle) = prepared.scene().triangles.get(hit.triangle as usize) else { return f64::NAN };
     let front = SurfaceNormals::at(triangle, hit.u, hit.v, ray.direction).front;
-    f64::from(prepared.caustics().irradiance(hit.triangle, hit.u, hit.v, front).x)
+    f64::from(prepared.caustics().irradiance(hit.triangle, hit.u.into(), hit.v.into(), front).x)
 }
 
 /// The mirror of the pointwise check (x = -1, y in [-1, 1], z in [0, 3]) as `ny` x `nz` cells, over one large

@@ -1,23 +1,24 @@
-//! How far the renderer's f32 hit points are from the exact ones, near and far from the origin, and what a
-//! better point costs (BENCHMARKS.md, table 6).
+//! The hit points' error bounds and the offsets of the rays leaving them, near and far from the origin, and what
+//! carrying the bounds costs per hit (BENCHMARKS.md, table 6).
 //!
 //! ```sh
 //! cargo build --release -p farm-core --example precision_bench
 //! target/release/examples/precision_bench MODEL.obj [--rays N] [--offset X] [--seed S]
 //! ```
 //! Loads the model moved by `(X, X, X)`, traces `N` random rays (raykit's kind) with the default octree, and for
-//! every hit recomputes, in f64 from the same f32 triangle and ray, the plane's `t` and the point
-//! `origin + t * direction`. f64 carries 29 more bits than f32, so that point is exact at f32's scale. Against
-//! it, the errors of two f32 points, in ulps of the point's largest coordinate (the scale the ray offset of
-//! shading/offset.rs works in):
-//! - `barycentric`: the corners weighted by the hit's (u, v), what the shader uses;
-//! - `along_ray`: `origin + t * direction` with the f32 `t`.
+//! every hit compares two points with their error bounds (geometry/surface_point.rs) against the hit recomputed
+//! in f64 (the ray against the triangle's plane, exact at f32's scale):
+//! - `plane`: the renderer's, the plane crossing in f64 rounded to f32, bounded by half an ulp of each
+//!   coordinate plus the f64 computation's error;
+//! - `barycentric`: pbrt-v4's, `b0 p0 + b1 p1 + b2 p2` in f32 with the hit's weights, bounded by
+//!   `gamma(7) (|b0 p0| + |b1 p1| + |b2 p2|)`.
 //!
-//! For each: the error of the point, and its distance off the triangle's plane (what decides self-intersection),
-//! with the median, the 99th percentile and the largest; also the largest plane distance as a fraction of the
-//! shader's offset (256 ulps of the triangle's largest corner coordinate). Then the cost of doing better, per
-//! hit against the traversal's time per ray: `f64 refinement` (the recomputation above, rounded to f32) and
-//! `f32 re-projection` (one step back onto the plane along the ray, in f32). Prints one JSON line.
+//! For each: the error of the point and its bound, in ulps of the point's largest coordinate (median, 99th
+//! percentile, largest), how often the error exceeds the bound in some coordinate (it must not), and how far the
+//! spawned origin sits off the triangle's plane (the bound projected on the normal, rounded away). Then the cost
+//! per hit, against the traversal's time per ray: the renderer's point with its bound and the offset origin,
+//! against what it replaced, the barycentric point and an offset of 256 ulps of the triangle's largest corner
+//! coordinate. Prints one JSON line.
 
 mod bench_rays;
 
@@ -25,7 +26,7 @@ use std::hint::black_box;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use farm_core::geometry::{Hit, Ray};
+use farm_core::geometry::{Hit, Ray, SurfacePoint};
 use farm_core::octree::{Octree, OctreeParams, RayScratch};
 use glam::{DVec3, Vec3};
 
@@ -36,7 +37,7 @@ fn main() {
     }
 }
 
-/// The distance between adjacent f32 values at the magnitude of `value`'s largest coordinate.
+/// The distance between adjacent f32 values at the magnitude of `point`'s largest coordinate.
 fn ulp_of(point: DVec3) -> f64 {
     let magnitude = point.abs().max_element() as f32;
     let magnitude = if magnitude.is_normal() { magnitude } else { f32::MIN_POSITIVE };
@@ -51,11 +52,10 @@ fn exact_point(ray: &Ray, corners: &[Vec3; 3]) -> DVec3 {
     o + d * (n.dot(a - o) / n.dot(d))
 }
 
-/// One step from `point` back onto the triangle's plane along the ray, in f32.
-fn reprojected(point: Vec3, direction: Vec3, corners: &[Vec3; 3]) -> Vec3 {
-    let [a, b, c] = *corners;
-    let n = (b - a).cross(c - a);
-    point + direction * (n.dot(a - point) / n.dot(direction))
+/// The unit normal of the triangle's plane, in f64.
+fn unit_normal(corners: &[Vec3; 3]) -> DVec3 {
+    let [a, b, c] = corners.map(|p| p.as_dvec3());
+    (b - a).cross(c - a).normalize()
 }
 
 /// Median, 99th percentile and largest of a sample.
@@ -65,50 +65,56 @@ fn spread(mut values: Vec<f64>) -> [f64; 3] {
     [at(0.5), at(0.99), at(1.0)]
 }
 
-/// The errors of one kind of f32 point, in ulps of the exact point's largest coordinate.
+/// One kind of point's errors over the hits.
 struct PointErrors {
-    /// Distance to the exact point (largest coordinate difference).
-    point: Vec<f64>,
-    /// Distance off the triangle's plane.
-    plane: Vec<f64>,
-    /// The distance off the plane over the shader's offset.
-    of_offset: Vec<f64>,
+    /// The point's distance from the exact one (largest coordinate difference), in ulps.
+    error: Vec<f64>,
+    /// The bound's largest coordinate, in ulps.
+    bound: Vec<f64>,
+    /// Hits whose error exceeds the bound in some coordinate.
+    violations: usize,
+    /// The spawned origin's distance off the plane, in ulps.
+    offset: Vec<f64>,
 }
 
 impl PointErrors {
     fn new() -> PointErrors {
-        PointErrors { point: Vec::new(), plane: Vec::new(), of_offset: Vec::new() }
+        PointErrors { error: Vec::new(), bound: Vec::new(), violations: 0, offset: Vec::new() }
     }
 
-    fn add(&mut self, point: Vec3, exact: DVec3, corners: &[Vec3; 3]) {
+    fn add(&mut self, point: &SurfacePoint, exact: DVec3, corners: &[Vec3; 3], direction: Vec3) {
         let ulp = ulp_of(exact);
-        let p = point.as_dvec3();
-        let [a, b, c] = corners.map(|q| q.as_dvec3());
-        let normal = (b - a).cross(c - a).normalize();
-        let off_plane = normal.dot(p - a).abs();
-        self.point.push((p - exact).abs().max_element() / ulp);
-        self.plane.push(off_plane / ulp);
-        self.of_offset.push(off_plane / shader_offset(corners));
+        let difference = (point.point.as_dvec3() - exact).abs();
+        self.error.push(difference.max_element() / ulp);
+        self.bound.push(f64::from(point.error.max_element()) / ulp);
+        self.violations += usize::from(difference.cmpgt(point.error.as_dvec3()).any());
+        let normal = unit_normal(corners);
+        let leaving = -direction;
+        let origin = point.spawn_origin(normal.as_vec3(), leaving);
+        let [a, _, _] = corners.map(|p| p.as_dvec3());
+        self.offset.push(normal.dot(origin.as_dvec3() - a).abs() / ulp);
     }
 
     fn json(&self, name: &str) -> String {
-        let [pm, p99, pmax] = spread(self.point.clone());
-        let [qm, q99, qmax] = spread(self.plane.clone());
-        let [_, _, omax] = spread(self.of_offset.clone());
+        let [em, e99, emax] = spread(self.error.clone());
+        let [bm, b99, bmax] = spread(self.bound.clone());
+        let [om, o99, omax] = spread(self.offset.clone());
         format!(
-            "\"{name}\": {{\"point_median_ulps\": {pm:.3}, \"point_p99_ulps\": {p99:.3}, \"point_max_ulps\": {pmax:.3}, \
-             \"plane_median_ulps\": {qm:.3}, \"plane_p99_ulps\": {q99:.3}, \"plane_max_ulps\": {qmax:.3}, \
-             \"plane_max_of_offset\": {omax:.5}}}"
+            "\"{name}\": {{\"error_median_ulps\": {em:.3}, \"error_p99_ulps\": {e99:.3}, \"error_max_ulps\": {emax:.3}, \
+             \"bound_median_ulps\": {bm:.3}, \"bound_p99_ulps\": {b99:.3}, \"bound_max_ulps\": {bmax:.3}, \
+             \"violations\": {}, \"offset_median_ulps\": {om:.3}, \"offset_p99_ulps\": {o99:.3}, \
+             \"offset_max_ulps\": {omax:.3}}}",
+            self.violations
         )
     }
 }
 
-/// The shader's offset for a point on this triangle (shading/offset.rs): 256 ulps of its largest corner
-/// coordinate, at least 2^-16.
-fn shader_offset(corners: &[Vec3; 3]) -> f64 {
+/// The offset the renderer used before: 256 ulps of the triangle's largest corner coordinate along the normal,
+/// at least 2^-16.
+fn old_offset(point: Vec3, normal: Vec3, corners: &[Vec3; 3]) -> Vec3 {
     let magnitude = corners.iter().map(|p| p.abs().max_element()).fold(0.0, f32::max);
     let power = f32::from_bits(magnitude.to_bits() & 0x7f80_0000);
-    f64::from((power / 32768.0).max(1.0 / 65536.0))
+    point + normal * (power / 32768.0).max(1.0 / 65536.0)
 }
 
 /// Nanoseconds per item of `work` over `items`, the best of a few repetitions.
@@ -143,41 +149,41 @@ fn run() -> Result<(), String> {
     let trace_ns = started.elapsed().as_secs_f64() / rays.len().max(1) as f64 * 1e9;
     let corners = |hit: &Hit| triangles[hit.triangle as usize];
 
-    let (mut barycentric, mut along_ray) = (PointErrors::new(), PointErrors::new());
-    let (mut refined, mut reprojection) = (PointErrors::new(), PointErrors::new());
+    let (mut plane, mut barycentric) = (PointErrors::new(), PointErrors::new());
     for (ray, hit) in &hits {
         let c = corners(hit);
         let exact = exact_point(ray, &c);
-        let [a, b, cc] = c;
-        let shader_point = a * (1.0 - hit.u - hit.v) + b * hit.u + cc * hit.v;
-        barycentric.add(shader_point, exact, &c);
-        along_ray.add(ray.at(hit.t), exact, &c);
-        refined.add(exact.as_vec3(), exact, &c);
-        reprojection.add(reprojected(shader_point, ray.direction, &c), exact, &c);
+        if let Some(point) = SurfacePoint::on_plane(ray.origin, ray.direction, &c) {
+            plane.add(&point, exact, &c, ray.direction);
+        }
+        barycentric.add(&SurfacePoint::from_barycentrics(&c, hit.u, hit.v), exact, &c, ray.direction);
     }
 
-    let shader_ns = nanoseconds_per(&hits, |(_, hit)| {
-        let [a, b, c] = corners(hit);
-        a * (1.0 - hit.u - hit.v) + b * hit.u + c * hit.v
+    // Per hit, as the shader does it: the point and one ray's origin off it.
+    let normals: Vec<Vec3> = hits.iter().map(|(_, hit)| unit_normal(&corners(hit)).as_vec3()).collect();
+    let indexed: Vec<usize> = (0..hits.len()).collect();
+    let new_ns = nanoseconds_per(&indexed, |&i| {
+        let (ray, hit) = &hits[i];
+        let at = SurfacePoint::at_hit(ray.origin, ray.direction, &corners(hit), hit.u, hit.v);
+        at.spawn_origin(normals[i], -ray.direction)
     });
-    let refine_ns = nanoseconds_per(&hits, |(ray, hit)| exact_point(ray, &corners(hit)).as_vec3());
-    let reproject_ns = nanoseconds_per(&hits, |(ray, hit)| {
+    let old_ns = nanoseconds_per(&indexed, |&i| {
+        let (ray, hit) = &hits[i];
         let [a, b, c] = corners(hit);
-        reprojected(a * (1.0 - hit.u - hit.v) + b * hit.u + c * hit.v, ray.direction, &corners(hit))
+        let point = a * (1.0 - hit.u - hit.v) + b * hit.u + c * hit.v;
+        let side = if normals[i].dot(ray.direction) < 0.0 { normals[i] } else { -normals[i] };
+        old_offset(point, side, &corners(hit))
     });
     println!(
         "{{\"model\": {:?}, \"offset\": {offset}, \"triangles\": {}, \"rays\": {}, \"hits\": {}, \
-         \"trace_ns_per_ray\": {trace_ns:.1}, \"barycentric_ns_per_hit\": {shader_ns:.2}, \
-         \"f64_refinement_ns_per_hit\": {refine_ns:.2}, \"f32_reprojection_ns_per_hit\": {reproject_ns:.2}, \
-         {}, {}, {}, {}}}",
+         \"trace_ns_per_ray\": {trace_ns:.1}, \"bounded_ns_per_hit\": {new_ns:.2}, \"old_ns_per_hit\": {old_ns:.2}, \
+         {}, {}}}",
         model.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default(),
         triangles.len(),
         rays.len(),
         hits.len(),
+        plane.json("plane"),
         barycentric.json("barycentric"),
-        along_ray.json("along_ray"),
-        refined.json("f64_refinement"),
-        reprojection.json("f32_reprojection"),
     );
     Ok(())
 }

@@ -3,9 +3,12 @@
 //! ```sh
 //! cargo build --release -p farm-core --example traversal_bench
 //! target/release/examples/traversal_bench MODEL.obj [--kind random|primary] [--rays N] [--offset X] [--seed S]
+//! target/release/examples/traversal_bench MODEL.obj --rays-file FILE.rays [--leaf-threshold N] [--max-depth D]
 //! ```
 //! Loads the model moved by `(X, X, X)`, builds the default octree (watertight test), makes `N` random rays as
-//! raykit does (or `sqrt(N)` x `sqrt(N)` primary rays), and traces them on one thread three ways: the robust
+//! raykit does (or `sqrt(N)` x `sqrt(N)` primary rays, or reads them from a raykit ray file, such as the hard
+//! cases `hard_rays` writes; `--max-depth 0` is the adaptive default), and traces them on one thread three
+//! ways: the robust
 //! traversal, the seed's, and brute force (every triangle whose grown bounding box the ray meets). Prints one
 //! JSON line: each way's Mrays/s, and per traversal how many rays answer differently from brute force: another
 //! triangle or another `t` bit pattern ("wrong"), or no hit where brute force has one ("missed").
@@ -72,13 +75,20 @@ fn run() -> Result<(), String> {
     let offset: f32 = bench_rays::option(&args, "--offset", 0.0)?;
     let seed: u64 = bench_rays::option(&args, "--seed", 1)?;
 
+    let file: String = bench_rays::option(&args, "--rays-file", String::new())?;
+    let defaults = OctreeParams::default();
+    let leaf_threshold: u32 = bench_rays::option(&args, "--leaf-threshold", defaults.leaf_threshold)?;
+    let max_depth: u32 = bench_rays::option(&args, "--max-depth", 0)?;
+    let params = OctreeParams { leaf_threshold, max_depth: (max_depth > 0).then_some(max_depth), ..defaults };
+
     let triangles = bench_rays::load_moved(&model, Vec3::splat(offset))?;
     let rays = match kind.as_str() {
+        _ if !file.is_empty() => farm_core::rays::read_rays(std::path::Path::new(&file)).map_err(|e| e.to_string())?,
         "random" => bench_rays::random_rays(&triangles, n, seed),
         "primary" => bench_rays::primary_rays(&triangles, (n as f64).sqrt() as usize),
         other => return Err(format!("--kind {other}: expected random or primary")),
     };
-    let octree = Octree::build(&triangles, OctreeParams::default());
+    let octree = Octree::build(&triangles, params);
     let brute = BruteForce::new(&triangles, TriangleTest::Watertight);
     let mut scratch = RayScratch::new(&octree);
 

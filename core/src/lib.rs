@@ -4,19 +4,27 @@
 //! [`scene::Scene`], its triangles go into an [`octree::Octree`] that answers nearest-hit and any-hit queries,
 //! and every pixel's ray is shaded from there.
 //!
+//! Precision comes from each computation's own error, never from the distance to the origin: positions are read
+//! in f64 and stored relative to an anchor (the scene file's eye, [`scene::Scene::anchor`]); the watertight test
+//! shears in f64 and bounds its distance's error; the octree's margins are each triangle's own and its
+//! traversal's tolerances relative to the ray's `t`; hit points carry an error bound that rays leaving them are
+//! offset by ([`geometry::SurfacePoint`]); the caustic pass and its map follow the same rules.
+//!
 //! # Layout
 //! - [`scene`]: the scene file format, the scene bundle (a scene file and every file it names, as bytes), OBJ/MTL
-//!   parsing with line-numbered errors, validation, materials, lights, camera.
+//!   parsing with line-numbered errors, validation, materials, lights, camera, and the anchor the scene is
+//!   stored relative to.
 //! - [`geometry`]: rays, boxes, the two ray-triangle tests (the seed's Glassner/Badouel projection test and
-//!   the watertight Woop-Benthin-Wald test) and the exact triangle-box overlap test the octree builds with.
+//!   the watertight Woop-Benthin-Wald test) with their error margins, the exact triangle-box overlap test the
+//!   octree builds with, and hit points with their error bounds and the offsets of the rays leaving them.
 //! - [`octree`]: the seed's octree: build, the robust front-to-back traversal, and the seed's stepping
 //!   traversal kept for comparison.
-//! - [`shading`]: the Whitted shading model: normals, reflection and refraction directions, Fresnel, ray
-//!   offsets, and the recursive shader.
+//! - [`shading`]: the Whitted shading model: normals, reflection and refraction directions, Fresnel, and the
+//!   recursive shader.
 //! - [`caustics`]: the caustic pass: light beams from each point light through the specular triangles, the
 //!   caustic triangles they leave on the receivers, and the per-receiver index the shader looks them up in.
-//! - [`render`]: the prepared scene, the camera, tiles, the image and its PNG/EXR files, local rendering on
-//!   all cores, and the built-in default scene.
+//! - [`render`]: the prepared scene (with its anchor), the camera, tiles, the image and its PNG/EXR files, local
+//!   rendering on all cores, and the built-in default scene.
 //! - [`rays`]: the raw ray and hit files that `farm trace-rays` shares with `../shared/peers/raykit.py`.
 
 pub mod caustics;

@@ -55,7 +55,8 @@ fn a_focusing_mirror_gives_finite_caustics_and_keeps_its_flux() {
         let mut triangles = cap(12, 32, smooth, 0);
         triangles.extend(floor(-50.0, 50.0, -50.0, 50.0, 1));
         let mut scene = scene(Vec3::new(0.0, 0.0, 4.0), vec![mirror(), diffuse()], triangles);
-        scene.camera = Camera { eye: Vec3::new(0.0, -3.0, 3.5), look_at: Vec3::ZERO, up: Vec3::Z, fov_y_degrees: 50.0 };
+        scene.render.camera =
+            Camera { eye: Vec3::new(0.0, -3.0, 3.5), look_at: Vec3::ZERO, up: Vec3::Z, fov_y_degrees: 50.0 };
         let prepared = PreparedScene::prepare_with(scene, &params(mode, 6));
         let caustics = prepared.caustics();
         let stats = *caustics.stats();

@@ -10,8 +10,13 @@ use farm_core::scene::{CausticsMode, RenderSettings};
 use farm_core::shading::normal::SurfaceNormals;
 use glam::Vec3;
 
-/// Where the light through the ball's centre meets the floor: the middle of its caustic.
+/// Where the light through the ball's centre meets the floor: the middle of its caustic (world coordinates).
 const BALL_CAUSTIC: Vec3 = Vec3::new(448.3, 0.0, 108.0);
+
+/// A world point in the prepared scene's coordinates, which are relative to its anchor (the eye).
+fn local(prepared: &PreparedScene, world: Vec3) -> Vec3 {
+    (world.as_dvec3() - prepared.anchor()).as_vec3()
+}
 
 /// The caustic irradiance (red channel) at a point of a surface, seen from the side `towards` points to.
 fn caustic_at(prepared: &PreparedScene, point: Vec3, towards: Vec3) -> f32 {
@@ -20,7 +25,7 @@ fn caustic_at(prepared: &PreparedScene, point: Vec3, towards: Vec3) -> f32 {
     let Some(hit) = prepared.octree().nearest_robust(&ray, f32::INFINITY, &mut scratch) else { panic!("no hit") };
     let Some(triangle) = prepared.scene().triangles.get(hit.triangle as usize) else { panic!("no triangle") };
     let front = SurfaceNormals::at(triangle, hit.u, hit.v, ray.direction).front;
-    prepared.caustics().irradiance(hit.triangle, hit.u, hit.v, front).x
+    prepared.caustics().irradiance(hit.triangle, hit.u.into(), hit.v.into(), front).x
 }
 
 /// The whole image as one tile.
@@ -50,8 +55,8 @@ fn the_default_scene_has_caustics_and_they_show_under_the_glass_ball() {
     // `intensity` = 1 with no falloff); the mirror's top lights the ceiling above it, which the light itself
     // barely reaches (it hangs just under it): 0.9 of the light mirrored at y = 120, (210 / 428)^2 of its
     // intensity there, against a direct term of a few hundredths.
-    let focused = caustic_at(&prepared, BALL_CAUSTIC, Vec3::Y);
-    let ceiling = caustic_at(&prepared, Vec3::new(420.0, 548.8, 380.0), Vec3::NEG_Y);
+    let focused = caustic_at(&prepared, local(&prepared, BALL_CAUSTIC), Vec3::Y);
+    let ceiling = caustic_at(&prepared, local(&prepared, Vec3::new(420.0, 548.8, 380.0)), Vec3::NEG_Y);
     println!("ball's caustic {focused}, mirror's on the ceiling {ceiling}");
     assert!(focused > 2.0, "{focused}");
     assert!(ceiling > 0.15, "{ceiling}");
@@ -61,7 +66,7 @@ fn the_default_scene_has_caustics_and_they_show_under_the_glass_ball() {
     (settings.width, settings.height, settings.spp) = (160, 120, 1);
     let with = render(&prepared, &settings);
     let without = render(&prepared, &RenderSettings { caustics: CausticsMode::Off, ..settings });
-    let camera = PrimaryRays::new(&prepared.scene().camera, settings.width, settings.height);
+    let camera = PrimaryRays::new(&settings.camera, settings.width, settings.height);
     let mut scratch = RayScratch::new(prepared.octree());
     let mut near = 0;
     let mut brighter = 0;
@@ -69,7 +74,7 @@ fn the_default_scene_has_caustics_and_they_show_under_the_glass_ball() {
         for x in 0..settings.width {
             let ray = camera.ray(x as f32 + 0.5, y as f32 + 0.5);
             let Some(hit) = prepared.octree().nearest_robust(&ray, f32::INFINITY, &mut scratch) else { continue };
-            if (ray.at(hit.t) - BALL_CAUSTIC).length() > 20.0 {
+            if (ray.at(hit.t) - local(&prepared, BALL_CAUSTIC)).length() > 20.0 {
                 continue;
             }
             near += 1;

@@ -61,14 +61,17 @@ fn the_lookup_finds_exactly_the_caustic_triangles_covering_a_point() {
         let p = DVec2::new(u, v);
         let mut expected = 0.0;
         for triangle in held {
-            let [a, b, c] = triangle.corners.map(|[x, y]| DVec2::new(f64::from(x), f64::from(y)));
+            let [a, b, c] = triangle.corners.map(|corner| {
+                let [x, y] = caustics.barycentrics(receiver, corner).unwrap_or_else(|| panic!("no entry"));
+                DVec2::new(x, y)
+            });
             let area = (b - a).perp_dot(c - a);
             let w = [(c - b).perp_dot(p - b) / area, (a - c).perp_dot(p - c) / area, (b - a).perp_dot(p - a) / area];
             if w.iter().all(|w| *w > 1e-6) {
                 expected += (0..3).map(|k| w[k] * f64::from(triangle.irradiance[k][0])).sum::<f64>();
             }
         }
-        let found = f64::from(caustics.irradiance(receiver, u as f32, v as f32, true).x);
+        let found = f64::from(caustics.irradiance(receiver, u, v, true).x);
         covered += usize::from(expected > 0.0);
         assert!((found - expected).abs() <= 1e-4 * expected.max(1.0), "({u}, {v}): {found}, expected {expected}");
     }
@@ -97,9 +100,9 @@ fn a_caustic_shows_on_the_lit_side_only_and_in_a_mirror() {
         1,
         second,
     ));
-    scene.camera =
-        Camera { eye: Vec3::new(2.0, 0.0, 1.5), look_at: Vec3::new(2.0, 0.0, 3.0), up: Vec3::X, fov_y_degrees: 20.0 };
     scene.render = settings();
+    scene.render.camera =
+        Camera { eye: Vec3::new(2.0, 0.0, 1.5), look_at: Vec3::new(2.0, 0.0, 3.0), up: Vec3::X, fov_y_degrees: 20.0 };
     scene.render.width = 8;
     scene.render.height = 8;
     let with = PreparedScene::prepare(scene.clone());

@@ -28,7 +28,7 @@ fn assert_exact_with(triangles: &[[Vec3; 3]], rays: &[Ray], params: OctreeParams
 
 fn assert_exact(triangles: &[[Vec3; 3]], rays: &[Ray]) -> usize {
     // A small leaf threshold makes a deep tree, so rays cross many voxel walls.
-    let params = OctreeParams { leaf_threshold: 4, max_depth: 12, ..OctreeParams::default() };
+    let params = OctreeParams { leaf_threshold: 4, max_depth: Some(12), ..OctreeParams::default() };
     assert_exact_with(triangles, rays, params)
 }
 
@@ -85,7 +85,7 @@ fn rays_in_a_triangles_plane_and_grazing_rays() {
 #[test]
 fn rays_along_split_planes_edges_and_corners_and_starting_on_voxel_faces() {
     let triangles = load_model("spot");
-    let params = OctreeParams { leaf_threshold: 4, max_depth: 12, ..OctreeParams::default() };
+    let params = OctreeParams { leaf_threshold: 4, max_depth: Some(12), ..OctreeParams::default() };
     let octree = Octree::build(&triangles, params);
     let root = octree.bounds();
     let (c, e) = (root.center(), root.extent());
@@ -145,7 +145,7 @@ fn a_nearer_triangle_in_the_next_voxel_wins_over_a_hit_beyond_this_voxels_exit()
         let p = Vec3::new(x, 0.47, 0.36);
         triangles.push([p, p + Vec3::new(0.002, 0.0, 0.0), p + Vec3::new(0.001, 0.002, 0.0)]);
     }
-    let params = OctreeParams { leaf_threshold: 2, max_depth: 9, ..Default::default() };
+    let params = OctreeParams { leaf_threshold: 2, max_depth: Some(9), ..Default::default() };
     let octree = Octree::build(&triangles, params);
     let brute = BruteForce::new(&triangles, TriangleTest::Watertight);
     let mut scratch = RayScratch::new(&octree);
@@ -176,7 +176,8 @@ fn a_triangle_stored_in_many_voxels_is_tested_once_per_ray() {
     // A speck far off makes the root box lopsided, so the big triangle does not pass through its center (a
     // split that leaves a triangle in all 8 children is not made).
     let speck = [Vec3::splat(2.0), Vec3::new(2.01, 2.0, 2.0), Vec3::new(2.0, 2.01, 2.0)];
-    let octree = Octree::build(&[big, speck], OctreeParams { leaf_threshold: 0, max_depth: 5, ..Default::default() });
+    let octree =
+        Octree::build(&[big, speck], OctreeParams { leaf_threshold: 0, max_depth: Some(5), ..Default::default() });
     assert!(octree.stats().references > 100, "the triangle must sit in many voxels: {:?}", octree.stats());
     let mut scratch = RayScratch::new(&octree);
     let along = (big[1] - big[0]).normalize();
@@ -337,7 +338,7 @@ fn pathological_builds_stay_bounded() {
     let mut grid_and_big = grid(16, 1.0, 0.0);
     grid_and_big.push([Vec3::new(-0.1, -0.1, 0.5), Vec3::new(1.1, -0.1, 0.5), Vec3::new(0.5, 1.1, 0.5)]);
     for triangles in [fan, grid_and_big] {
-        let params = OctreeParams { leaf_threshold: 1, max_depth: 32, ..OctreeParams::default() };
+        let params = OctreeParams { leaf_threshold: 1, max_depth: Some(32), ..OctreeParams::default() };
         let octree = Octree::build(&triangles, params);
         assert!(octree.stats().references <= 256 * 1024, "{:?}", octree.stats());
         let rays = random_rays(&triangles, 2000, 13);

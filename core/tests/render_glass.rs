@@ -38,6 +38,7 @@ fn shoot(degrees: f32, entering: bool, fresnel: bool, max_depth: u32) -> TilePix
         fov_y_degrees: 30.0,
     };
     let scene = scene(camera, render, Vec::new(), vec![glass], triangles);
+    let render = scene.render;
     let prepared = PreparedScene::prepare(scene);
     let tile = Tile { x: 0, y: 0, width: 1, height: 1 };
     match render_tile(&prepared, &render, tile) {

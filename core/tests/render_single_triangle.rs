@@ -55,7 +55,7 @@ fn d(v: Vec3) -> DVec3 {
 
 /// The formula at pixel `(x, y)`, or `None` if the pixel centre is too close to an edge to be sure.
 fn expected(scene: &Scene, x: u32, y: u32) -> Option<DVec3> {
-    let cam = &scene.camera;
+    let cam = &scene.render.camera;
     let (w, h) = (f64::from(WIDTH), f64::from(HEIGHT));
     let forward = (d(cam.look_at) - d(cam.eye)).normalize();
     let right = forward.cross(d(cam.up)).normalize();

@@ -113,9 +113,9 @@ fn a_nan_coordinate_is_an_error_with_the_line() {
 fn an_infinite_coordinate_is_an_error_with_the_line() {
     let message = obj_error("v 0 0 0\nv 1 -inf 0\nv 0 1 0\nf 1 2 3\n");
     assert_contains(&message, &["mesh.obj: line 2: ", "vertex 2 has an infinite coordinate (-inf)"]);
-    // Too large for f32 is infinite too.
+    // Finite in f64, but too large for f32, which every coordinate ends up in.
     let message = obj_error("v 0 0 0\nv 1 0 0\nv 0 1e39 0\nf 1 2 3\n");
-    assert_contains(&message, &["mesh.obj: line 3: ", "infinite coordinate (1e39)"]);
+    assert_contains(&message, &["mesh.obj: line 3: ", "vertex 3 has a coordinate beyond the range of f32 (1e39)"]);
 }
 
 #[test]

@@ -1,8 +1,9 @@
 //! Loading a small scene built in memory: triangle order and fan splitting, the transform, materials from
 //! MTL per `illum`, and the TOML material override.
 
+use farm_core::render::PreparedScene;
 use farm_core::scene::{CausticsMode, Falloff, Material, Scene, SceneBundle, Triangle};
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 
 const SCENE: &str = r#"
 [camera]
@@ -94,7 +95,8 @@ fn bundle(files: &[(&str, &str)]) -> SceneBundle {
 
 fn shapes_scene() -> Scene {
     let bundle = bundle(&[("scene.toml", SCENE), ("models/shapes.obj", SHAPES), ("models/shapes.mtl", SHAPES_MTL)]);
-    Scene::load(&bundle).expect("the scene loads")
+    // At the world's origin, so that positions are the files' own.
+    Scene::load_with_anchor(&bundle, DVec3::ZERO).expect("the scene loads")
 }
 
 fn material_of<'a>(scene: &'a Scene, triangle: &Triangle) -> &'a Material {
@@ -136,13 +138,24 @@ fn settings_lights_and_camera_are_read() {
     assert_eq!(scene.render.background, Vec3::ZERO);
     assert_eq!(scene.render.falloff, Falloff::InverseSquare);
     assert_eq!(scene.render.caustics, CausticsMode::Off);
-    assert_eq!(scene.camera.eye, Vec3::new(0.0, 0.0, 10.0));
-    assert_eq!(scene.camera.up, Vec3::Y);
-    assert_eq!(scene.camera.fov_y_degrees, 45.0);
+    assert_eq!(scene.render.camera.eye, Vec3::new(0.0, 0.0, 10.0));
+    assert_eq!(scene.render.camera.up, Vec3::Y);
+    assert_eq!(scene.render.camera.fov_y_degrees, 45.0);
     assert_eq!(scene.lights.len(), 1);
     assert_eq!(scene.lights[0].position, Vec3::new(1.0, 2.0, 3.0));
     assert_eq!(scene.lights[0].color, Vec3::new(1.0, 0.5, 0.25));
     assert_eq!(scene.lights[0].intensity, 20.0);
+}
+
+#[test]
+fn by_default_the_scene_is_stored_relative_to_its_eye() {
+    let bundle = bundle(&[("scene.toml", SCENE), ("models/shapes.obj", SHAPES), ("models/shapes.mtl", SHAPES_MTL)]);
+    let scene = Scene::load(&bundle).expect("the scene loads");
+    assert_eq!(scene.anchor, DVec3::new(0.0, 0.0, 10.0));
+    assert_eq!(scene.render.camera.eye, Vec3::ZERO);
+    assert_eq!(scene.lights[0].position, Vec3::new(1.0, 2.0, -7.0));
+    assert_eq!(scene.triangles[0].positions[0], Vec3::new(0.0, 0.0, -10.0));
+    assert_eq!(PreparedScene::prepare(scene).anchor(), DVec3::new(0.0, 0.0, 10.0));
 }
 
 /// The transform of the spec, worked out step by step: scale, then x, then y, then z, then translate.

@@ -94,7 +94,9 @@ fn models_load_as_a_scene_from_files_in_other_directories() {
     assert_eq!(skin.kd, Vec3::new(0.9, 0.6, 0.5));
     let cow = &scene.materials[scene.triangles[968].material as usize];
     assert_eq!(cow.name, "default");
-    assert_eq!(scene.triangles[968 + 5804].positions[0], scene.triangles[0].positions[0] + Vec3::X * 2.0);
+    // Translated by 2 in f64 before the anchor is subtracted, so equal to the f32 sum up to its rounding.
+    let moved = scene.triangles[968 + 5804].positions[0] - (scene.triangles[0].positions[0] + Vec3::X * 2.0);
+    assert!(moved.abs().max_element() < 1e-6, "{moved}");
     let missing = "../models/suzanne.obj: material library \"../missing/lib.mtl\" not found";
     assert!(scene.warnings.iter().any(|warning| warning.starts_with(missing)), "{:?}", scene.warnings);
     // Suzanne has normals on every corner.

@@ -192,9 +192,9 @@ fn fresnel_glass_creates_no_energy() {
     scene.materials[0].ks = Vec3::ZERO;
     scene.render.ambient = Vec3::ZERO;
     scene.render.background = Vec3::ONE;
-    scene.camera.eye = Vec3::new(0.3, 0.2, 6.0);
-    scene.camera.look_at = Vec3::ZERO;
-    scene.camera.fov_y_degrees = 30.0;
+    scene.render.camera.eye = Vec3::new(0.3, 0.2, 6.0);
+    scene.render.camera.look_at = Vec3::ZERO;
+    scene.render.camera.fov_y_degrees = 30.0;
     let image = render_support::render(&scene);
     let brightest = image.pixels().iter().flatten().fold(0.0f32, |a, &b| a.max(b));
     assert!(brightest <= 1.0 + 1e-5, "{brightest}");

@@ -8,7 +8,8 @@
 //!                   | renderer version length u16 | renderer version (UTF-8) | payload
 //! ```
 //! with little-endian integers and the payload the bincode 2 (standard configuration) encoding of the
-//! [`PreparedScene`]. The format comes first so a later format can change everything after it; the renderer
+//! [`PreparedScene`], which records the f64 anchor its coordinates are relative to (a job's camera, in the job's
+//! settings, is relative to it too). The format comes first so a later format can change everything after it; the renderer
 //! version is checked because bincode's layout follows the Rust types, which only the same renderer shares; the
 //! hash names the blob (workers cache and request scenes by it) and proves a download complete and intact.
 //!
@@ -259,8 +260,8 @@ mod tests {
 
     /// A one-triangle scene: the blob's framing is what is tested, not the renderer's types.
     fn blob() -> SceneBlob {
-        let toml = "[camera]\neye = [0, 0, 5]\nlook_at = [0, 0, 0]\nfov_y = 40\n[[light]]\nposition = [0, 5, 5]\n\
-                    [[mesh]]\nobj = \"tri.obj\"\n";
+        let toml = "[camera]\neye = [12345.678, 0, 5]\nlook_at = [12345.678, 0, 0]\nfov_y = 40\n[[light]]\n\
+                    position = [12345.678, 5, 5]\n[[mesh]]\nobj = \"tri.obj\"\n";
         let files = [
             ("scene.toml".to_owned(), toml.as_bytes().to_vec()),
             ("tri.obj".to_owned(), b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n".to_vec()),
@@ -276,6 +277,7 @@ mod tests {
         let decoded = SceneBlob::decode(blob.bytes(), blob.hash()).unwrap_or_else(|error| panic!("decode: {error}"));
         let again = SceneBlob::encode(&decoded).unwrap_or_else(|error| panic!("encode: {error}"));
         assert_eq!(again.bytes(), blob.bytes(), "decoding and encoding again gives the same bytes");
+        assert_eq!(decoded.anchor().to_array(), [12345.678, 0.0, 5.0], "the blob records the anchor");
     }
 
     /// The blob's payload (everything after the header).

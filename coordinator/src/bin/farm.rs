@@ -78,9 +78,10 @@ enum Command {
         /// A voxel holding more triangles than this is split.
         #[arg(long, default_value_t = OctreeParams::default().leaf_threshold)]
         leaf_threshold: u32,
-        /// The deepest level of the octree (the root is 0; at most 32).
-        #[arg(long, default_value_t = OctreeParams::default().max_depth)]
-        max_depth: u32,
+        /// The deepest level of the octree (the root is 0; at most 32); default: adapted to the mesh's extent
+        /// against its triangles' size, at least 10.
+        #[arg(long)]
+        max_depth: Option<u32>,
     },
     /// Renders a scene on a farm: uploads it and every file it references, shows progress, writes the image.
     Submit {

@@ -8,7 +8,8 @@
 //! - [`sqlite`]: [`SqliteStore`], an embedded SQLite database (WAL mode) in `--data-dir`.
 //! - [`NullStore`]: keeps nothing, for a coordinator without `--data-dir`.
 //! - [`committer`]: the writer thread and its group commits.
-//! - [`resume`]: a coordinator started from its store, resuming the unfinished jobs.
+//! - [`resume`]: a coordinator started from its store, resuming the unfinished jobs (starting over those another
+//!   renderer version began).
 //!
 //! The trait is small on purpose: a server database (several coordinators sharing one store) implements the
 //! same six methods.
@@ -72,6 +73,9 @@ pub struct JobRecord {
     pub format: SampleFormat,
     /// The bundle the scene is prepared from again after a restart.
     pub bundle: BundleHash,
+    /// The renderer version that started it (empty for a job stored before versions were recorded): tiles of
+    /// another renderer need not be the same bytes, so a job resumed by another renderer starts over.
+    pub renderer: String,
     /// Where it is.
     pub state: JobState,
     /// Why it failed.
@@ -110,6 +114,9 @@ pub enum Change {
     },
     /// A new job.
     Job(JobRecord),
+    /// A job started over (by another renderer than the one that began it): its record replaced, its finished
+    /// tiles deleted.
+    Restart(JobRecord),
     /// A finished tile (a second copy of the same tile is ignored).
     Tile {
         /// Its job.

@@ -5,12 +5,17 @@
 //! A resumed job keeps its id, settings and finished tiles; its prepared scene is built anew (the same image:
 //! preparation is deterministic in what it renders), so workers download it once more. A done job's image file
 //! stays in the store and is served from there.
+//!
+//! An unfinished job that another renderer version started never mixes that renderer's tiles with this one's:
+//! it starts over (its stored tiles deleted, the whole image rendered again) when its settings still decode,
+//! and fails with the reason otherwise (the settings are in the other renderer's format: submit it again).
 
 use std::cmp::Reverse;
 use std::path::Path;
 use std::sync::Arc;
 
 use farm_proto::settings::decode_settings;
+use farm_proto::version::RENDERER_VERSION;
 
 use super::{Change, JobStore, NullStore, SqliteStore, StoreError, StoredJob};
 use crate::config::CoordinatorConfig;
@@ -37,17 +42,41 @@ impl Farm {
     fn restore(&self, stored: Vec<StoredJob>) {
         let mut state = self.lock();
         let mut failed = Vec::new();
-        for StoredJob { record, tiles } in stored {
+        let mut restarted = Vec::new();
+        for StoredJob { record, mut tiles } in stored {
             let id = record.id;
             state.last_job = state.last_job.max(id);
+            let other_renderer = !record.state.is_finished() && record.renderer != RENDERER_VERSION;
+            let started_by =
+                if record.renderer.is_empty() { "an earlier renderer".to_owned() } else { record.renderer.clone() };
             let settings = match decode_settings(&record.settings) {
                 Ok(settings) => settings,
+                Err(error) if other_renderer => {
+                    let reason = format!(
+                        "it was started by renderer {started_by} and cannot be resumed by renderer \
+                         {RENDERER_VERSION}: its stored settings are in the other renderer's format ({error}); \
+                         submit it again"
+                    );
+                    tracing::error!(job = id, %reason, "a stored job of another renderer is marked failed");
+                    failed.push((id, reason));
+                    continue;
+                }
                 Err(error) => {
                     tracing::error!(job = id, %error, "a stored job's settings do not decode; it is marked failed");
                     failed.push((id, format!("its stored settings do not decode: {error}")));
                     continue;
                 }
             };
+            if other_renderer {
+                tracing::warn!(
+                    job = id,
+                    discarded_tiles = tiles.len(),
+                    started_by = %started_by,
+                    renderer = RENDERER_VERSION,
+                    "a job started by another renderer version starts over: tiles of two renderers are never mixed"
+                );
+                tiles.clear();
+            }
             let request = JobRequest {
                 label: record.label,
                 priority: record.priority,
@@ -59,6 +88,9 @@ impl Farm {
                 bundle: record.bundle,
             };
             let mut job = Job::new(id, request);
+            if other_renderer {
+                restarted.push(job.record());
+            }
             if record.state.is_finished() {
                 job.error = record.error;
                 job.done = if record.state == JobState::Done { job.tile_count() } else { 0 };
@@ -78,6 +110,9 @@ impl Farm {
             state.jobs.insert(id, job);
         }
         drop(state);
+        if !restarted.is_empty() {
+            self.record(restarted.into_iter().map(Change::Restart).collect());
+        }
         for (id, reason) in failed {
             self.record(vec![Change::State { job: id, state: JobState::Failed, error: Some(reason) }]);
         }

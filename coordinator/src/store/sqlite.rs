@@ -24,7 +24,9 @@ use crate::scene_cache::BundleHash;
 /// The database's file name inside the data directory.
 pub const DATABASE_FILE: &str = "farm.sqlite";
 /// The layout version, in `PRAGMA user_version`: a database of another layout is refused, not misread.
-const SCHEMA_VERSION: i64 = 1;
+/// Version 2 records each job's renderer version; a version 1 database is migrated (its jobs get an empty
+/// renderer, "before versions were recorded").
+const SCHEMA_VERSION: i64 = 2;
 /// How long a statement waits for a lock another connection holds.
 const BUSY_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(5);
 /// The largest piece of a bundle file in one row.
@@ -37,7 +39,8 @@ CREATE TABLE IF NOT EXISTS bundle_files (
     PRIMARY KEY (hash, file, chunk));
 CREATE TABLE IF NOT EXISTS jobs (
     id INTEGER PRIMARY KEY, label TEXT NOT NULL, priority INTEGER NOT NULL, settings BLOB NOT NULL,
-    tile_size INTEGER NOT NULL, format INTEGER NOT NULL, bundle BLOB NOT NULL, state TEXT NOT NULL, error TEXT);
+    tile_size INTEGER NOT NULL, format INTEGER NOT NULL, bundle BLOB NOT NULL, state TEXT NOT NULL, error TEXT,
+    renderer TEXT NOT NULL DEFAULT '');
 CREATE TABLE IF NOT EXISTS tiles (
     job INTEGER NOT NULL, tile INTEGER NOT NULL, rays INTEGER NOT NULL, samples BLOB NOT NULL,
     PRIMARY KEY (job, tile));
@@ -75,6 +78,14 @@ impl SqliteStore {
             0 => {
                 writer.execute_batch(SCHEMA).map_err(open_error)?;
                 writer.execute_batch(&format!("PRAGMA user_version = {SCHEMA_VERSION}")).map_err(open_error)?;
+            }
+            1 => {
+                writer
+                    .execute_batch(&format!(
+                        "BEGIN; ALTER TABLE jobs ADD COLUMN renderer TEXT NOT NULL DEFAULT ''; \
+                         PRAGMA user_version = {SCHEMA_VERSION}; COMMIT;"
+                    ))
+                    .map_err(open_error)?;
             }
             SCHEMA_VERSION => {}
             other => {
@@ -138,11 +149,11 @@ impl JobStore for SqliteStore {
                         }
                     }
                 }
-                Change::Job(job) => {
+                Change::Job(job) | Change::Restart(job) => {
                     transaction
                         .prepare_cached(
                             "INSERT OR REPLACE INTO jobs (id, label, priority, settings, tile_size, format, bundle, \
-                             state, error) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)",
+                             state, error, renderer) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
                         )?
                         .execute(params![
                             job.id as i64,
@@ -154,7 +165,11 @@ impl JobStore for SqliteStore {
                             &job.bundle[..],
                             state_name(job.state),
                             job.error,
+                            job.renderer,
                         ])?;
+                    if matches!(change, Change::Restart(_)) {
+                        transaction.prepare_cached("DELETE FROM tiles WHERE job = ?1")?.execute([job.id as i64])?;
+                    }
                 }
                 Change::Tile { job, tile } => {
                     transaction
@@ -189,7 +204,8 @@ impl JobStore for SqliteStore {
     fn jobs(&self) -> Result<Vec<StoredJob>, StoreError> {
         let connection = Self::locked(&self.reader);
         let mut select = connection.prepare(
-            "SELECT id, label, priority, settings, tile_size, format, bundle, state, error FROM jobs ORDER BY id",
+            "SELECT id, label, priority, settings, tile_size, format, bundle, state, error, renderer FROM jobs \
+             ORDER BY id",
         )?;
         let rows = select.query_map([], |row| {
             Ok((
@@ -202,11 +218,12 @@ impl JobStore for SqliteStore {
                 row.get::<_, Vec<u8>>(6)?,
                 row.get::<_, String>(7)?,
                 row.get::<_, Option<String>>(8)?,
+                row.get::<_, String>(9)?,
             ))
         })?;
         let mut jobs = Vec::new();
         for row in rows {
-            let (id, label, priority, settings, tile_size, format, bundle, state, error) = row?;
+            let (id, label, priority, settings, tile_size, format, bundle, state, error, renderer) = row?;
             let format = OutputFormat::try_from(format)
                 .map(SampleFormat::from_wire)
                 .map_err(|_| StoreError::Corrupt(format!("job {id} with the unknown output format {format}")))?;
@@ -220,6 +237,7 @@ impl JobStore for SqliteStore {
                 bundle: parse_hash(&bundle)?,
                 state: parse_state(&state)?,
                 error,
+                renderer,
             };
             jobs.push(StoredJob { record, tiles: Vec::new() });
         }
@@ -310,6 +328,7 @@ mod tests {
             bundle: hash,
             state,
             error: None,
+            renderer: "0.2.0".to_owned(),
         };
         let tile = |tile| TileRecord { tile, rays: 99, samples: Bytes::from(vec![tile as u8; 6]) };
         {
@@ -331,6 +350,7 @@ mod tests {
         let jobs = store.jobs().unwrap_or_else(|error| panic!("{error}"));
         assert_eq!(jobs.len(), 2);
         assert_eq!(jobs[0].record.format, SampleFormat::Srgb16);
+        assert_eq!(jobs[0].record.renderer, "0.2.0");
         assert_eq!(jobs[0].record.state, JobState::Queued);
         let mut tiles: Vec<u32> = jobs[0].tiles.iter().map(|tile| tile.tile).collect();
         tiles.sort_unstable();
@@ -343,6 +363,32 @@ mod tests {
         let restored = store.bundle(&hash).ok().flatten().unwrap_or_else(|| panic!("the bundle is stored"));
         assert_eq!(restored.files, bundle.files);
         assert!(store.bundle(&[0; 32]).ok().flatten().is_none());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_store_of_the_previous_layout_is_migrated_and_its_jobs_have_no_renderer() {
+        let dir = temp_dir("migrate");
+        std::fs::create_dir_all(&dir).unwrap_or_else(|error| panic!("{error}"));
+        {
+            let old =
+                rusqlite::Connection::open(dir.join(super::DATABASE_FILE)).unwrap_or_else(|error| panic!("{error}"));
+            old.execute_batch(
+                "CREATE TABLE jobs (id INTEGER PRIMARY KEY, label TEXT NOT NULL, priority INTEGER NOT NULL, \
+                 settings BLOB NOT NULL, tile_size INTEGER NOT NULL, format INTEGER NOT NULL, bundle BLOB NOT NULL, \
+                 state TEXT NOT NULL, error TEXT); \
+                 CREATE TABLE tiles (job INTEGER NOT NULL, tile INTEGER NOT NULL, rays INTEGER NOT NULL, \
+                 samples BLOB NOT NULL, PRIMARY KEY (job, tile)); \
+                 INSERT INTO jobs VALUES (1, 'old', 0, x'00', 16, 0, zeroblob(32), 'running', NULL); \
+                 PRAGMA user_version = 1;",
+            )
+            .unwrap_or_else(|error| panic!("{error}"));
+        }
+        let store = SqliteStore::open(&dir).unwrap_or_else(|error| panic!("{error}"));
+        let jobs = store.jobs().unwrap_or_else(|error| panic!("{error}"));
+        assert_eq!((jobs.len(), jobs[0].record.renderer.as_str()), (1, ""), "stored before renderers were recorded");
+        drop(store);
+        assert!(SqliteStore::open(&dir).is_ok(), "and opens again at the new layout");
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -14,10 +14,10 @@ pub fn load_moved(path: &Path, offset: Vec3) -> Result<Vec<[Vec3; 3]>, String> {
 }
 
 /// SplitMix64: small, seeded, and the same sequence on every machine (the one the octree tests use).
-struct Rng(u64);
+pub struct Rng(pub u64);
 
 impl Rng {
-    fn next_u64(&mut self) -> u64 {
+    pub fn next_u64(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
         let mut z = self.0;
         z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
@@ -26,12 +26,12 @@ impl Rng {
     }
 
     /// Uniform in [0, 1).
-    fn unit(&mut self) -> f32 {
+    pub fn unit(&mut self) -> f32 {
         (self.next_u64() >> 40) as f32 / (1u64 << 24) as f32
     }
 
     /// A direction uniform on the sphere.
-    fn direction(&mut self) -> Vec3 {
+    pub fn direction(&mut self) -> Vec3 {
         loop {
             let v = Vec3::new(self.unit() * 2.0 - 1.0, self.unit() * 2.0 - 1.0, self.unit() * 2.0 - 1.0);
             let length = v.length();
@@ -42,7 +42,7 @@ impl Rng {
     }
 }
 
-fn bounds(triangles: &[[Vec3; 3]]) -> Aabb {
+pub fn bounds(triangles: &[[Vec3; 3]]) -> Aabb {
     let mut b = Aabb::EMPTY;
     triangles.iter().flatten().for_each(|&p| b.grow(p));
     b

@@ -8,7 +8,7 @@
 
 use glam::{DVec2, DVec3, Vec3};
 
-use crate::geometry::Ray;
+use crate::geometry::{Ray, SurfacePoint};
 
 /// How far a probe sits inside its beam: this fraction of the way from the corner to the beam's centre.
 const PROBE_INSET: f64 = 1.0 / 256.0;
@@ -79,6 +79,14 @@ impl Domain {
 pub(crate) fn point_at(corners: &[DVec3; 3], bary: DVec2) -> DVec3 {
     let w0 = 1.0 - bary.x - bary.y;
     corners[0] * w0 + corners[1] * bary.x + corners[2] * bary.y
+}
+
+/// [`point_at`] rounded to f32, with its error bound: the f64 sum's few roundings of its terms, then half an
+/// ulp of each coordinate.
+pub(crate) fn surface_point_at(corners: &[DVec3; 3], bary: DVec2) -> SurfacePoint {
+    let w0 = 1.0 - bary.x - bary.y;
+    let terms = (corners[0] * w0).abs() + (corners[1] * bary.x).abs() + (corners[2] * bary.y).abs();
+    SurfacePoint::from_f64(point_at(corners, bary), terms * (4.0 * f64::EPSILON))
 }
 
 impl Path {

@@ -17,11 +17,10 @@ use glam::{DVec3, Vec3};
 
 use super::beam::CornerRay;
 use super::surfaces::{behind_tolerance, Role, Surfaces};
-use crate::geometry::{Hit, Ray};
+use crate::geometry::{Hit, Ray, SurfacePoint};
 use crate::octree::{Octree, RayScratch};
 use crate::scene::{Scene, Triangle};
 use crate::shading::normal::SurfaceNormals;
-use crate::shading::offset::{corner_magnitude, offset_origin};
 use crate::shading::whitted::branches;
 
 /// What the pass traces in: the scene, its octree and the triangles' roles.
@@ -85,8 +84,8 @@ pub(crate) struct Arrival {
     pub incident: Vec3,
     /// The exact point's barycentric weights of the triangle's second and third corner, for its normal.
     pub bary: (f32, f32),
-    /// Where the probe hit.
-    pub probe_point: Vec3,
+    /// Where the probe hit, with its error bound: where the probes of the onward beams start from.
+    pub probe_point: SurfacePoint,
     /// The probe's unit direction.
     pub probe_incident: Vec3,
     /// The probe's barycentrics.
@@ -189,13 +188,18 @@ const MAX_CREASE_COSINE: f64 = 0.866;
 pub(crate) fn arrive(scene: &Scene, corner: &CornerRay, hit: &Hit) -> Option<Arrival> {
     let triangle = scene.triangles.get(hit.triangle as usize)?;
     let (point, u, v) = on_plane(triangle, corner.origin, corner.direction.as_dvec3())?;
-    let [a, b, c] = triangle.positions;
     Some(Arrival {
         triangle: hit.triangle,
         point,
         incident: corner.direction,
         bary: (u as f32, v as f32),
-        probe_point: a * (1.0 - hit.u - hit.v) + b * hit.u + c * hit.v,
+        probe_point: SurfacePoint::at_hit(
+            corner.probe.origin,
+            corner.probe.direction,
+            &triangle.positions,
+            hit.u,
+            hit.v,
+        ),
         probe_incident: corner.probe.direction,
         probe_bary: (hit.u, hit.v),
     })
@@ -213,15 +217,12 @@ pub(crate) fn scatter(scene: &Scene, arrivals: &[Arrival; 3]) -> Option<[Option<
         let probe = SurfaceNormals::at(triangle, arrival.probe_bary.0, arrival.probe_bary.1, arrival.probe_incident);
         let (exact_reflected, exact_refracted) = branches(arrival.incident, &exact, material);
         let (probe_reflected, probe_refracted) = branches(arrival.probe_incident, &probe, material);
-        let magnitude = corner_magnitude(&triangle.positions);
         for (kind, (exact_branch, probe_branch)) in
             [(exact_reflected, probe_reflected), (exact_refracted, probe_refracted)].into_iter().enumerate()
         {
             match (exact_branch, probe_branch) {
                 (Some(exact_branch), Some(probe_branch)) => {
-                    let geometric = probe.geometric;
-                    let side = if probe_branch.direction.dot(geometric) >= 0.0 { geometric } else { -geometric };
-                    let origin = offset_origin(arrival.probe_point, side, magnitude);
+                    let origin = arrival.probe_point.spawn_origin(probe.geometric, probe_branch.direction);
                     rays[kind][corner] = Some(CornerRay {
                         origin: arrival.point,
                         direction: exact_branch.direction,
@@ -260,8 +261,9 @@ fn on_plane(triangle: &Triangle, origin: DVec3, direction: DVec3) -> Option<(DVe
     let [a, b, c] = triangle.positions.map(|p| p.as_dvec3());
     let (e1, e2) = (b - a, c - a);
     let normal = e1.cross(e2);
-    let t = normal.dot(a - origin) / normal.dot(direction);
-    if t.is_nan() || t < -behind_tolerance(origin) {
+    let along = normal.dot(direction);
+    let t = normal.dot(a - origin) / along;
+    if t.is_nan() || t < -behind_tolerance(origin, a, along / normal.length()) {
         return None;
     }
     let point = origin + direction * t;
@@ -294,11 +296,17 @@ fn neighbours(scene: &Scene, i: u32, j: u32) -> bool {
     }
 }
 
-/// Whether two flat triangles lie in one plane, to about 1e-6 of their coordinates, facing the same way.
+/// Whether two flat triangles lie in one plane, facing the same way: their corners within 1e-6 of the triangles'
+/// size of one plane, or within the precision of their own f32 coordinates (four ulps of the largest), which
+/// two triangles of one flat mirror share however far from the anchor they are.
 fn coplanar(first: &Triangle, second: &Triangle) -> bool {
     let (n1, n2) = (wound_normal(first), wound_normal(second));
-    let scale = 1.0 + f64::from(corner_magnitude(&first.positions).max(corner_magnitude(&second.positions)));
+    let corners = first.positions.iter().chain(&second.positions).map(|p| p.as_dvec3());
+    let (lo, hi) = corners.fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), p| (lo.min(p), hi.max(p)));
+    let size = (hi - lo).max_element();
+    let magnitude = lo.abs().max(hi.abs()).max_element();
+    let tolerance = 1e-6 * size + 4.0 * f64::from(f32::EPSILON) * magnitude;
     let apart =
         second.positions.iter().map(|p| n1.dot(p.as_dvec3() - first.positions[0].as_dvec3()).abs()).fold(0.0, f64::max);
-    n1.dot(n2) > 1.0 - 1e-9 && apart <= 1e-6 * scale
+    n1.dot(n2) > 1.0 - 1e-9 && apart <= tolerance
 }

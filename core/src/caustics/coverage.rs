@@ -9,7 +9,7 @@
 
 /// The barycentric weights of `p` in the counter-clockwise triangle `corners` (each corner's, in order), when
 /// the triangle covers it by the rule above; `None` otherwise, and for a triangle without area.
-pub(crate) fn weights(corners: &[[f32; 2]; 3], p: [f32; 2]) -> Option<[f32; 3]> {
+pub(crate) fn weights(corners: &[[f64; 2]; 3], p: [f64; 2]) -> Option<[f32; 3]> {
     let [a, b, c] = *corners;
     // Each corner's weight is the edge value of the edge opposite it. Most triangles a lookup tests do not
     // cover the point, so each edge is tested as soon as it is known.
@@ -26,13 +26,13 @@ pub(crate) fn weights(corners: &[[f32; 2]; 3], p: [f32; 2]) -> Option<[f32; 3]> 
         return None;
     }
     let sum = wa + wb + wc;
-    (sum > 0.0).then(|| [wa / sum, wb / sum, wc / sum])
+    (sum > 0.0).then(|| [wa / sum, wb / sum, wc / sum].map(|w| w as f32))
 }
 
 /// Twice the signed area of `a b p`, positive when `p` is left of `a` to `b`, from `a` and `b` in lexicographic
 /// order.
-fn edge(a: [f32; 2], b: [f32; 2], p: [f32; 2]) -> f32 {
-    let value = |a: [f32; 2], b: [f32; 2]| (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]);
+fn edge(a: [f64; 2], b: [f64; 2], p: [f64; 2]) -> f64 {
+    let value = |a: [f64; 2], b: [f64; 2]| (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]);
     if (a[0], a[1]) <= (b[0], b[1]) {
         value(a, b)
     } else {
@@ -41,13 +41,13 @@ fn edge(a: [f32; 2], b: [f32; 2], p: [f32; 2]) -> f32 {
 }
 
 /// Whether a point whose value for the edge `a` to `b` is `value` counts as inside that edge.
-fn covers(value: f32, a: [f32; 2], b: [f32; 2]) -> bool {
+fn covers(value: f64, a: [f64; 2], b: [f64; 2]) -> bool {
     value > 0.0 || (value == 0.0 && owns(a, b))
 }
 
 /// Whether a triangle walking its edge from `a` to `b` owns the points on it: exactly one of the two directions
 /// does, since `a - b` is exactly `-(b - a)`.
-fn owns(a: [f32; 2], b: [f32; 2]) -> bool {
+fn owns(a: [f64; 2], b: [f64; 2]) -> bool {
     let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
     dy < 0.0 || (dy == 0.0 && dx > 0.0)
 }
@@ -57,7 +57,7 @@ mod tests {
     use super::*;
 
     /// The four triangles of a square cut along both diagonals, around its centre, counter-clockwise.
-    fn fan() -> [[[f32; 2]; 3]; 4] {
+    fn fan() -> [[[f64; 2]; 3]; 4] {
         let (o, a, b, c, d) = ([0.5, 0.5], [0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]);
         [[o, a, b], [o, b, c], [o, c, d], [o, d, a]]
     }
@@ -67,7 +67,7 @@ mod tests {
         let triangles = fan();
         let mut points = vec![[0.5, 0.5]];
         for i in 1..8 {
-            let t = i as f32 / 16.0;
+            let t = i as f64 / 16.0;
             points.extend([[t, t], [1.0 - t, t], [0.25 + t, 0.1], [0.3, 0.2 + t]]);
         }
         for p in points {
@@ -81,8 +81,8 @@ mod tests {
         let corners = [[0.1, 0.2], [0.9, 0.3], [0.4, 0.8]];
         let p = [0.45, 0.4];
         let Some(w) = weights(&corners, p) else { panic!("not covered") };
-        let x: f32 = (0..3).map(|i| w[i] * corners[i][0]).sum();
-        let y: f32 = (0..3).map(|i| w[i] * corners[i][1]).sum();
+        let x: f64 = (0..3).map(|i| f64::from(w[i]) * corners[i][0]).sum();
+        let y: f64 = (0..3).map(|i| f64::from(w[i]) * corners[i][1]).sum();
         assert!((x - p[0]).abs() < 1e-6 && (y - p[1]).abs() < 1e-6);
         assert!(weights(&[[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]], [1.0, 1.0]).is_none(), "no area");
     }

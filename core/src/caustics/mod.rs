@@ -56,9 +56,16 @@
 //!
 //! # Looking caustics up
 //! [`CausticMap`] ([`receiver_index`]) holds each receiver's caustic triangles in that receiver's barycentric
-//! coordinates (which every hit already has) with a small uniform grid over them, so a shading point tests only
-//! the few caustic triangles of its cell, and nothing is allocated per ray.
+//! coordinates, in f64 relative to their own bounds, with a quadtree over them, so a shading point (whose f64
+//! barycentrics the shader computes from its hit point) tests only the few caustic triangles of its leaf, and
+//! nothing is allocated per ray.
 //!
+//! # Precision
+//! Probes start off their surfaces by their hit points' error bounds, as the shader's rays do
+//! ([`crate::geometry::SurfacePoint`]); a corner counts as on a plane, and two flat facets as coplanar, within
+//! the f32 precision of the points' own coordinates (relative to the scene's anchor), never within a fraction of
+//! their distance from the origin. So a scene moved far away splits its beams as it does at the origin.
+
 //! # What is traced
 //! Only what the scene needs ([`pass`]): nothing with `caustics = "off"`; with `"auto"`, only pairs of a light and
 //! a specular triangle the light can reach (a mirror from its front, glass from either side), and nothing at all
@@ -81,7 +88,7 @@
 //! - [`clip`]: convex polygon clipping in 2D.
 //! - [`corner_irradiance`]: the irradiance at the corners shared by several beams.
 //! - [`coverage`]: the point-in-triangle rule that counts shared edges once.
-//! - [`receiver_index`]: [`CausticMap`], the per-receiver index the shader looks into.
+//! - [`receiver_index`]: [`CausticMap`], the per-receiver quadtrees the shader looks into.
 //! - [`stats`]: [`CausticStats`], what the pass did.
 //! - [`pass`]: [`trace_caustics`], all of it on several threads.
 

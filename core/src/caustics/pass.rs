@@ -20,7 +20,7 @@ use super::corner_irradiance::CornerSums;
 use super::flux::solid_angle;
 use super::landing::{Deposits, LandedBeam, Piece};
 use super::params::{CausticParams, IrradianceMode};
-use super::receiver_index::{CausticMap, CausticTriangle};
+use super::receiver_index::{CausticMap, ReceivedCaustic};
 use super::stats::{CausticStats, PassOutcome};
 use super::subdivision::{Source, Tracer, Work};
 use super::surfaces::{Role, Surfaces};
@@ -72,7 +72,7 @@ pub fn trace_caustics(scene: &Scene, octree: &Octree, params: &CausticParams) ->
         stats += source_stats;
     }
     let corner_values = corner_values(&beams, params.irradiance);
-    let triangles: Vec<(u32, CausticTriangle)> = pieces
+    let triangles: Vec<(u32, ReceivedCaustic)> = pieces
         .iter()
         .filter_map(|piece| {
             let beam = beams.get(piece.beam as usize)?;
@@ -177,7 +177,7 @@ fn corner_values(beams: &[LandedBeam], mode: IrradianceMode) -> Vec<[DVec3; 3]> 
 
 /// A piece as its receiver stores it: corners in the receiver's barycentric coordinates, counter-clockwise in
 /// them, each with the irradiance interpolated from its caustic triangle's corners.
-fn to_receiver(surfaces: &Surfaces, beam: &LandedBeam, values: &[DVec3; 3], piece: &Piece) -> Option<CausticTriangle> {
+fn to_receiver(surfaces: &Surfaces, beam: &LandedBeam, values: &[DVec3; 3], piece: &Piece) -> Option<ReceivedCaustic> {
     let Role::Receiver { group, member } = surfaces.role(piece.receiver) else { return None };
     let (_, [a, b, c], _) = surfaces.group(group)?.member(member)?;
     let determinant = (b - a).perp_dot(c - a);
@@ -186,7 +186,7 @@ fn to_receiver(surfaces: &Surfaces, beam: &LandedBeam, values: &[DVec3; 3], piec
         return None;
     }
     let corner = |p: DVec2| {
-        let uv = [(p - a).perp_dot(c - a) / determinant, (b - a).perp_dot(p - a) / determinant].map(|x| x as f32);
+        let uv = [(p - a).perp_dot(c - a) / determinant, (b - a).perp_dot(p - a) / determinant];
         // The point's weights in its caustic triangle, for the interpolation.
         let [q0, q1, q2] = beam.corners;
         let w = [signed_area(&[p, q1, q2]), signed_area(&[q0, p, q2]), signed_area(&[q0, q1, p])].map(|w| w / whole);
@@ -198,12 +198,13 @@ fn to_receiver(surfaces: &Surfaces, beam: &LandedBeam, values: &[DVec3; 3], piec
     if determinant < 0.0 {
         corners.swap(1, 2);
     }
-    let triangle = CausticTriangle {
+    let triangle = ReceivedCaustic {
         corners: corners.map(|(uv, _)| uv),
         irradiance: corners.map(|(_, irradiance)| irradiance),
         area: piece.area as f32,
         front: piece.front,
     };
-    let finite = triangle.corners.iter().flatten().chain(triangle.irradiance.iter().flatten()).all(|x| x.is_finite());
+    let finite = triangle.corners.iter().flatten().all(|x| x.is_finite())
+        && triangle.irradiance.iter().flatten().all(|x| x.is_finite());
     finite.then_some(triangle)
 }

@@ -1,13 +1,19 @@
 //! [`CausticMap`]: the caustic triangles of every receiver, indexed for the shader.
 //!
 //! Each caustic triangle is stored in its receiver's barycentric coordinates `(u, v)` (the weights of the
-//! receiver's second and third corner), which is what every ray hit already carries: a shading point needs no
-//! projection, and the same numbers mean the same point wherever the receiver lies. Each receiver has a small
-//! uniform grid over the unit square of `(u, v)` (about one cell per caustic triangle, at most
-//! [`CausticMap::MAX_GRID`] per side), each cell listing the caustic triangles whose bounds touch it, so a
-//! lookup tests only one cell's few triangles however many the receiver holds, and allocates nothing.
+//! receiver's second and third corner), so the same numbers mean the same point wherever the receiver lies,
+//! kept in f64 relative to the lower corner of the receiver's caustics' bounds: in f32 a barycentric coordinate
+//! is only good to 2^-24 of the receiver's size (6 thousandths on a floor 10^5 wide, a tenth of a caustic
+//! there). A lookup takes the point's barycentrics in f64 for the same reason (the shader computes them from its
+//! hit point, [`crate::geometry::SurfacePoint::barycentrics`]).
+//!
+//! Each receiver has a quadtree over those bounds: a cell holding more than [`LEAF_TRIANGLES`] caustic triangles
+//! is split in four (down to [`MAX_DEPTH`] levels, and while a split separates them without more than doubling
+//! their references), each caustic triangle listed in every leaf it overlaps. A lookup walks down to the leaf holding the point and tests its few
+//! triangles, however many the receiver holds and however unevenly they are spread (a focused spot of tiny
+//! triangles beside a few huge dim ones fanned out across a large floor), and allocates nothing.
 
-use glam::{DVec2, Vec3};
+use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 use super::coverage::weights;
@@ -16,8 +22,9 @@ use super::stats::CausticStats;
 /// One caustic triangle on a receiver.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CausticTriangle {
-    /// The corners in the receiver's barycentric coordinates `(u, v)`, counter-clockwise in them.
-    pub corners: [[f32; 2]; 3],
+    /// The corners in the receiver's barycentric coordinates `(u, v)`, counter-clockwise in them, relative to
+    /// the lower corner of the receiver's caustic bounds ([`CausticMap::barycentrics`] adds it back).
+    pub corners: [[f64; 2]; 3],
     /// The irradiance at each corner, per channel: all three equal for constant caustic triangles.
     pub irradiance: [[f32; 3]; 3],
     /// The area in world units, computed before the corners were rounded to `f32`, so flux sums are exact.
@@ -27,17 +34,54 @@ pub struct CausticTriangle {
 }
 
 /// One receiver's part of the map.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 struct ReceiverEntry {
     /// Where its caustic triangles start in [`CausticMap::triangles`].
     first_triangle: u32,
     /// How many it has.
     triangle_count: u32,
-    /// Where its grid's cells start in [`CausticMap::cell_starts`].
-    first_cell: u32,
-    /// Its grid's cells per side.
-    side: u32,
+    /// Its quadtree's root in [`CausticMap::nodes`].
+    root: u32,
+    /// The lower corner of its caustic triangles' bounds, in its barycentric coordinates.
+    origin: [f64; 2],
+    /// The bounds' size, the same on both axes (the quadtree's cells are squares of the barycentric plane).
+    size: f64,
 }
+
+/// A node of a receiver's quadtree.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+struct CellNode {
+    /// Inner node: the index of its first child (the four are `x | y << 1`, bit set = upper half). Leaf: where
+    /// its triangles start in [`CausticMap::cell_items`].
+    first: u32,
+    /// Leaf: how many triangles it lists. Inner node: [`CellNode::INNER`].
+    count: u32,
+}
+
+impl CellNode {
+    const INNER: u32 = u32::MAX;
+}
+
+/// A caustic triangle as the pass makes it, before the map stores it relative to its receiver's bounds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct ReceivedCaustic {
+    /// The corners in the receiver's barycentric coordinates, counter-clockwise in them.
+    pub corners: [[f64; 2]; 3],
+    /// The irradiance at each corner, per channel.
+    pub irradiance: [[f32; 3]; 3],
+    /// The area in world units.
+    pub area: f32,
+    /// Whether the light arrives on the side the receiver's winding faces.
+    pub front: bool,
+}
+
+/// A quadtree cell holding more caustic triangles than this is split.
+pub const LEAF_TRIANGLES: usize = 4;
+/// The deepest a receiver's quadtree goes: cells of 2^-24 of the caustics' bounds.
+pub const MAX_DEPTH: u32 = 24;
+/// A cap on the references one receiver's quadtree may make, per caustic triangle, so that overlapping huge
+/// triangles cannot make it grow as 4^depth (a split is also not made when it would more than double them).
+const REFERENCES_PER_TRIANGLE: usize = 256;
 
 /// Every receiver's caustic triangles, and what the pass that made them did.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -47,10 +91,9 @@ pub struct CausticMap {
     slots: Vec<u32>,
     /// The receivers that hold caustic triangles, by ascending scene index.
     receivers: Vec<ReceiverEntry>,
-    /// Per grid cell (the receivers' grids one after another, row by row), where its list starts in
-    /// `cell_items`; each receiver's cells are followed by one closing entry.
-    cell_starts: Vec<u32>,
-    /// The caustic triangles (indices into `triangles`) of each cell.
+    /// The receivers' quadtrees' nodes, one tree after another.
+    nodes: Vec<CellNode>,
+    /// The caustic triangles (indices into `triangles`) of each leaf.
     cell_items: Vec<u32>,
     /// The caustic triangles, receiver after receiver.
     triangles: Vec<CausticTriangle>,
@@ -61,8 +104,6 @@ pub struct CausticMap {
 impl CausticMap {
     /// A scene triangle with no caustic triangles.
     const NONE: u32 = u32::MAX;
-    /// The most grid cells per side of one receiver.
-    pub const MAX_GRID: u32 = 256;
 
     /// A map without caustic triangles, e.g. from a pass that did not run.
     pub fn empty(stats: CausticStats) -> CausticMap {
@@ -73,7 +114,7 @@ impl CausticMap {
     /// The order of caustic triangles on one receiver is kept, so the same input gives the same map.
     pub(crate) fn build(
         triangle_count: usize,
-        mut triangles: Vec<(u32, CausticTriangle)>,
+        mut triangles: Vec<(u32, ReceivedCaustic)>,
         mut stats: CausticStats,
     ) -> CausticMap {
         triangles.retain(|(receiver, _)| (*receiver as usize) < triangle_count);
@@ -84,7 +125,7 @@ impl CausticMap {
         while start < triangles.len() {
             let receiver = triangles[start].0;
             let end = start + triangles[start..].iter().take_while(|(r, _)| *r == receiver).count();
-            let run: Vec<CausticTriangle> = triangles[start..end].iter().map(|(_, triangle)| *triangle).collect();
+            let run: Vec<ReceivedCaustic> = triangles[start..end].iter().map(|(_, triangle)| *triangle).collect();
             if let Some(slot) = map.slots.get_mut(receiver as usize) {
                 *slot = map.receivers.len() as u32;
             }
@@ -100,38 +141,66 @@ impl CausticMap {
         map
     }
 
-    /// Appends one receiver's caustic triangles and its grid.
-    fn add_receiver(&mut self, run: &[CausticTriangle]) {
-        let side = ((run.len() as f64).sqrt().ceil() as u32).clamp(1, CausticMap::MAX_GRID);
-        let cells = (side * side) as usize;
+    /// Appends one receiver's caustic triangles, relative to their bounds, and its quadtree.
+    fn add_receiver(&mut self, received: &[ReceivedCaustic]) {
+        let corners = || received.iter().flat_map(|triangle| triangle.corners);
+        let lo = corners().fold([f64::INFINITY; 2], |lo, [u, v]| [lo[0].min(u), lo[1].min(v)]);
+        let hi = corners().fold([f64::NEG_INFINITY; 2], |hi, [u, v]| [hi[0].max(u), hi[1].max(v)]);
+        let size = (hi[0] - lo[0]).max(hi[1] - lo[1]).max(f64::MIN_POSITIVE);
         let first_triangle = self.triangles.len() as u32;
-        let first_cell = self.cell_starts.len() as u32;
-        // Count each cell's triangles, make the counts into starts, then place the triangles.
-        let mut counts = vec![0_u32; cells];
-        for triangle in run {
-            for cell in cells_of(triangle, side) {
-                counts[cell] += 1;
-            }
-        }
-        let mut next = Vec::with_capacity(cells);
-        let mut at = self.cell_items.len() as u32;
-        for count in &counts {
-            next.push(at);
-            at += count;
-        }
-        self.cell_starts.extend_from_slice(&next);
-        self.cell_starts.push(at);
-        self.cell_items.resize(at as usize, 0);
-        for (index, triangle) in run.iter().enumerate() {
-            for cell in cells_of(triangle, side) {
-                if let Some(item) = self.cell_items.get_mut(next[cell] as usize) {
-                    *item = first_triangle + index as u32;
+        self.triangles.extend(received.iter().map(|triangle| CausticTriangle {
+            corners: triangle.corners.map(|[u, v]| [u - lo[0], v - lo[1]]),
+            irradiance: triangle.irradiance,
+            area: triangle.area,
+            front: triangle.front,
+        }));
+        let root = self.nodes.len() as u32;
+        self.nodes.push(CellNode { first: 0, count: 0 });
+        let all: Vec<u32> = (first_triangle..self.triangles.len() as u32).collect();
+        let mut budget = received.len().max(64) * REFERENCES_PER_TRIANGLE;
+        self.split(root as usize, [0.0; 2], size, all, 0, &mut budget);
+        self.receivers.push(ReceiverEntry {
+            first_triangle,
+            triangle_count: received.len() as u32,
+            root,
+            origin: lo,
+            size,
+        });
+    }
+
+    /// Makes node `node`, the cell `[lo, lo + size]^2`, a leaf of `inside` or splits it.
+    fn split(&mut self, node: usize, lo: [f64; 2], size: f64, inside: Vec<u32>, depth: u32, budget: &mut usize) {
+        if inside.len() > LEAF_TRIANGLES && depth < MAX_DEPTH {
+            let half = size * 0.5;
+            let children: Vec<([f64; 2], Vec<u32>)> = (0..4)
+                .map(|child| {
+                    let corner = [lo[0] + half * (child & 1) as f64, lo[1] + half * (child >> 1) as f64];
+                    let held = inside
+                        .iter()
+                        .copied()
+                        .filter(|&index| overlaps(&self.triangles[index as usize], corner, half))
+                        .collect::<Vec<u32>>();
+                    (corner, held)
+                })
+                .collect();
+            let references: usize = children.iter().map(|(_, held)| held.len()).sum();
+            let separates = children.iter().any(|(_, held)| held.len() < inside.len());
+            // A split that makes more than twice the references mostly copies triangles larger than its cells
+            // (a fan around a shared corner, which no split below the fan's size separates).
+            let separates = separates && references <= 2 * inside.len();
+            if separates && references <= *budget {
+                *budget -= references;
+                let first = self.nodes.len();
+                self.nodes.extend([CellNode { first: 0, count: 0 }; 4]);
+                self.nodes[node] = CellNode { first: first as u32, count: CellNode::INNER };
+                for (child, (corner, held)) in children.into_iter().enumerate() {
+                    self.split(first + child, corner, half, held, depth + 1, budget);
                 }
-                next[cell] += 1;
+                return;
             }
         }
-        self.triangles.extend_from_slice(run);
-        self.receivers.push(ReceiverEntry { first_triangle, triangle_count: run.len() as u32, first_cell, side });
+        self.nodes[node] = CellNode { first: self.cell_items.len() as u32, count: inside.len() as u32 };
+        self.cell_items.extend_from_slice(&inside);
     }
 
     /// Records the pass's wall time, once the map is built (building it is part of the pass).
@@ -154,6 +223,13 @@ impl CausticMap {
         &self.triangles
     }
 
+    /// The receiver's barycentric coordinates of a caustic triangle's corner stored on it (`corner` one of the
+    /// triangle's [`CausticTriangle::corners`]).
+    pub fn barycentrics(&self, receiver: u32, corner: [f64; 2]) -> Option<[f64; 2]> {
+        let entry = self.entry(receiver)?;
+        Some([entry.origin[0] + corner[0], entry.origin[1] + corner[1]])
+    }
+
     /// The caustic triangles on the scene triangle `receiver` (none for a triangle that holds none).
     pub fn on_receiver(&self, receiver: u32) -> &[CausticTriangle] {
         self.entry(receiver)
@@ -164,10 +240,11 @@ impl CausticMap {
             .unwrap_or_default()
     }
 
-    /// The caustic irradiance at the point `(u, v)` of the scene triangle `receiver` (barycentrics as a ray hit
-    /// gives them), seen from the side `front` of its winding: the sum over the caustic triangles covering it.
+    /// The caustic irradiance at the point `(u, v)` of the scene triangle `receiver` (its barycentric weights of
+    /// the second and third corner, in f64), seen from the side `front` of its winding: the sum over the caustic
+    /// triangles covering it.
     #[inline]
-    pub fn irradiance(&self, receiver: u32, u: f32, v: f32, front: bool) -> Vec3 {
+    pub fn irradiance(&self, receiver: u32, u: f64, v: f64, front: bool) -> Vec3 {
         let mut sum = Vec3::ZERO;
         for (triangle, w) in self.covering(receiver, u, v) {
             if triangle.front == front {
@@ -180,10 +257,17 @@ impl CausticMap {
 
     /// The caustic triangles covering the point `(u, v)` of `receiver`, from either side, with the point's
     /// barycentric weights in each; allocates nothing.
-    pub fn covering(&self, receiver: u32, u: f32, v: f32) -> impl Iterator<Item = (&CausticTriangle, [f32; 3])> {
-        self.cell(receiver, u, v).iter().filter_map(move |&index| {
+    pub fn covering(&self, receiver: u32, u: f64, v: f64) -> impl Iterator<Item = (&CausticTriangle, [f32; 3])> {
+        let (leaf, local) = match self.entry(receiver) {
+            Some(entry) => {
+                let local = [u - entry.origin[0], v - entry.origin[1]];
+                (self.leaf(entry, local), local)
+            }
+            None => (&[][..], [0.0; 2]),
+        };
+        leaf.iter().filter_map(move |&index| {
             let triangle = self.triangles.get(index as usize)?;
-            weights(&triangle.corners, [u, v]).map(|w| (triangle, w))
+            weights(&triangle.corners, local).map(|w| (triangle, w))
         })
     }
 
@@ -193,52 +277,47 @@ impl CausticMap {
         self.receivers.get(slot as usize)
     }
 
-    /// The caustic triangles listed in the grid cell holding `(u, v)` on `receiver`.
-    fn cell(&self, receiver: u32, u: f32, v: f32) -> &[u32] {
-        let Some(entry) = self.entry(receiver) else {
+    /// The caustic triangles listed in the quadtree leaf holding the point `local` (relative to the receiver's
+    /// bounds); none outside them, where nothing covers it.
+    fn leaf(&self, entry: &ReceiverEntry, local: [f64; 2]) -> &[u32] {
+        let size = entry.size;
+        // NaN fails too.
+        if !(local[0] >= 0.0 && local[1] >= 0.0 && local[0] <= size && local[1] <= size) {
             return &[];
-        };
-        let side = entry.side;
-        let (x, y) = (grid_index(u, side), grid_index(v, side));
-        let cell = (entry.first_cell + y * side + x) as usize;
-        match (self.cell_starts.get(cell), self.cell_starts.get(cell + 1)) {
-            (Some(&start), Some(&end)) => self.cell_items.get(start as usize..end as usize).unwrap_or_default(),
-            _ => &[],
+        }
+        let (mut lo, mut size, mut index) = ([0.0; 2], size, entry.root as usize);
+        loop {
+            let Some(&node) = self.nodes.get(index) else { return &[] };
+            if node.count != CellNode::INNER {
+                let start = node.first as usize;
+                return self.cell_items.get(start..start + node.count as usize).unwrap_or_default();
+            }
+            size *= 0.5;
+            let (right, up) = (local[0] >= lo[0] + size, local[1] >= lo[1] + size);
+            lo = [lo[0] + if right { size } else { 0.0 }, lo[1] + if up { size } else { 0.0 }];
+            index = node.first as usize + usize::from(right) + 2 * usize::from(up);
         }
     }
 }
 
-/// The grid row or column of a barycentric coordinate; points a rounding error outside `[0, 1]` (and NaN, which
-/// `as` takes to 0) go to the nearest cell.
-#[inline(always)]
-fn grid_index(coordinate: f32, side: u32) -> u32 {
-    ((coordinate * side as f32) as u32).min(side - 1)
-}
-
-/// The cells of a `side` x `side` grid that a (counter-clockwise) caustic triangle overlaps: those of its bounds
-/// that no edge of it separates from the triangle (the separating-axis test, in `f64`, with each cell grown by
-/// a rounding margin so a point the lookup puts in a cell is never outside what the cell was tested as). A
-/// sliver across the receiver is listed only in the cells it crosses, not in all of its bounds'.
-fn cells_of(triangle: &CausticTriangle, side: u32) -> impl Iterator<Item = usize> {
-    let [a, b, c] = triangle.corners;
-    let (lo_u, hi_u) = (a[0].min(b[0]).min(c[0]), a[0].max(b[0]).max(c[0]));
-    let (lo_v, hi_v) = (a[1].min(b[1]).min(c[1]), a[1].max(b[1]).max(c[1]));
-    let (x0, x1) = (grid_index(lo_u, side), grid_index(hi_u, side));
-    let (y0, y1) = (grid_index(lo_v, side), grid_index(hi_v, side));
-    let corners = triangle.corners.map(|[u, v]| DVec2::new(f64::from(u), f64::from(v)));
-    let size = 1.0 / f64::from(side);
-    let overlaps = move |x: u32, y: u32| {
-        let margin = 1e-6;
-        let lo = DVec2::new(f64::from(x) * size - margin, f64::from(y) * size - margin);
-        let hi = DVec2::new(f64::from(x + 1) * size + margin, f64::from(y + 1) * size + margin);
-        let cell = [lo, DVec2::new(hi.x, lo.y), hi, DVec2::new(lo.x, hi.y)];
-        (0..3).all(|i| {
-            let (from, to) = (corners[i], corners[(i + 1) % 3]);
-            cell.iter().any(|&p| (to - from).perp_dot(p - from) >= 0.0)
-        })
-    };
-    (y0..=y1)
-        .flat_map(move |y| (x0..=x1).map(move |x| (x, y)))
-        .filter(move |&(x, y)| overlaps(x, y))
-        .map(move |(x, y)| (y * side + x) as usize)
+/// Whether a (counter-clockwise) caustic triangle overlaps the square `[lo, lo + size]^2`, grown by a rounding
+/// margin so that a point the lookup puts in a cell is never outside what the cell was tested as: the square's
+/// bounds against the triangle's, then the separating-axis test on the triangle's edges. A sliver across the
+/// receiver is listed only in the cells it crosses, not in all of its bounds'.
+fn overlaps(triangle: &CausticTriangle, lo: [f64; 2], size: f64) -> bool {
+    let margin = size * 1e-9;
+    let (lo, hi) = ([lo[0] - margin, lo[1] - margin], [lo[0] + size + margin, lo[1] + size + margin]);
+    let corners = triangle.corners;
+    for axis in 0..2 {
+        let (min, max) =
+            corners.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p[axis]), b.max(p[axis])));
+        if max < lo[axis] || min > hi[axis] {
+            return false;
+        }
+    }
+    let cell = [lo, [hi[0], lo[1]], hi, [lo[0], hi[1]]];
+    (0..3).all(|i| {
+        let (from, to) = (corners[i], corners[(i + 1) % 3]);
+        cell.iter().any(|p| (to[0] - from[0]) * (p[1] - from[1]) - (to[1] - from[1]) * (p[0] - from[0]) >= 0.0)
+    })
 }

@@ -31,17 +31,16 @@
 
 use glam::{DVec2, DVec3, Vec3};
 
-use super::beam::{point_at, Branch, CornerRay, Domain, Path};
+use super::beam::{point_at, surface_point_at, Branch, CornerRay, Domain, Path};
 use super::chain::{
     agree, arrive, land, nearly_one_surface, scatter, wound_normal, Agreement, Arrival, Landing, Scenery,
 };
 use super::flux::{launch_flux, solid_angle};
 use super::landing::{mean, meets, Arriving, Deposits, Target};
 use super::stats::CausticStats;
-use crate::geometry::Ray;
+use crate::geometry::{Ray, SurfacePoint};
 use crate::octree::RayScratch;
-use crate::scene::{Falloff, PointLight, Triangle};
-use crate::shading::offset::{corner_magnitude, offset_origin};
+use crate::scene::{Falloff, PointLight};
 
 /// What the beams of every source are traced with.
 #[derive(Debug, Clone, Copy)]
@@ -80,8 +79,6 @@ struct Job<'a> {
     light: &'a PointLight,
     /// The source triangle's index.
     triangle_index: u32,
-    /// The source triangle.
-    triangle: &'a Triangle,
     /// Its corners in `f64`.
     corners: [DVec3; 3],
     /// Its winding's unit normal, for the side the light is on.
@@ -140,7 +137,6 @@ impl Tracer<'_> {
             light_index: source.light,
             light,
             triangle_index: source.triangle,
-            triangle,
             corners: triangle.positions.map(|p| p.as_dvec3()),
             normal: wound_normal(triangle),
             limit_level: source.start_level + self.subdivision_limit,
@@ -170,15 +166,17 @@ impl Tracer<'_> {
         // A beam that cannot be split could not follow a shadow's edge anyway: it is lit, or shadowed, as its
         // centre is, for one shadow ray instead of three.
         let whole = (!splittable).then(|| {
-            let centre = point_at(&job.corners, (domain.corners[0] + domain.corners[1] + domain.corners[2]) / 3.0);
-            self.reaches(job, centre.as_vec3(), work.scratch)
+            let centre =
+                surface_point_at(&job.corners, (domain.corners[0] + domain.corners[1] + domain.corners[2]) / 3.0);
+            self.reaches(job, &centre, work.scratch)
         });
         let mut arrivals = [None; 3];
         let mut lit = 0;
         for (corner, arrival) in arrivals.iter_mut().enumerate() {
             let probe_bary = domain.probe(corner);
-            let probe = point_at(&job.corners, probe_bary);
-            if !whole.unwrap_or_else(|| self.reaches(job, probe.as_vec3(), work.scratch)) {
+            let probe = surface_point_at(&job.corners, probe_bary);
+            let probe_exact = point_at(&job.corners, probe_bary);
+            if !whole.unwrap_or_else(|| self.reaches(job, &probe, work.scratch)) {
                 continue;
             }
             lit += 1;
@@ -187,8 +185,8 @@ impl Tracer<'_> {
                 point: exact[corner],
                 incident: (exact[corner] - light).normalize_or_zero().as_vec3(),
                 bary: bary_f32(domain.corners[corner]),
-                probe_point: probe.as_vec3(),
-                probe_incident: (probe - light).normalize_or_zero().as_vec3(),
+                probe_incident: (probe_exact - light).normalize_or_zero().as_vec3(),
+                probe_point: probe,
                 probe_bary: bary_f32(probe_bary),
             });
         }
@@ -203,11 +201,9 @@ impl Tracer<'_> {
     }
 
     /// Whether the light reaches the point `probe` of the source triangle: a shadow ray, as the shader casts.
-    fn reaches(&self, job: &Job, probe: Vec3, scratch: &mut RayScratch) -> bool {
+    fn reaches(&self, job: &Job, probe: &SurfacePoint, scratch: &mut RayScratch) -> bool {
         let light = job.light.position;
-        let towards_light = (light - probe).as_dvec3();
-        let normal = if job.normal.dot(towards_light) >= 0.0 { job.normal } else { -job.normal };
-        let origin = offset_origin(probe, normal.as_vec3(), corner_magnitude(&job.triangle.positions));
+        let origin = probe.spawn_origin(job.normal.as_vec3(), light - probe.point);
         let towards = light - origin;
         let distance = towards.length();
         if !(distance > 0.0 && distance.is_finite()) {

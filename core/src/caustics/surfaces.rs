@@ -45,8 +45,6 @@ pub(crate) struct Surfaces {
 pub(crate) struct PlaneGroup {
     /// The plane's unit normal, with its largest component positive (so both windings map to one plane).
     pub normal: DVec3,
-    /// `normal . p` for the points `p` of the plane.
-    pub offset: f64,
     /// A point of the plane near its triangles, the origin of the 2D frame (near, so 2D coordinates stay small).
     origin: DVec3,
     /// The frame's first axis, in the plane.
@@ -106,7 +104,7 @@ impl Surfaces {
                     let key =
                         [normal.x, normal.y, normal.z, offset / scale].map(|x| (x * PLANE_QUANTUM).round() as i64);
                     let group = *by_plane.entry(key).or_insert_with(|| {
-                        groups.push(PlaneGroup::new(normal, offset, triangle.positions[0].as_dvec3()));
+                        groups.push(PlaneGroup::new(normal, triangle.positions[0].as_dvec3()));
                         (groups.len() - 1) as u32
                     });
                     let plane = &mut groups[group as usize];
@@ -144,7 +142,7 @@ impl Surfaces {
 
 impl PlaneGroup {
     /// An empty plane through `origin`.
-    fn new(normal: DVec3, offset: f64, origin: DVec3) -> PlaneGroup {
+    fn new(normal: DVec3, origin: DVec3) -> PlaneGroup {
         // The world axis least along the normal gives a well-conditioned first axis.
         let abs = normal.abs();
         let helper = if abs.x <= abs.y && abs.x <= abs.z {
@@ -158,7 +156,6 @@ impl PlaneGroup {
         let axis_v = normal.cross(axis_u);
         PlaneGroup {
             normal,
-            offset,
             origin,
             axis_u,
             axis_v,
@@ -179,9 +176,12 @@ impl PlaneGroup {
     /// parallel to it or one that meets it behind its origin. `t` may be zero or a rounding error below: the
     /// exact corner of a beam may start on the plane itself (a mirror standing on the floor).
     pub fn intersect(&self, origin: DVec3, direction: DVec3) -> Option<DVec3> {
-        let t = (self.offset - self.normal.dot(origin)) / self.normal.dot(direction);
+        // From a point of the plane rather than its offset: the rounding then follows the distance between the
+        // two points, not their distance from the origin.
+        let along = self.normal.dot(direction);
+        let t = self.normal.dot(self.origin - origin) / along;
         let point = origin + direction * t;
-        (t >= -behind_tolerance(origin) && point.is_finite()).then_some(point)
+        (t >= -behind_tolerance(origin, self.origin, along) && point.is_finite()).then_some(point)
     }
 
     /// The scene index of member `member`, its corners in the frame, and whether it shows a caustic.
@@ -272,9 +272,14 @@ impl MemberGrid {
 }
 
 /// How far behind its origin (in units of a unit direction) a ray may meet a plane and still count as meeting
-/// it: the rounding of a point lying on the plane, relative to its coordinates.
-pub(crate) fn behind_tolerance(origin: DVec3) -> f64 {
-    1e-9 * (1.0 + origin.abs().max_element())
+/// it: a point meant to lie on a plane (a mirror's corner standing on the floor) does so only to the precision
+/// of the f32 coordinates both come from, four ulps of the larger of the ray's `origin` and a point `on_plane`
+/// of the plane, divided by the cosine `along` between the plane's unit normal and the ray's unit direction to
+/// turn that distance into `t`. Relative to the points' own coordinates, which are relative to the scene's
+/// anchor, like every error bound of the renderer.
+pub(crate) fn behind_tolerance(origin: DVec3, on_plane: DVec3, along: f64) -> f64 {
+    let magnitude = origin.abs().max_element().max(on_plane.abs().max_element());
+    (magnitude * (4.0 * f64::from(f32::EPSILON)) + 1e-30) / along.abs()
 }
 
 /// The 2D bounds of a triangle.

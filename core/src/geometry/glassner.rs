@@ -85,7 +85,8 @@ impl ProjectedTriangle {
         })
     }
 
-    /// The hit `(t, u, v)`, if `0 < t < t_max`; `u` and `v` are the weights of the second and third corner.
+    /// The hit `(t, u, v)`, if `0 < t < t_max` and `t` is beyond its own error bound; `u` and `v` are the
+    /// weights of the second and third corner.
     #[inline(always)]
     pub fn intersect(&self, ray: &GlassnerRay, t_max: f32) -> Option<(f32, f32, f32)> {
         let k = (self.k & 3) as usize;
@@ -105,8 +106,24 @@ impl ProjectedTriangle {
         if gamma < 0.0 || beta + gamma > 1.0 {
             return None;
         }
+        // The numerator's terms bound its rounding (a few ulps of the largest); a `t` within that of the origin
+        // could be the surface the ray starts on.
+        let terms = self.n_d.abs() + o[k].abs() + (self.n_u * o[k + 1]).abs() + (self.n_v * o[k + 2]).abs();
+        if t <= terms * (1.0 / 2_097_152.0) / denominator.abs() {
+            return None;
+        }
         Some((t, beta, gamma))
     }
+}
+
+/// How far outside a triangle a hit the projection test reports can lie. The test works in world coordinates
+/// (the plane's offset, the projected hit point `o + t d`), so its rounding grows with the coordinates of the
+/// triangle and of the ray's origin, whichever is larger: 2^-17 (64 unit roundoffs) of the larger of the
+/// corners' largest coordinate and `reach`, the largest coordinate a ray's origin is expected to have. That is
+/// the seed's own precision, kept for comparison; the watertight test's does not depend on the coordinates.
+pub fn glassner_margin(corners: &[Vec3; 3], reach: f32) -> f64 {
+    let magnitude = corners.iter().map(|p| p.abs().max_element()).fold(reach.abs(), f32::max);
+    f64::from(magnitude) * (1.0 / 131_072.0) + 1e-30
 }
 
 /// A ray laid out for the projection test: each coordinate array repeats x and y after z, so the axes `k`,

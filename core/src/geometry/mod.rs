@@ -8,17 +8,20 @@
 //!   shared by two triangles are computed from the same two vertices and so agree exactly in sign: a ray that
 //!   meets an edge or a vertex cannot slip between the triangles that share it.
 //!
-//! [`overlap`] is the exact triangle-box test the octree is built with.
+//! [`overlap`] is the exact triangle-box test the octree is built with; [`surface_point`] is a hit point with a
+//! bound on its rounding error, and where rays leaving it start.
 
 pub mod aabb;
 pub mod glassner;
 pub mod overlap;
+pub mod surface_point;
 pub mod watertight;
 
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 pub use aabb::Aabb;
+pub use surface_point::SurfacePoint;
 
 /// A ray `origin + t * direction`, `t > 0`. The direction need not be unit length; `t` is in its units.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -85,6 +88,30 @@ impl std::str::FromStr for TriangleTest {
             "glassner" => Ok(TriangleTest::Glassner),
             "watertight" => Ok(TriangleTest::Watertight),
             other => Err(format!("unknown triangle test \"{other}\" (expected glassner or watertight)")),
+        }
+    }
+}
+
+/// How far from its triangle a hit a triangle test reports can lie, in world units: what the octree grows a
+/// voxel by when it decides whether to store the triangle in it, and brute force the triangle's bounding box.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Margin {
+    /// Beside the triangle, in its plane.
+    pub along_plane: f64,
+    /// Off the triangle's plane.
+    pub across_plane: f64,
+}
+
+impl TriangleTest {
+    /// The margin of this test's hits on `corners`. `reach` is the largest coordinate a ray's origin is expected
+    /// to have (the octree's root box), which only the Glassner test's error depends on.
+    pub fn margin(self, corners: &[Vec3; 3], reach: f32) -> Margin {
+        match self {
+            TriangleTest::Watertight => watertight::watertight_margin(corners),
+            TriangleTest::Glassner => {
+                let margin = glassner::glassner_margin(corners, reach);
+                Margin { along_plane: margin, across_plane: margin }
+            }
         }
     }
 }

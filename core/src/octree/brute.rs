@@ -1,16 +1,21 @@
 //! Every triangle against the ray: slow, obviously right, and the reference the octree's queries are held to.
 //!
 //! So that the tests can afford 10^5 rays per model (and the benchmark 10^6), each triangle's bounding box,
-//! grown by far more than any rounding error (2^-12 of the scene's largest coordinate), is tested first, in a
-//! loop the compiler vectorises; only triangles whose grown box the ray meets run the triangle test. The grown
-//! box contains every point a triangle test can report for its triangle, so the answer is that of testing
-//! every triangle, which a test checks on rays where the two are compared directly.
+//! grown by the triangle test's own margin for that triangle ([`TriangleTest::margin`], for the watertight test
+//! a multiple of the triangle's size, wherever it is), is tested first, in a loop the compiler vectorises;
+//! only triangles whose grown box the ray meets run the triangle test. The grown box contains every point a
+//! triangle test can report for its triangle, and the slab test is widened by the rounding of its own
+//! crossings (relative to `t`, as the octree's), so the answer is that of testing every triangle, which a test
+//! checks on rays where the two are compared directly.
 
 use glam::Vec3;
 
 use crate::geometry::glassner::{GlassnerRay, ProjectedTriangle};
 use crate::geometry::watertight::WatertightRay;
 use crate::geometry::{is_degenerate, Aabb, Hit, Ray, TriangleTest};
+
+/// The slab test's widening relative to its crossings: 2^-20, well above their three roundings.
+const WIDEN: f32 = 1.0 / 1_048_576.0;
 
 /// The scene's triangles with area, prepared for one test, in scene order.
 pub struct BruteForce {
@@ -32,7 +37,7 @@ impl BruteForce {
     pub fn new(triangles: &[[Vec3; 3]], test: TriangleTest) -> BruteForce {
         let mut scene = Aabb::EMPTY;
         triangles.iter().flatten().for_each(|&p| scene.grow(p));
-        let margin = scene.magnitude() * (1.0 / 4096.0);
+        let reach = scene.magnitude();
         let mut brute = BruteForce {
             indices: Vec::new(),
             corners: Vec::new(),
@@ -48,12 +53,15 @@ impl BruteForce {
             brute.indices.push(index as u32);
             brute.corners.push(*corners);
             brute.projected.push(ProjectedTriangle::new(corners).unwrap_or(ProjectedTriangle::MISS));
+            let margin = test.margin(corners, reach);
+            let margin = margin.along_plane.max(margin.across_plane);
             for axis in 0..3 {
                 let (lo, hi) = corners
                     .iter()
                     .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), p| (lo.min(p[axis]), hi.max(p[axis])));
-                brute.lower[axis].push(lo - margin);
-                brute.upper[axis].push(hi + margin);
+                // Rounded outwards, so the f32 box contains the f64 one.
+                brute.lower[axis].push((f64::from(lo) - margin) as f32 - (f64::from(lo).abs() as f32) * f32::EPSILON);
+                brute.upper[axis].push((f64::from(hi) + margin) as f32 + (f64::from(hi).abs() as f32) * f32::EPSILON);
             }
         }
         brute
@@ -93,7 +101,8 @@ impl BruteForce {
                         near = near.max(a.min(b));
                         far = far.min(a.max(b));
                     }
-                    candidates |= ((near <= far) as u64) << (slot - base);
+                    // Widened by the crossings' own rounding (a few ulps of each), as the octree's intervals are.
+                    candidates |= ((near - near.abs() * WIDEN <= far + far.abs() * WIDEN) as u64) << (slot - base);
                 }
             }
             // Phase two: the triangle test on the candidates.

@@ -1,5 +1,24 @@
 //! Building the octree: split a voxel into 8 while it holds more than `leaf_threshold` triangles and is less
-//! than `max_depth` deep; each triangle goes to every child its exact overlap test says it meets.
+//! than the depth limit deep; each triangle goes to every child its exact overlap test says it meets, after the
+//! child is grown by that triangle's own error margin.
+//!
+//! # Margins of each triangle's own size
+//! A triangle test can report a hit a little outside its triangle (rounding); the voxels holding the triangle
+//! must hold that point too, so a voxel is grown, for each triangle tested against it, by
+//! [`TriangleTest::margin`] of that triangle: for the watertight test a multiple of the triangle's own size
+//! along its plane (and next to nothing across it), whatever its distance from the origin. The voxels' planes are computed in f32 exactly as the traversal
+//! computes them (a child's center is its parent's plus or minus half its half-size), so the build and the
+//! traversal agree on every wall to the bit and no margin is spent on that. What the traversal's own rounding
+//! does (which side of a wall a ray is on) is its concern: [`super::robust`] visits every voxel it cannot
+//! exclude.
+//!
+//! # The depth limit
+//! Leaves should get down to the size of the triangles in them, or a small detailed object on a huge floor
+//! sits whole in one leaf. Without an explicit `max_depth` the limit is the depth at which a voxel is as small
+//! as the median triangle (its bounding box's largest side), at least [`DEFAULT_DEPTH`] and at most
+//! [`DEPTH_LIMIT`]; splitting still stops at `leaf_threshold` triangles, so only crowded voxels go that deep.
+//! Whatever the limit, a voxel is not split once it is only a few ulps of its own coordinates wide (far from the
+//! origin, where f32 cannot place its children's planes apart).
 //!
 //! The build is sequential and visits children in a fixed order, so the same triangles give the same tree,
 //! byte for byte, on any machine and thread count.
@@ -9,18 +28,19 @@ use std::time::Instant;
 use glam::{DVec3, Vec3};
 use serde::{Deserialize, Serialize};
 
-use super::{LeafTriangle, Node, Octree};
+use super::{LeafTriangle, Node, Octree, CHILD_SIDE};
 use crate::geometry::glassner::ProjectedTriangle;
 use crate::geometry::overlap::triangle_overlaps_box;
-use crate::geometry::{is_degenerate, Aabb, TriangleTest};
+use crate::geometry::{is_degenerate, Aabb, Margin, TriangleTest};
 
 /// The two knobs of the seed's octree, and the triangle test its leaves are prepared for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct OctreeParams {
-    /// A voxel holding more triangles than this is split (unless it is at `max_depth`).
+    /// A voxel holding more triangles than this is split (unless it is at the depth limit).
     pub leaf_threshold: u32,
-    /// The deepest level a voxel may have; the root is level 0.
-    pub max_depth: u32,
+    /// The deepest level a voxel may have (the root is level 0); `None` adapts it to the scene's extent against
+    /// its triangles' size (see the module's doc), which is the default.
+    pub max_depth: Option<u32>,
     /// Which ray-triangle test queries run.
     pub test: TriangleTest,
 }
@@ -28,7 +48,7 @@ pub struct OctreeParams {
 impl Default for OctreeParams {
     /// Chosen by the leaf-threshold by depth table of BENCHMARKS.md.
     fn default() -> Self {
-        OctreeParams { leaf_threshold: 8, max_depth: 10, test: TriangleTest::default() }
+        OctreeParams { leaf_threshold: 8, max_depth: None, test: TriangleTest::default() }
     }
 }
 
@@ -49,6 +69,8 @@ pub struct BuildStats {
     pub degenerate_triangles: u64,
     /// The deepest level reached.
     pub depth: u32,
+    /// The deepest level allowed: the parameter, or the adaptive limit.
+    pub depth_limit: u32,
     /// Bytes held by the nodes and the leaves' triangle data.
     pub memory_bytes: u64,
 }
@@ -56,9 +78,13 @@ pub struct BuildStats {
 /// The deepest tree any parameters can ask for; it bounds the traversal stack.
 pub const DEPTH_LIMIT: u32 = 32;
 
-/// The margin's size relative to the scene's largest coordinate: 2^-17 is 64 ulps of f32, well above the
-/// few ulps the triangle tests and plane crossings can be off by.
-const MARGIN_RELATIVE: f32 = 1.0 / 131072.0;
+/// The least depth limit the adaptive rule gives: the leaf-threshold by depth table of BENCHMARKS.md favours it
+/// for single models, whose triangles are large against their extent.
+pub const DEFAULT_DEPTH: u32 = 10;
+
+/// The smallest half-size a voxel is split at, relative to its coordinates: 2^-22, at least 2 ulps of f32, so that its
+/// children's planes stay distinct numbers.
+const FINEST_RELATIVE: f32 = 1.0 / 4_194_304.0;
 
 /// The seed traversal's step past a voxel wall, relative to the root's largest extent.
 const SEED_STEP_RELATIVE: f32 = 1e-5;
@@ -71,8 +97,10 @@ const REFERENCES_PER_TRIANGLE_CAP: usize = 256;
 
 struct Builder<'a> {
     triangles: &'a [[Vec3; 3]],
-    params: OctreeParams,
-    margin: f64,
+    /// Per scene triangle, its error margin (0 for the degenerate ones, which are never inserted).
+    margins: Vec<Margin>,
+    leaf_threshold: u32,
+    depth_limit: u32,
     nodes: Vec<Node>,
     triangle_of_ref: Vec<u32>,
     depth: u32,
@@ -80,11 +108,37 @@ struct Builder<'a> {
     reference_budget: usize,
 }
 
+/// A voxel as both the build and the traversal see it: its walls and its split planes, all f32.
+#[derive(Debug, Clone, Copy)]
+struct Voxel {
+    /// The lower walls: the root's, or an ancestor's split plane.
+    min: Vec3,
+    /// The upper walls.
+    max: Vec3,
+    /// The split planes, computed as the traversal computes them.
+    center: Vec3,
+    /// Half the voxel's size, exact halvings of the root's.
+    half: Vec3,
+}
+
+impl Voxel {
+    /// Child `index` (`x | y << 1 | z << 2`, bit set = upper half), with the traversal's arithmetic.
+    fn child(&self, index: usize) -> Voxel {
+        let upper = glam::BVec3::new(index & 1 != 0, index & 2 != 0, index & 4 != 0);
+        let half = self.half * 0.5;
+        Voxel {
+            min: Vec3::select(upper, self.center, self.min),
+            max: Vec3::select(upper, self.max, self.center),
+            center: self.center + Vec3::from(CHILD_SIDE[index]) * half,
+            half,
+        }
+    }
+}
+
 impl Octree {
     /// Builds the octree over `triangles`, indexed as in the scene; triangles without area are left out.
     pub fn build(triangles: &[[Vec3; 3]], params: OctreeParams) -> Octree {
         let started = Instant::now();
-        let params = OctreeParams { max_depth: params.max_depth.min(DEPTH_LIMIT), ..params };
         let mut kept = Vec::with_capacity(triangles.len());
         let mut bounds = Aabb::EMPTY;
         for (index, corners) in triangles.iter().enumerate() {
@@ -97,25 +151,44 @@ impl Octree {
         if kept.is_empty() {
             bounds = Aabb { min: Vec3::ZERO, max: Vec3::ZERO };
         }
-        // A flat scene (a planar mesh) still needs a box with volume for the slab tests and the split.
-        let largest = bounds.extent().max_element().max(f32::MIN_POSITIVE);
-        let padding =
-            Vec3::select(bounds.extent().cmplt(Vec3::splat(largest * 1e-3)), Vec3::splat(largest * 1e-3), Vec3::ZERO);
-        let padded = Aabb { min: bounds.min - padding, max: bounds.max + padding };
-        let margin = (padded.magnitude() * MARGIN_RELATIVE).max(f32::MIN_POSITIVE * 1e6);
-        let root = padded.expanded(margin);
+        let reach = bounds.magnitude();
+        let mut margins = vec![Margin { along_plane: 0.0, across_plane: 0.0 }; triangles.len()];
+        let (mut lower, mut upper) = (bounds.min.as_dvec3(), bounds.max.as_dvec3());
+        for &index in &kept {
+            let corners = &triangles[index as usize];
+            let margin = params.test.margin(corners, reach);
+            margins[index as usize] = margin;
+            let grow = DVec3::splat(margin.along_plane.max(margin.across_plane));
+            for p in corners {
+                lower = lower.min(p.as_dvec3() - grow);
+                upper = upper.max(p.as_dvec3() + grow);
+            }
+        }
+        let grown = Aabb { min: round_down(lower), max: round_up(upper) };
+        // No side shorter than a quarter of the longest, so voxels stay within 4:1 at every depth: a flat scene
+        // (a floor 10^5 wide under a small object) would otherwise split into ever thinner slabs, and a planar
+        // mesh's box would have no volume for the slab tests.
+        let largest = grown.extent().max_element().max(f32::MIN_POSITIVE);
+        let padding = (Vec3::splat(largest * 0.25) - grown.extent()).max(Vec3::ZERO) * 0.5;
+        let root = Aabb { min: grown.min - padding, max: grown.max + padding };
+        let depth_limit = match params.max_depth {
+            Some(depth) => depth.min(DEPTH_LIMIT),
+            None => adaptive_depth(triangles, &kept, root.extent().max_element()),
+        };
 
         let degenerate_triangles = triangles.len() - kept.len();
         let mut builder = Builder {
             triangles,
-            params,
-            margin: margin as f64,
+            margins,
+            leaf_threshold: params.leaf_threshold,
+            depth_limit,
             nodes: vec![Node { first: 0, count: 0 }],
             triangle_of_ref: Vec::new(),
             depth: 0,
             reference_budget: kept.len().max(1024) * REFERENCES_PER_TRIANGLE_CAP,
         };
-        builder.subdivide(0, root.min.as_dvec3(), root.max.as_dvec3(), kept, 0);
+        let voxel = Voxel { min: root.min, max: root.max, center: root.center(), half: root.extent() * 0.5 };
+        builder.subdivide(0, voxel, kept, 0);
 
         mark_shared_references(&mut builder.triangle_of_ref, triangles.len());
         let triangle_of = |reference: u32| triangles[(reference & REFERENCE_TRIANGLE) as usize];
@@ -148,6 +221,7 @@ impl Octree {
             references: builder.triangle_of_ref.len() as u64,
             degenerate_triangles: degenerate_triangles as u64,
             depth: builder.depth,
+            depth_limit,
             memory_bytes: (builder.nodes.len() * std::mem::size_of::<Node>()
                 + corners.len() * std::mem::size_of::<LeafTriangle<[Vec3; 3]>>()
                 + projected.len() * std::mem::size_of::<LeafTriangle<ProjectedTriangle>>())
@@ -160,13 +234,45 @@ impl Octree {
             projected,
             test: params.test,
             triangle_count: triangles.len() as u32,
-            margin,
+            reach,
             seed_step: root.extent().max_element() * SEED_STEP_RELATIVE,
             stats,
         };
         octree.stats.build_seconds = started.elapsed().as_secs_f64();
         octree
     }
+}
+
+/// The adaptive depth limit: the depth at which a voxel of the root's side is no larger than the median
+/// triangle's largest side, within [`DEFAULT_DEPTH`] ..= [`DEPTH_LIMIT`].
+fn adaptive_depth(triangles: &[[Vec3; 3]], kept: &[u32], root_side: f32) -> u32 {
+    let mut sizes: Vec<f32> = kept
+        .iter()
+        .map(|&index| {
+            let [a, b, c] = triangles[index as usize];
+            (a.max(b).max(c) - a.min(b).min(c)).max_element()
+        })
+        .collect();
+    if sizes.is_empty() {
+        return DEFAULT_DEPTH;
+    }
+    let middle = sizes.len() / 2;
+    let (_, median, _) = sizes.select_nth_unstable_by(middle, f32::total_cmp);
+    let ratio = f64::from(root_side) / f64::from(median.max(f32::MIN_POSITIVE));
+    let depth = if ratio > 1.0 { ratio.log2().ceil() } else { 0.0 };
+    (depth as u32).clamp(DEFAULT_DEPTH, DEPTH_LIMIT)
+}
+
+/// The largest f32 at or below each component.
+fn round_down(value: DVec3) -> Vec3 {
+    let rounded = value.as_vec3();
+    Vec3::select(rounded.as_dvec3().cmpgt(value), rounded.map(f32::next_down), rounded)
+}
+
+/// The smallest f32 at or above each component.
+fn round_up(value: DVec3) -> Vec3 {
+    let rounded = value.as_vec3();
+    Vec3::select(rounded.as_dvec3().cmplt(value), rounded.map(f32::next_up), rounded)
 }
 
 /// In a reference: the triangle's index in the scene.
@@ -191,32 +297,31 @@ fn mark_shared_references(references: &mut [u32], triangle_count: usize) {
 }
 
 impl Builder<'_> {
-    fn subdivide(&mut self, node: usize, min: DVec3, max: DVec3, triangles: Vec<u32>, depth: u32) {
+    fn subdivide(&mut self, node: usize, voxel: Voxel, triangles: Vec<u32>, depth: u32) {
         self.depth = self.depth.max(depth);
-        if triangles.len() <= self.params.leaf_threshold as usize || depth >= self.params.max_depth {
+        // A voxel only a few ulps of its own coordinates wide cannot be split: its children's planes would
+        // round onto each other.
+        let too_fine = voxel.half.min_element() <= voxel.center.abs().max_element() * FINEST_RELATIVE;
+        if triangles.len() <= self.leaf_threshold as usize || depth >= self.depth_limit || too_fine {
             self.make_leaf(node, &triangles);
             return;
         }
-        let center = (min + max) * 0.5;
-        let children: Vec<(DVec3, DVec3, Vec<u32>)> = (0..8)
-            .map(|child| {
-                let upper = DVec3::new((child & 1) as f64, ((child >> 1) & 1) as f64, ((child >> 2) & 1) as f64);
-                let child_min = min + (center - min) * upper;
-                let child_max = center + (max - center) * upper;
-                let grown_min = child_min - DVec3::splat(self.margin);
-                let grown_max = child_max + DVec3::splat(self.margin);
+        let children: Vec<(Voxel, Vec<u32>)> = (0..8)
+            .map(|index| {
+                let child = voxel.child(index);
+                let (min, max) = (child.min.as_dvec3(), child.max.as_dvec3());
                 let inside = triangles
                     .iter()
                     .copied()
-                    .filter(|&t| triangle_overlaps_box(&self.triangles[t as usize], grown_min, grown_max))
+                    .filter(|&t| triangle_overlaps_box(&self.triangles[t as usize], min, max, self.margins[t as usize]))
                     .collect();
-                (child_min, child_max, inside)
+                (child, inside)
             })
             .collect();
         // A split that leaves every triangle in every child separates nothing, and one past the budget
         // would grow the tree without bound: the voxel stays a leaf.
-        let references: usize = children.iter().map(|c| c.2.len()).sum();
-        let separates = children.iter().any(|c| c.2.len() < triangles.len());
+        let references: usize = children.iter().map(|c| c.1.len()).sum();
+        let separates = children.iter().any(|c| c.1.len() < triangles.len());
         if !separates || references > self.reference_budget {
             self.make_leaf(node, &triangles);
             return;
@@ -225,11 +330,11 @@ impl Builder<'_> {
         let first_child = self.nodes.len();
         self.nodes.extend(std::iter::repeat_n(Node { first: 0, count: 0 }, 8));
         let mut occupied = 0;
-        for (child, (child_min, child_max, inside)) in children.into_iter().enumerate() {
+        for (child, (child_voxel, inside)) in children.into_iter().enumerate() {
             if !inside.is_empty() {
                 occupied |= 1 << child;
             }
-            self.subdivide(first_child + child, child_min, child_max, inside, depth + 1);
+            self.subdivide(first_child + child, child_voxel, inside, depth + 1);
         }
         self.nodes[node] = Node { first: first_child as u32, count: Node::INNER | occupied };
     }

@@ -9,20 +9,24 @@
 //! - [`brute`]: every triangle against the ray, the reference both are checked against.
 //!
 //! # Why the robust traversal is exact
-//! Floating point can put a hit point a few ulps outside the voxel that holds its triangle, or order two
-//! nearly simultaneous plane crossings the wrong way. Both errors are bounded by the magnitude of the
-//! coordinates, so the build stores each triangle in every voxel it overlaps after the voxel is grown by
-//! [`Octree::margin`], a bound on those errors; a computed hit point then always lies in a voxel the ray
-//! visits and that holds the triangle. The traversal keeps the nearest hit so far (ties go to the lower
-//! triangle index, as in brute force), tests a triangle stored in several voxels once per ray (a mailbox), and
-//! stops when the next voxel's entry, lowered by a small slack, lies beyond that hit.
+//! Floating point can report a hit a little outside its triangle, put a ray on the wrong side of a voxel wall
+//! near where it crosses it, or order two nearly simultaneous wall crossings the wrong way. The first is bounded
+//! by the triangle test's own error ([`crate::geometry::TriangleTest::margin`], for the watertight test a
+//! multiple of the triangle's size), so the build stores each triangle in every voxel it overlaps once the voxel
+//! is grown by that margin. The others are bounded relative to the ray's own parameter `t` (a crossing
+//! `(wall - o) / d` is off by a few ulps of itself), so the traversal widens each voxel's interval along the
+//! ray by that bound and visits every child it cannot rule out ([`robust`]). A computed hit then always lies in
+//! a voxel the ray visits and that holds the triangle, wherever the scene sits. The traversal keeps the nearest
+//! hit so far (ties go to the lower triangle index, as in brute force), tests a triangle stored in several
+//! voxels once per ray (a mailbox), and skips every voxel whose widened entry lies beyond that hit by more than
+//! the hit's own rounding.
 
 pub mod brute;
 pub mod build;
 pub mod robust;
 pub mod seed;
 
-use glam::Vec3;
+use glam::{Vec3, Vec3A};
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::glassner::ProjectedTriangle;
@@ -82,7 +86,7 @@ impl Node {
 /// are read from consecutive memory.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Octree {
-    /// The root voxel: the triangles' bounds, padded so no axis is flat, grown by the margin.
+    /// The root voxel: the triangles' bounds grown by their margins, no side under a quarter of the longest.
     bounds: Aabb,
     /// Every node; the root is node 0.
     nodes: Vec<Node>,
@@ -94,13 +98,27 @@ pub struct Octree {
     test: TriangleTest,
     /// How many triangles the scene has (including degenerate ones), the size of a query's mailbox.
     triangle_count: u32,
-    /// The bound on rounding errors in world units, by which voxels are grown at insertion.
-    margin: f32,
+    /// The largest coordinate of the triangles: the Glassner test's error, and so its margin and slack, grow
+    /// with it (the watertight test's do not).
+    reach: f32,
     /// The seed traversal's step past a voxel's exit wall, in world units.
     seed_step: f32,
     /// How the build went, for reports.
     stats: BuildStats,
 }
+
+/// Which way each child's center lies from its parent's, by child index (`x | y << 1 | z << 2`): the build and
+/// the traversal both place a child's split planes with it, so they agree to the bit.
+const CHILD_SIDE: [Vec3A; 8] = [
+    Vec3A::new(-1.0, -1.0, -1.0),
+    Vec3A::new(1.0, -1.0, -1.0),
+    Vec3A::new(-1.0, 1.0, -1.0),
+    Vec3A::new(1.0, 1.0, -1.0),
+    Vec3A::new(-1.0, -1.0, 1.0),
+    Vec3A::new(1.0, -1.0, 1.0),
+    Vec3A::new(-1.0, 1.0, 1.0),
+    Vec3A::new(1.0, 1.0, 1.0),
+];
 
 /// A triangle as a leaf stores it: the test's data and the triangle's reference side by side, so a leaf's
 /// triangles are read in one pass over consecutive memory.
@@ -191,11 +209,6 @@ impl Octree {
 
     pub fn triangle_count(&self) -> u32 {
         self.triangle_count
-    }
-
-    /// The rounding-error bound the voxels are grown by, in world units.
-    pub fn margin(&self) -> f32 {
-        self.margin
     }
 
     /// The nearest hit with `0 < t < t_max`, by the chosen traversal.

@@ -12,7 +12,7 @@ use glam::Vec3;
 
 use super::build::{REFERENCE_SHARED, REFERENCE_TRIANGLE};
 use super::robust::{clip_to_box, LeafTest};
-use super::{LeafTriangle, Octree, RayScratch};
+use super::{LeafTriangle, Octree, RayScratch, CHILD_SIDE};
 use crate::geometry::glassner::GlassnerRay;
 use crate::geometry::watertight::WatertightRay;
 use crate::geometry::{Hit, Ray, TriangleTest};
@@ -75,15 +75,17 @@ impl Octree {
     }
 
     /// The leaf holding `point`, with its box: descend from the root choosing the child by the point's side of
-    /// each mid plane. Points outside the root end in a boundary leaf.
+    /// each mid plane (placed as the build places them). Points outside the root end in a boundary leaf.
     fn locate(&self, point: Vec3) -> (super::Node, Vec3, Vec3) {
         let (mut min, mut max) = (self.bounds.min, self.bounds.max);
+        let (mut center, mut half) = (self.bounds.center(), self.bounds.extent() * 0.5);
         let mut node = self.nodes[0];
         while !node.is_leaf() {
-            let center = (min + max) * 0.5;
             let upper = point.cmpge(center);
             min = Vec3::select(upper, center, min);
             max = Vec3::select(upper, max, center);
+            half *= 0.5;
+            center += Vec3::from(CHILD_SIDE[upper.bitmask() as usize]) * half;
             match self.nodes.get((node.first + upper.bitmask()) as usize) {
                 Some(&child) => node = child,
                 None => break,

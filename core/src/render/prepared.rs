@@ -5,6 +5,11 @@
 //! [`render_tile`](super::render_tile) instead, and one prepared scene serves every job over it. The caustic
 //! pass is part of preparing, with the scene file's `caustics`, `falloff` and `max_depth`: a job that asks for
 //! another bounce limit still gets the scene's caustics, and one with `caustics = "off"` does not show them.
+//!
+//! Every coordinate in it is relative to the scene's anchor ([`PreparedScene::anchor`], f64 world coordinates,
+//! by default the scene file's eye), and so is the camera a job renders with
+//! ([`RenderSettings::camera`](crate::scene::RenderSettings::camera)): one prepared scene serves any framing,
+//! each expressed relative to the same anchor ([`crate::scene::WorldCamera::relative_to`]).
 
 use serde::{Deserialize, Serialize};
 
@@ -42,6 +47,11 @@ impl PreparedScene {
     /// The scene.
     pub fn scene(&self) -> &Scene {
         &self.scene
+    }
+
+    /// The world point every coordinate of the prepared scene (and of a job's camera) is relative to.
+    pub fn anchor(&self) -> glam::DVec3 {
+        self.scene.anchor
     }
 
     /// The octree over the scene's triangles, with its build statistics.

@@ -90,7 +90,7 @@ pub fn render_tile_with(
         return Err(RenderError::TileOutside { tile, width: settings.width, height: settings.height });
     }
     let scene = prepared.scene();
-    let camera = PrimaryRays::new(&scene.camera, settings.width, settings.height);
+    let camera = PrimaryRays::new(&settings.camera, settings.width, settings.height);
     let shader = Whitted::new(scene, prepared.octree(), settings).with_caustics(prepared.caustics());
     let side = settings.samples_per_side();
     let (n, spp) = (side as f32, settings.spp as f32);

@@ -3,7 +3,7 @@
 
 use std::collections::HashMap;
 
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 
 use super::bundle::resolve_reference;
 use super::material::{parse_mtl, MaterialLibrary};
@@ -27,6 +27,8 @@ pub(super) struct Builder<'a> {
     bundle: &'a SceneBundle,
     /// The most triangles the scene may have: the caller's limit, at most [`MAX_TRIANGLES`].
     max_triangles: usize,
+    /// The world point subtracted from every placed vertex before it is rounded to f32.
+    anchor: DVec3,
     /// The scene's materials so far.
     pub(super) materials: Vec<Material>,
     /// Each material's index, by its exact content.
@@ -59,10 +61,11 @@ fn material_key(material: &Material) -> MaterialKey {
 
 impl<'a> Builder<'a> {
     /// An empty scene that reads files from `bundle`.
-    pub(super) fn new(bundle: &'a SceneBundle, max_triangles: usize) -> Builder<'a> {
+    pub(super) fn new(bundle: &'a SceneBundle, max_triangles: usize, anchor: DVec3) -> Builder<'a> {
         Builder {
             bundle,
             max_triangles,
+            anchor,
             materials: Vec::new(),
             material_index: HashMap::new(),
             triangles: Vec::new(),
@@ -140,12 +143,14 @@ impl<'a> Builder<'a> {
                     index
                 }
             };
-            let positions = source.positions.map(|position| transform.point(position));
+            let positions = source.positions.map(|position| (transform.point(position) - self.anchor).as_vec3());
             if !positions.iter().all(|position| position.is_finite()) {
                 return Err(SceneError::Invalid {
                     file: self.bundle.scene_name.clone(),
                     key: format!("[[mesh]] #{number}"),
-                    message: format!("the transform moves vertices of {obj_name:?} beyond the range of f32"),
+                    message: format!(
+                        "the transform moves vertices of {obj_name:?} beyond the range of f32 from the scene's anchor"
+                    ),
                 });
             }
             let normals = source

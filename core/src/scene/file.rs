@@ -41,7 +41,7 @@
 use std::collections::BTreeMap;
 use std::fmt;
 
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 use serde::de::{self, Deserializer, IgnoredAny, SeqAccess, Visitor};
 use serde::Deserialize;
 
@@ -72,12 +72,12 @@ pub struct SceneFile {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CameraSection {
-    /// Where the camera is.
-    pub eye: [f32; 3],
+    /// Where the camera is, in f64 like every position (a scene may sit far from the origin).
+    pub eye: [f64; 3],
     /// A point the camera looks at; with `eye` it gives the view direction.
-    pub look_at: [f32; 3],
+    pub look_at: [f64; 3],
     /// Which way is up on the image; default `[0, 1, 0]`.
-    pub up: Option<[f32; 3]>,
+    pub up: Option<[f64; 3]>,
     /// The vertical field of view in degrees, full angle.
     pub fov_y: f32,
 }
@@ -108,8 +108,8 @@ pub struct RenderSection {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LightSection {
-    /// Where the light is.
-    pub position: [f32; 3],
+    /// Where the light is, in f64.
+    pub position: [f64; 3],
     /// Its colour; default white.
     pub color: Option<ScalarOrVec3>,
     /// A factor on the colour; default 1.
@@ -127,9 +127,9 @@ pub struct MeshSection {
     /// A factor per axis, or one number for all; default 1.
     pub scale: Option<ScalarOrVec3>,
     /// Rotations about x, then y, then z, in degrees; default none.
-    pub rotate: Option<[f32; 3]>,
-    /// A translation applied last; default none.
-    pub translate: Option<[f32; 3]>,
+    pub rotate: Option<[f64; 3]>,
+    /// A translation applied last, in f64; default none.
+    pub translate: Option<[f64; 3]>,
 }
 
 /// One `[material.NAME]`.
@@ -154,9 +154,16 @@ pub struct MaterialSection {
     pub fresnel: Option<bool>,
 }
 
-/// A colour or scale written either as `[x, y, z]` or as one number meaning all three.
+/// A colour or scale written either as `[x, y, z]` or as one number meaning all three, as read (f64).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ScalarOrVec3(pub Vec3);
+pub struct ScalarOrVec3(pub DVec3);
+
+impl ScalarOrVec3 {
+    /// The value in f32, for colours; values beyond f32's range become infinite, which validation refuses.
+    pub fn vec3(self) -> Vec3 {
+        self.0.as_vec3()
+    }
+}
 
 impl<'de> Deserialize<'de> for ScalarOrVec3 {
     fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
@@ -174,28 +181,27 @@ impl<'de> Visitor<'de> for ScalarOrVec3Visitor {
         formatter.write_str("a number or an array of three numbers")
     }
 
-    // Out-of-range values become infinities here and are rejected by validation with the key's name.
     fn visit_f64<E: de::Error>(self, value: f64) -> Result<ScalarOrVec3, E> {
-        Ok(ScalarOrVec3(Vec3::splat(value as f32)))
+        Ok(ScalarOrVec3(DVec3::splat(value)))
     }
 
     fn visit_i64<E: de::Error>(self, value: i64) -> Result<ScalarOrVec3, E> {
-        Ok(ScalarOrVec3(Vec3::splat(value as f32)))
+        Ok(ScalarOrVec3(DVec3::splat(value as f64)))
     }
 
     fn visit_u64<E: de::Error>(self, value: u64) -> Result<ScalarOrVec3, E> {
-        Ok(ScalarOrVec3(Vec3::splat(value as f32)))
+        Ok(ScalarOrVec3(DVec3::splat(value as f64)))
     }
 
     fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<ScalarOrVec3, A::Error> {
-        let mut values = [0.0_f32; 3];
+        let mut values = [0.0_f64; 3];
         for (index, value) in values.iter_mut().enumerate() {
             *value = seq.next_element()?.ok_or_else(|| de::Error::invalid_length(index, &self))?;
         }
         if seq.next_element::<IgnoredAny>()?.is_some() {
             return Err(de::Error::invalid_length(4, &self));
         }
-        Ok(ScalarOrVec3(Vec3::from_array(values)))
+        Ok(ScalarOrVec3(DVec3::from_array(values)))
     }
 }
 
@@ -292,5 +298,19 @@ pub(crate) fn finite_number(file: &str, key: &str, value: f32) -> Result<f32, Sc
 
 /// A vector as the user wrote it, `[x, y, z]`.
 pub(crate) fn show(value: Vec3) -> String {
+    format!("[{}, {}, {}]", value.x, value.y, value.z)
+}
+
+/// Checks that every component of an f64 vector from the scene file (a position, a transform) is finite.
+pub(crate) fn finite_f64(file: &str, key: &str, value: DVec3) -> Result<DVec3, SceneError> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(SceneError::invalid(file, key, format!("{} is not a finite number", show_f64(value))))
+    }
+}
+
+/// An f64 vector as the user wrote it, `[x, y, z]` (the shortest form that reads back the same).
+pub(crate) fn show_f64(value: DVec3) -> String {
     format!("[{}, {}, {}]", value.x, value.y, value.z)
 }

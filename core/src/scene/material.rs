@@ -120,7 +120,7 @@ impl Material {
     pub(crate) fn from_section(file: &str, name: &str, section: &MaterialSection) -> Result<Material, SceneError> {
         let key = |field: &str| format!("[material.{name}] {field}");
         let colour_or = |field: &str, value: Option<super::file::ScalarOrVec3>, default: Vec3| {
-            colour(file, &key(field), value.map_or(default, |value| value.0))
+            colour(file, &key(field), value.map_or(default, |value| value.vec3()))
         };
         let kd = colour_or("kd", section.kd, Self::DEFAULT_KD)?;
         let ns = finite_number(file, &key("ns"), section.ns.unwrap_or(Self::DEFAULT_NS))?;

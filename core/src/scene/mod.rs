@@ -11,6 +11,16 @@
 //! Loading is deterministic: the same bundle gives the same scene, bit for bit, on every machine (see
 //! [`transform`] for the arithmetic), which the render farm relies on to split an image between workers.
 //!
+//! # Coordinates relative to an anchor
+//! Every position in the files (OBJ `v` lines, `eye`, `look_at`, light positions, `translate`) is read and
+//! placed in f64, and the scene is stored relative to an f64 anchor point, [`Scene::anchor`] (by default the
+//! scene file's `eye`), subtracting it before rounding to f32: triangles, lights and camera. An f32 coordinate
+//! is then precise to a fixed fraction of its distance from the eye, the error stays constant on screen, and a
+//! scene moved as a whole, however far from the origin, gives the same f32 coordinates (to f64's precision of
+//! the move) and so the same image. This is what large-world renderers do (camera-relative rendering); the
+//! renderer's own error bounds ([`crate::geometry::surface_point`], the octree's margins) then only ever
+//! see coordinates of the scene's own scale.
+//!
 //! # The scene file
 //! TOML with the tables `[camera]` ([`camera`]), `[render]` ([`render`]), `[[light]]` ([`light`]),
 //! `[[mesh]]` ([`transform`] for its placement) and `[material.NAME]` ([`material`]); [`file`](mod@file) has an
@@ -38,11 +48,11 @@ pub mod transform;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 use serde::{Deserialize, Serialize};
 
 pub use bundle::SceneBundle;
-pub use camera::Camera;
+pub use camera::{Camera, WorldCamera};
 pub use error::SceneError;
 pub use file::SceneFile;
 pub use light::PointLight;
@@ -61,24 +71,26 @@ pub const MAX_TRIANGLES: usize = 1 << 26;
 /// A loaded scene: everything a worker needs to render any pixel.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Scene {
-    /// Where the image is seen from.
-    pub camera: Camera,
-    /// Image size, sampling, recursion depth and global lighting.
+    /// The world position, in f64, that every coordinate of the scene is relative to: triangles, lights and
+    /// the camera are `world - anchor`, rounded to f32.
+    pub anchor: DVec3,
+    /// The camera, image size, sampling, recursion depth and global lighting: the scene file's, which a job may
+    /// override.
     pub render: RenderSettings,
-    /// The point lights, in scene-file order.
+    /// The point lights, in scene-file order, relative to the anchor.
     pub lights: Vec<PointLight>,
     /// Every material some triangle uses, without duplicates; [`Triangle::material`] indexes it.
     pub materials: Vec<Material>,
-    /// The triangles in world space: mesh after mesh, each in its file's order.
+    /// The triangles relative to the anchor: mesh after mesh, each in its file's order.
     pub triangles: Vec<Triangle>,
     /// Human-readable problems that did not stop loading, each naming its file, for the CLI to print.
     pub warnings: Vec<String>,
 }
 
-/// One world-space triangle.
+/// One placed triangle.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Triangle {
-    /// The corners, in the file's winding order.
+    /// The corners relative to the scene's anchor, in the file's winding order.
     pub positions: [Vec3; 3],
     /// Unit normals per corner for smooth shading, if the OBJ gave all three and they were usable;
     /// otherwise the shader uses the geometric normal.
@@ -93,8 +105,8 @@ pub struct Triangle {
 /// The triangles of one OBJ file without a scene, as `farm trace-rays` needs them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MeshTriangles {
-    /// Every triangle's corners in file order, untransformed, zero-area ones included so indices match the
-    /// file and `../shared/peers/raykit.py`.
+    /// Every triangle's corners in file order, untransformed and where the file puts them (read in f64, rounded
+    /// to f32 once), zero-area ones included so indices match the file and `../shared/peers/raykit.py`.
     pub positions: Vec<[Vec3; 3]>,
     /// Problems that did not stop loading.
     pub warnings: Vec<String>,
@@ -109,16 +121,37 @@ impl Scene {
     /// [`Scene::load`] with at most `max_triangles` triangles (capped at [`MAX_TRIANGLES`]): OBJ parsing stops
     /// as soon as the scene would cross it, so a coordinator spends no memory on a scene it will refuse.
     pub fn load_limited(bundle: &SceneBundle, max_triangles: usize) -> Result<Scene, SceneError> {
+        Scene::load_anchored(bundle, max_triangles, None)
+    }
+
+    /// [`Scene::load`] relative to a given anchor instead of the scene file's eye: for renders of many framings
+    /// that should share one prepared scene, or to place the scene's coordinates on purpose (the precision
+    /// tests put the anchor at the world's origin, to see the error bounds at work on large coordinates).
+    pub fn load_with_anchor(bundle: &SceneBundle, anchor: DVec3) -> Result<Scene, SceneError> {
+        Scene::load_anchored(bundle, MAX_TRIANGLES, Some(anchor))
+    }
+
+    /// Loading, with the anchor given or (`None`) the scene file's eye.
+    fn load_anchored(bundle: &SceneBundle, max_triangles: usize, anchor: Option<DVec3>) -> Result<Scene, SceneError> {
         bundle.validate()?;
         let file = bundle.scene_name.as_str();
         let scene_file = main_file(bundle)?;
-        let camera = Camera::from_section(file, &scene_file.camera)?;
-        let render = RenderSettings::from_section(file, &scene_file.render)?;
+        let world_camera = WorldCamera::from_section(file, &scene_file.camera)?;
+        let anchor = anchor.unwrap_or(world_camera.eye);
+        let camera = world_camera.relative_to(anchor);
+        if !(camera.eye.is_finite() && camera.look_at.is_finite()) || camera.view_direction() == Vec3::ZERO {
+            return Err(SceneError::invalid(
+                file,
+                "[camera]",
+                "eye and look_at are too far from the scene's anchor, or too close to each other, for f32",
+            ));
+        }
+        let render = RenderSettings::from_section(file, &scene_file.render, camera)?;
         let lights = scene_file
             .lights
             .iter()
             .enumerate()
-            .map(|(index, light)| PointLight::from_section(file, index + 1, light))
+            .map(|(index, light)| PointLight::from_section(file, index + 1, light, anchor))
             .collect::<Result<Vec<_>, _>>()?;
         let mut defined = BTreeMap::new();
         for (name, section) in &scene_file.materials {
@@ -128,7 +161,7 @@ impl Scene {
             return Err(SceneError::invalid(file, "[[mesh]]", "the scene has no [[mesh]]; it needs at least one"));
         }
 
-        let mut builder = Builder::new(bundle, max_triangles.min(MAX_TRIANGLES));
+        let mut builder = Builder::new(bundle, max_triangles.min(MAX_TRIANGLES), anchor);
         for (index, mesh) in scene_file.meshes.iter().enumerate() {
             let number = index + 1;
             let transform = Transform::from_section(file, number, mesh)?;
@@ -156,7 +189,7 @@ impl Scene {
             builder.warnings.push(format!("{file}: no [[light]]: only the ambient light shows the scene"));
         }
         Ok(Scene {
-            camera,
+            anchor,
             render,
             lights,
             materials: builder.materials,
@@ -184,7 +217,8 @@ impl MeshTriangles {
         let file = bundle.scene_name.as_str();
         let bytes = bundle.get(file).unwrap_or_default();
         let mesh = parse_obj(file, bytes, MAX_TRIANGLES)?;
-        let positions: Vec<[Vec3; 3]> = mesh.triangles.iter().map(|triangle| triangle.positions).collect();
+        let positions: Vec<[Vec3; 3]> =
+            mesh.triangles.iter().map(|triangle| triangle.positions.map(|p| p.as_vec3())).collect();
         let mut warnings = mesh.warnings;
         let degenerate = positions.iter().filter(|corners| is_degenerate(corners)).count();
         if degenerate > 0 {

@@ -22,8 +22,9 @@
 //! - Indices are 1-based; negative ones count back from the last element defined before the face; positive
 //!   ones may refer to elements defined later in the file. An index of 0 or out of range is an error with
 //!   the line. So is a face with fewer than three vertices.
-//! - A vertex coordinate that is NaN or infinite (including MSVC's `1.#IND` and `1.#INF`, and values too
-//!   large for `f32`) is an error with the line; extra `v` values (`w`, vertex colours) are ignored.
+//! - Vertex coordinates are read as f64 (a mesh may sit 10^7 from the origin, where f32 steps by 1). One that is
+//!   NaN or infinite (including MSVC's `1.#IND` and `1.#INF`), or beyond the range of `f32`, is an error with
+//!   the line; extra `v` values (`w`, vertex colours) are ignored.
 //! - Normals are kept per triangle corner when all three corners have one; a zero or non-finite normal is
 //!   no error, the triangle just gets no normals and the shader uses the geometric one.
 //! - `l` (lines) and `p` (points) are skipped and counted in a warning. Texture coordinates are checked for
@@ -35,15 +36,15 @@
 
 use std::collections::HashMap;
 
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 
 use super::error::SceneError;
 
 /// One triangle as the OBJ file gives it, before the mesh's transform.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct ObjTriangle {
-    /// The corners, in the order the face lists them (so the winding is the file's).
-    pub positions: [Vec3; 3],
+    /// The corners, in the order the face lists them (so the winding is the file's), as read (f64).
+    pub positions: [DVec3; 3],
     /// The corners' normals as written (not normalized), if all three corners have one.
     pub normals: Option<[Vec3; 3]>,
     /// The `usemtl` in effect, as an index into [`ObjMesh::material_names`]; `None` before any `usemtl`.
@@ -120,8 +121,8 @@ impl Element {
 struct Parser<'a> {
     /// The file, as named in the bundle.
     file: &'a str,
-    /// `v` positions so far.
-    positions: Vec<Vec3>,
+    /// `v` positions so far, in f64.
+    positions: Vec<DVec3>,
     /// `vn` normals so far.
     normals: Vec<Vec3>,
     /// How many `vt` lines so far; only their count matters.
@@ -197,15 +198,15 @@ fn words(text: &str) -> impl Iterator<Item = &str> {
 
 /// Parses an OBJ number, reading MSVC's `1.#IND` / `1.#QNAN` as NaN and `1.#INF` as infinity so that they
 /// get the same treatment as `nan` and `inf`; `None` if it is no number at all.
-fn parse_number(word: &str) -> Option<f32> {
-    if let Ok(value) = word.parse::<f32>() {
+fn parse_number(word: &str) -> Option<f64> {
+    if let Ok(value) = word.parse::<f64>() {
         return Some(value);
     }
     let upper = word.to_ascii_uppercase();
     if upper.contains("#IND") || upper.contains("#QNAN") || upper.contains("#SNAN") {
-        Some(f32::NAN)
+        Some(f64::NAN)
     } else if upper.contains("#INF") {
-        Some(if upper.starts_with('-') { f32::NEG_INFINITY } else { f32::INFINITY })
+        Some(if upper.starts_with('-') { f64::NEG_INFINITY } else { f64::INFINITY })
     } else {
         None
     }
@@ -265,7 +266,7 @@ impl Parser<'_> {
         number: usize,
         what: &str,
         mut words: impl Iterator<Item = &'w str>,
-    ) -> Result<([f32; 3], [&'w str; 3]), SceneError> {
+    ) -> Result<([f64; 3], [&'w str; 3]), SceneError> {
         let mut values = [0.0; 3];
         let mut written = [""; 3];
         for (value, word) in values.iter_mut().zip(written.iter_mut()) {
@@ -298,15 +299,22 @@ impl Parser<'_> {
                     format!("vertex {ordinal} has an infinite coordinate ({word})"),
                 ));
             }
+            if value.abs() > f64::from(f32::MAX) {
+                return Err(SceneError::at_line(
+                    self.file,
+                    number,
+                    format!("vertex {ordinal} has a coordinate beyond the range of f32 ({word})"),
+                ));
+            }
         }
-        self.positions.push(Vec3::from_array(values));
+        self.positions.push(DVec3::from_array(values));
         Ok(())
     }
 
     /// Reads a `vn` line; any numbers will do, a bad normal only costs the triangle its normals.
     fn normal<'w>(&mut self, number: usize, words: impl Iterator<Item = &'w str>) -> Result<(), SceneError> {
         let (values, _) = self.three_numbers(number, "normal", words)?;
-        self.normals.push(Vec3::from_array(values));
+        self.normals.push(DVec3::from_array(values).as_vec3());
         Ok(())
     }
 
@@ -465,7 +473,7 @@ impl Parser<'_> {
 }
 
 /// A triangle from three resolved corners; normals only if all three have one.
-fn triangle(corners: [(Vec3, Option<Vec3>); 3], material: Option<u32>) -> ObjTriangle {
+fn triangle(corners: [(DVec3, Option<Vec3>); 3], material: Option<u32>) -> ObjTriangle {
     let [(a, na), (b, nb), (c, nc)] = corners;
     let normals = match (na, nb, nc) {
         (Some(na), Some(nb), Some(nc)) => Some([na, nb, nc]),

@@ -1,4 +1,5 @@
-//! [`RenderSettings`]: the `[render]` table, i.e. how the image is made rather than what is in it.
+//! [`RenderSettings`]: the `[render]` table, i.e. how the image is made rather than what is in it, and the
+//! camera it is seen from: everything a job may change without preparing the scene again.
 //!
 //! | key | default | accepted |
 //! |---|---|---|
@@ -13,12 +14,16 @@
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
+use super::camera::Camera;
 use super::error::SceneError;
 use super::file::{colour, RenderSection};
 
 /// How the image is rendered.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct RenderSettings {
+    /// Where the image is seen from, relative to the prepared scene's anchor: a per-job setting, so one
+    /// prepared scene serves every framing (the scene file's `[camera]` is the default).
+    pub camera: Camera,
     /// Image width in pixels.
     pub width: u32,
     /// Image height in pixels.
@@ -74,8 +79,13 @@ impl RenderSettings {
     /// The default ambient light, a dim gray.
     pub const DEFAULT_AMBIENT: Vec3 = Vec3::splat(0.1);
 
-    /// Applies the defaults to `[render]` and checks every value; `file` names the scene file in errors.
-    pub(crate) fn from_section(file: &str, section: &RenderSection) -> Result<RenderSettings, SceneError> {
+    /// Applies the defaults to `[render]` and checks every value; `file` names the scene file in errors. The
+    /// image is seen from `camera`.
+    pub(crate) fn from_section(
+        file: &str,
+        section: &RenderSection,
+        camera: Camera,
+    ) -> Result<RenderSettings, SceneError> {
         let width = section.width.unwrap_or(Self::DEFAULT_WIDTH);
         let height = section.height.unwrap_or(Self::DEFAULT_HEIGHT);
         for (key, value) in [("width", width), ("height", height)] {
@@ -106,9 +116,10 @@ impl RenderSettings {
                 format!("{max_depth} is more than {}", Self::MAX_DEPTH),
             ));
         }
-        let ambient = section.ambient.map_or(Self::DEFAULT_AMBIENT, |value| value.0);
-        let background = section.background.map_or(Vec3::ZERO, |value| value.0);
+        let ambient = section.ambient.map_or(Self::DEFAULT_AMBIENT, |value| value.vec3());
+        let background = section.background.map_or(Vec3::ZERO, |value| value.vec3());
         Ok(RenderSettings {
+            camera,
             width,
             height,
             spp,

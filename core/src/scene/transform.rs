@@ -11,15 +11,17 @@
 //! Normals go through the inverse transpose of the linear part, which for a rotation after a scale is the same
 //! rotation after dividing by the scale, and are renormalized.
 //!
-//! Sines and cosines come from `libm` and the arithmetic is done in `f64` then rounded once to `f32`, so a
-//! scene gives the same bytes on every machine: std's `sin`/`cos` call the platform's math library, whose
-//! last bits differ between systems. Angles that are multiples of 90 degrees use exact sines and cosines, so
-//! quarter turns move vertices without rounding noise.
+//! Every value is read as f64 and the arithmetic is done in f64: the placed vertex stays f64 until the scene
+//! subtracts its anchor ([`super::Scene`]), so a mesh translated by 10^7 keeps its shape to f64's precision
+//! instead of f32's (1 unit at 10^7). Sines and cosines come from `libm`, so a scene gives the same bytes on
+//! every machine: std's `sin`/`cos` call the platform's math library, whose last bits differ between systems.
+//! Angles that are multiples of 90 degrees use exact sines and cosines, so quarter turns move vertices without
+//! rounding noise.
 
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 
 use super::error::SceneError;
-use super::file::{finite, show, MeshSection};
+use super::file::{finite_f64, show_f64, MeshSection};
 
 /// Scale, rotation and translation of one mesh, with the rotation's sines and cosines worked out once.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -35,11 +37,11 @@ pub struct Transform {
 
 impl Transform {
     /// A transform that scales, then rotates about x, y and z by `rotate_degrees`, then translates.
-    pub fn new(scale: Vec3, rotate_degrees: Vec3, translate: Vec3) -> Transform {
+    pub fn new(scale: DVec3, rotate_degrees: DVec3, translate: DVec3) -> Transform {
         Transform {
-            scale: scale.to_array().map(f64::from),
+            scale: scale.to_array(),
             rotations: rotate_degrees.to_array().map(sin_cos_degrees),
-            translate: translate.to_array().map(f64::from),
+            translate: translate.to_array(),
         }
     }
 
@@ -47,22 +49,23 @@ impl Transform {
     /// would flatten the mesh and leave its normals undefined.
     pub(crate) fn from_section(file: &str, number: usize, section: &MeshSection) -> Result<Transform, SceneError> {
         let key = |name: &str| format!("[[mesh]] #{number} {name}");
-        let scale = finite(file, &key("scale"), section.scale.map_or(Vec3::ONE, |value| value.0))?;
+        let scale = finite_f64(file, &key("scale"), section.scale.map_or(DVec3::ONE, |value| value.0))?;
         if scale.to_array().contains(&0.0) {
-            return Err(SceneError::invalid(file, key("scale"), format!("{} has a zero component", show(scale))));
+            return Err(SceneError::invalid(file, key("scale"), format!("{} has a zero component", show_f64(scale))));
         }
-        let rotate = finite(file, &key("rotate"), section.rotate.map_or(Vec3::ZERO, Vec3::from_array))?;
-        let translate = finite(file, &key("translate"), section.translate.map_or(Vec3::ZERO, Vec3::from_array))?;
+        let rotate = finite_f64(file, &key("rotate"), section.rotate.map_or(DVec3::ZERO, DVec3::from_array))?;
+        let translate = finite_f64(file, &key("translate"), section.translate.map_or(DVec3::ZERO, DVec3::from_array))?;
         Ok(Transform::new(scale, rotate, translate))
     }
 
-    /// Places a vertex. The result can be infinite if the scale or translation is huge; the caller checks.
-    pub fn point(&self, point: Vec3) -> Vec3 {
+    /// Places a vertex, in f64. The result can be infinite if the scale or translation is huge; the caller
+    /// checks.
+    pub fn point(&self, point: DVec3) -> DVec3 {
         let [sx, sy, sz] = self.scale;
-        let scaled = [f64::from(point.x) * sx, f64::from(point.y) * sy, f64::from(point.z) * sz];
+        let scaled = [point.x * sx, point.y * sy, point.z * sz];
         let [x, y, z] = self.rotate(scaled);
         let [tx, ty, tz] = self.translate;
-        Vec3::new((x + tx) as f32, (y + ty) as f32, (z + tz) as f32)
+        DVec3::new(x + tx, y + ty, z + tz)
     }
 
     /// Transforms and normalizes a normal; `None` when it is zero or not finite, before or after, so the
@@ -96,11 +99,10 @@ impl Transform {
 }
 
 /// `(sin, cos)` of an angle in degrees, `None` for no rotation; exact for multiples of 90 degrees.
-fn sin_cos_degrees(degrees: f32) -> Option<(f64, f64)> {
+fn sin_cos_degrees(degrees: f64) -> Option<(f64, f64)> {
     if degrees == 0.0 {
         return None;
     }
-    let degrees = f64::from(degrees);
     let quarter_turns = degrees / 90.0;
     if quarter_turns.fract() == 0.0 {
         let exact = match quarter_turns.rem_euclid(4.0) as u8 {
@@ -117,24 +119,32 @@ fn sin_cos_degrees(degrees: f32) -> Option<(f64, f64)> {
 
 #[cfg(test)]
 mod tests {
-    use glam::Vec3;
+    use glam::{DVec3, Vec3};
 
     use super::Transform;
 
     #[test]
     fn quarter_turns_are_exact_and_follow_the_right_hand_rule() {
-        let about_x = Transform::new(Vec3::ONE, Vec3::new(90.0, 0.0, 0.0), Vec3::ZERO);
-        assert_eq!(about_x.point(Vec3::Y), Vec3::Z);
-        let about_y = Transform::new(Vec3::ONE, Vec3::new(0.0, 90.0, 0.0), Vec3::ZERO);
-        assert_eq!(about_y.point(Vec3::Z), Vec3::X);
-        let about_z = Transform::new(Vec3::ONE, Vec3::new(0.0, 0.0, -270.0), Vec3::ZERO);
-        assert_eq!(about_z.point(Vec3::X), Vec3::Y);
+        let about_x = Transform::new(DVec3::ONE, DVec3::new(90.0, 0.0, 0.0), DVec3::ZERO);
+        assert_eq!(about_x.point(DVec3::Y), DVec3::Z);
+        let about_y = Transform::new(DVec3::ONE, DVec3::new(0.0, 90.0, 0.0), DVec3::ZERO);
+        assert_eq!(about_y.point(DVec3::Z), DVec3::X);
+        let about_z = Transform::new(DVec3::ONE, DVec3::new(0.0, 0.0, -270.0), DVec3::ZERO);
+        assert_eq!(about_z.point(DVec3::X), DVec3::Y);
+    }
+
+    #[test]
+    fn a_far_translation_keeps_the_vertex_to_f64_precision() {
+        let far = Transform::new(DVec3::ONE, DVec3::ZERO, DVec3::new(12345.678, -23456.789, 34567.891) * 300.0);
+        let moved = far.point(DVec3::new(0.001, 0.002, 0.003));
+        let back = moved - DVec3::new(12345.678, -23456.789, 34567.891) * 300.0;
+        assert!((back - DVec3::new(0.001, 0.002, 0.003)).abs().max_element() < 1e-8, "{back}");
     }
 
     #[test]
     fn normals_use_the_inverse_transpose() {
         // A plane x + y = 0 squashed along x: its normal tilts towards x, not towards y as the points do.
-        let squash = Transform::new(Vec3::new(0.5, 1.0, 1.0), Vec3::ZERO, Vec3::ZERO);
+        let squash = Transform::new(DVec3::new(0.5, 1.0, 1.0), DVec3::ZERO, DVec3::ZERO);
         let normal = squash.normal(Vec3::new(1.0, 1.0, 0.0)).unwrap_or(Vec3::ZERO);
         let expected = Vec3::new(2.0, 1.0, 0.0).normalize();
         assert!((normal - expected).length() < 1e-6, "{normal}");

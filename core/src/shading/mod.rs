@@ -7,14 +7,15 @@
 //! - [`normal`]: the geometric and shading normals at a hit, and which side of the surface the viewer is on.
 //! - [`directions`]: the mirror direction and Snell's law.
 //! - [`fresnel`]: the exact dielectric Fresnel reflectance, which splits light between the two.
-//! - [`offset`]: where a secondary ray starts so it does not hit the surface it leaves (no "acne").
 //! - [`counts`]: how many rays of each kind were traced.
+//!
+//! Where a secondary ray starts, so that it neither hits the surface it leaves ("acne") nor skips a thin wall,
+//! is [`crate::geometry::surface_point`]'s: the hit point's own error bound, projected on the geometric normal.
 
 pub mod counts;
 pub mod directions;
 pub mod fresnel;
 pub mod normal;
-pub mod offset;
 pub mod whitted;
 
 pub use counts::RayCounts;

@@ -1,8 +1,9 @@
 //! [`Whitted`]: the recursive evaluation of the shading formula of [`crate::shading`] along one ray.
 //!
 //! # At each hit
-//! 1. The point is rebuilt from the hit's barycentrics (more accurate than `origin + t d`, and what
-//!    [`offset`](super::offset) expects), and its normals are found ([`SurfaceNormals`]).
+//! 1. The point is the ray's crossing of the triangle's plane, in f64, with a bound on its error per coordinate
+//!    ([`SurfacePoint`]), and its normals are found ([`SurfaceNormals`]). Every ray leaving it (shadow,
+//!    reflected, refracted) starts off the surface by that bound's projection on the geometric normal.
 //! 2. Ambient: `ka * [render] ambient`.
 //! 3. Each light on the viewer's side of the surface (seen against the geometric normal) whose unshadowed
 //!    contribution is not zero gets a shadow ray. Light arriving at a surface is `color * intensity`, divided
@@ -32,11 +33,10 @@ use super::counts::RayCounts;
 use super::directions::{reflect, refract};
 use super::fresnel;
 use super::normal::SurfaceNormals;
-use super::offset::{corner_magnitude, offset_origin};
 use crate::caustics::CausticMap;
-use crate::geometry::Ray;
+use crate::geometry::{Ray, SurfacePoint};
 use crate::octree::{Octree, RayScratch};
-use crate::scene::{CausticsMode, Falloff, Material, RenderSettings, Scene, Triangle};
+use crate::scene::{CausticsMode, Falloff, Material, RenderSettings, Scene};
 
 /// The shader: a scene, its octree and the settings that shading depends on, borrowed for a tile.
 #[derive(Debug, Clone, Copy)]
@@ -53,12 +53,10 @@ pub struct Whitted<'a> {
 
 /// Where a ray hit, as the lighting and the secondary rays need it.
 struct Surface {
-    /// The hit point, from the barycentrics.
-    point: Vec3,
+    /// The hit point and its error bound, where the rays that leave it start from.
+    at: SurfacePoint,
     /// The normals there, turned to the viewer.
     normals: SurfaceNormals,
-    /// The scale of the rounding errors on the triangle, for the offsets of the rays that leave it.
-    magnitude: f32,
 }
 
 /// A secondary ray to trace and what its colour is multiplied by; the caustic pass follows light the same way.
@@ -100,9 +98,8 @@ impl<'a> Whitted<'a> {
             return background;
         };
         let surface = Surface {
-            point: barycentric_point(triangle, hit.u, hit.v),
+            at: SurfacePoint::at_hit(ray.origin, ray.direction, &triangle.positions, hit.u, hit.v),
             normals: SurfaceNormals::at(triangle, hit.u, hit.v, ray.direction),
-            magnitude: corner_magnitude(&triangle.positions),
         };
         let view = -ray.direction;
 
@@ -110,7 +107,8 @@ impl<'a> Whitted<'a> {
         colour += self.direct(&surface, view, material, scratch, rays);
         if let Some(caustics) = self.caustics {
             if material.kd != Vec3::ZERO {
-                colour += material.kd * caustics.irradiance(hit.triangle, hit.u, hit.v, surface.normals.front);
+                let (u, v) = surface.at.barycentrics(&triangle.positions);
+                colour += material.kd * caustics.irradiance(hit.triangle, u, v, surface.normals.front);
             }
         }
         if depth >= self.settings.max_depth {
@@ -137,9 +135,7 @@ impl<'a> Whitted<'a> {
         scratch: &mut RayScratch,
         rays: &mut RayCounts,
     ) -> Vec3 {
-        let geometric = surface.normals.geometric;
-        let side = if branch.direction.dot(geometric) >= 0.0 { geometric } else { -geometric };
-        let origin = offset_origin(surface.point, side, surface.magnitude);
+        let origin = surface.at.spawn_origin(surface.normals.geometric, branch.direction);
         let ray = Ray::new(origin, branch.direction);
         branch.weight * self.radiance(&ray, depth + 1, scratch, rays)
     }
@@ -154,7 +150,7 @@ impl<'a> Whitted<'a> {
         rays: &mut RayCounts,
     ) -> Vec3 {
         let mut colour = Vec3::ZERO;
-        let (point, normals) = (surface.point, &surface.normals);
+        let (point, normals) = (surface.at.point, &surface.normals);
         let n = normals.shading;
         for light in &self.scene.lights {
             let to_light = light.position - point;
@@ -187,7 +183,7 @@ impl<'a> Whitted<'a> {
             if contribution == Vec3::ZERO || !contribution.is_finite() {
                 continue;
             }
-            let origin = offset_origin(point, normals.geometric, surface.magnitude);
+            let origin = surface.at.spawn_origin(normals.geometric, l);
             let towards = light.position - origin;
             let shadow_distance = towards.length();
             let shadow = Ray::new(origin, towards / shadow_distance);
@@ -235,10 +231,4 @@ pub(crate) fn branches(
         (reflect_weight != Vec3::ZERO).then(|| Branch { direction: reflect(direction, n), weight: reflect_weight });
     let refracted = refracted.filter(|branch| branch.weight != Vec3::ZERO);
     (reflected, refracted)
-}
-
-/// The hit point from the barycentrics `(u, v)` of the second and third corner.
-fn barycentric_point(triangle: &Triangle, u: f32, v: f32) -> Vec3 {
-    let [a, b, c] = triangle.positions;
-    a * (1.0 - u - v) + b * u + c * v
 }

@@ -16,6 +16,12 @@ pub const INTENSITY: f32 = 10.0;
 /// Settings of the check points: inverse-square falloff, caustics on, nothing else lighting the image.
 pub fn settings() -> RenderSettings {
     RenderSettings {
+        camera: Camera {
+            eye: Vec3::new(4.0, -3.0, 4.0),
+            look_at: Vec3::new(0.5, 0.0, 0.0),
+            up: Vec3::Z,
+            fov_y_degrees: 60.0,
+        },
         width: 48,
         height: 36,
         spp: 1,
@@ -109,12 +115,7 @@ pub fn wall_mirror(height: f32, ny: u32, nz: u32, material: u32) -> Vec<Triangle
 /// A scene of these triangles and materials, lit by one white light of [`INTENSITY`].
 pub fn scene(light: Vec3, materials: Vec<Material>, triangles: Vec<Triangle>) -> Scene {
     Scene {
-        camera: Camera {
-            eye: Vec3::new(4.0, -3.0, 4.0),
-            look_at: Vec3::new(0.5, 0.0, 0.0),
-            up: Vec3::Z,
-            fov_y_degrees: 60.0,
-        },
+        anchor: glam::DVec3::ZERO,
         render: settings(),
         lights: vec![PointLight { position: light, color: Vec3::ONE, intensity: INTENSITY }],
         materials,
@@ -142,7 +143,7 @@ pub fn hit_below(prepared: &PreparedScene, point: Vec3, up: Vec3) -> Option<(u32
 /// The caustic irradiance (red channel; the light is white) at `point`, seen from the side `up` points to.
 pub fn caustic_at(prepared: &PreparedScene, point: Vec3, up: Vec3) -> f32 {
     match hit_below(prepared, point, up) {
-        Some((triangle, u, v, front)) => prepared.caustics().irradiance(triangle, u, v, front).x,
+        Some((triangle, u, v, front)) => prepared.caustics().irradiance(triangle, u.into(), v.into(), front).x,
         None => panic!("nothing below {point}"),
     }
 }
@@ -151,12 +152,16 @@ pub fn caustic_at(prepared: &PreparedScene, point: Vec3, up: Vec3) -> f32 {
 pub fn covering(prepared: &PreparedScene, point: Vec3, up: Vec3) -> Vec<(CausticTriangle, [Vec3; 3])> {
     let Some((receiver, u, v, front)) = hit_below(prepared, point, up) else { panic!("nothing below {point}") };
     let Some(triangle) = prepared.scene().triangles.get(receiver as usize) else { panic!("no receiver") };
-    let [a, b, c] = triangle.positions;
-    prepared
-        .caustics()
-        .covering(receiver, u, v)
+    let [a, b, c] = triangle.positions.map(|p| p.as_dvec3());
+    let caustics = prepared.caustics();
+    let world = |corner: [f64; 2]| {
+        let [u, v] = caustics.barycentrics(receiver, corner).unwrap_or_else(|| panic!("no receiver entry"));
+        (a * (1.0 - u - v) + b * u + c * v).as_vec3()
+    };
+    caustics
+        .covering(receiver, u.into(), v.into())
         .filter(|(caustic, _)| caustic.front == front)
-        .map(|(caustic, _)| (*caustic, caustic.corners.map(|[u, v]| a * (1.0 - u - v) + b * u + c * v)))
+        .map(|(caustic, _)| (*caustic, caustic.corners.map(world)))
         .collect()
 }
 

@@ -8,6 +8,7 @@ use glam::Vec3;
 /// Render settings with every term visible: no ambient or background unless a test sets them.
 pub fn settings(width: u32, height: u32) -> RenderSettings {
     RenderSettings {
+        camera: camera(Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO, 40.0),
         width,
         height,
         spp: 1,
@@ -85,7 +86,8 @@ pub fn scene(
     materials: Vec<Material>,
     triangles: Vec<Triangle>,
 ) -> Scene {
-    Scene { camera, render, lights, materials, triangles, warnings: Vec::new() }
+    let render = RenderSettings { camera, ..render };
+    Scene { anchor: glam::DVec3::ZERO, render, lights, materials, triangles, warnings: Vec::new() }
 }
 
 /// The whole image of a scene with its own settings, as one tile.
