@@ -11,7 +11,7 @@ use farm_core::geometry::{Hit, TriangleTest};
 use farm_core::octree::{Octree, OctreeParams, RayScratch, Traversal};
 use serde::Serialize;
 
-use crate::rays::{read_rays, write_hits};
+use farm_core::rays::{read_rays, write_hits};
 
 /// What to trace and how: `farm trace-rays`'s arguments.
 #[derive(Debug, Clone, clap::Args)]
@@ -34,9 +34,10 @@ pub struct TraceRaysArgs {
     /// A voxel holding more triangles than this is split.
     #[arg(long, default_value_t = OctreeParams::default().leaf_threshold)]
     pub leaf_threshold: u32,
-    /// The deepest level of the octree (the root is 0; at most 32).
-    #[arg(long, default_value_t = OctreeParams::default().max_depth)]
-    pub max_depth: u32,
+    /// The deepest level of the octree (the root is 0; at most 32); default: adapted to the mesh's extent
+    /// against its triangles' size, at least 10.
+    #[arg(long)]
+    pub max_depth: Option<u32>,
 }
 
 /// The JSON line printed last.

@@ -230,7 +230,7 @@ impl Default for Limits {
 
 #[cfg(test)]
 mod tests {
-    use farm_core::scene::{CausticsMode, Falloff, RenderSettings, ToneMap};
+    use farm_core::scene::{Camera, CausticsMode, Falloff, RenderSettings, ToneMap};
     use glam::Vec3;
     use tonic::{Code, Status};
 
@@ -245,6 +245,7 @@ mod tests {
     /// Settings with this size, samples and depth.
     fn settings(width: u32, height: u32, spp: u32, max_depth: u32) -> RenderSettings {
         RenderSettings {
+            camera: Camera { eye: Vec3::ZERO, look_at: Vec3::Z, up: Vec3::Y, fov_y_degrees: 40.0 },
             width,
             height,
             spp,

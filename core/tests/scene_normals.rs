@@ -15,7 +15,8 @@ const CAMERA: &str = "[camera]\neye = [0, 1, 5]\nlook_at = [0, 0, 0]\nfov_y = 40
 fn load_mesh(obj: &str, keys: &str, extra: &str) -> Result<Scene, SceneError> {
     let toml = format!("{CAMERA}{extra}\n[[mesh]]\nobj = \"mesh.obj\"\n{keys}");
     let files = [("scene.toml".to_owned(), toml.into_bytes()), ("mesh.obj".to_owned(), obj.as_bytes().to_vec())];
-    Scene::load(&SceneBundle::from_memory("scene.toml", files)?)
+    // Anchored at the world's origin, so the triangles' positions are the world's.
+    Scene::load_with_anchor(&SceneBundle::from_memory("scene.toml", files)?, DVec3::ZERO)
 }
 
 fn load(obj: &str, keys: &str) -> Scene {

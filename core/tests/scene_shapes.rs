@@ -14,7 +14,8 @@ const CAMERA: &str = "[camera]\neye = [0, 2, 6]\nlook_at = [0, 0, 0]\nfov_y = 40
 fn load_with(toml: &str, files: &[(&str, &str)]) -> Result<Scene, SceneError> {
     let mut all = vec![("scene.toml".to_owned(), toml.as_bytes().to_vec())];
     all.extend(files.iter().map(|(name, text)| ((*name).to_owned(), text.as_bytes().to_vec())));
-    Scene::load(&SceneBundle::from_memory("scene.toml", all)?)
+    // Anchored at the world's origin, so the triangles' positions are the world's.
+    Scene::load_with_anchor(&SceneBundle::from_memory("scene.toml", all)?, DVec3::ZERO)
 }
 
 /// Loads a scene of `CAMERA` and `tables`, which must succeed.

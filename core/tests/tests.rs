@@ -1,6 +1,6 @@
 //! The core's tests, one test binary (one link step instead of one per topic, as ripgrep's `tests/tests.rs`):
-//! each topic is a module below, named by the part of the renderer it tests (caustics, octree, render, scene,
-//! shading), and [`support`] holds what they share.
+//! each topic is a module below, named by the part of the renderer it tests (caustics, octree, precision,
+//! render, scene, shading), and [`support`] holds what they share.
 
 mod support;
 
@@ -15,6 +15,9 @@ mod caustics_slab;
 mod octree_exact;
 mod octree_hard_cases;
 mod octree_watertight;
+mod precision_anchor;
+mod precision_octree;
+mod precision_offsets;
 mod render_acne;
 mod render_determinism;
 mod render_glass;

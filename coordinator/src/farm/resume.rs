@@ -5,11 +5,16 @@
 //! A resumed job keeps its id, settings and finished tiles; its prepared scene is built anew (the same image:
 //! preparation is deterministic in what it renders), so workers download it once more. A done job's image file
 //! stays in the store and is served from there.
+//!
+//! An unfinished job that another renderer version started never mixes that renderer's tiles with this one's:
+//! it starts over (its stored tiles deleted, the whole image rendered again) when its settings still decode,
+//! and fails with the reason otherwise (the settings are in the other renderer's format: submit it again).
 
 use std::path::Path;
 use std::sync::Arc;
 
 use farm_proto::settings::decode_settings;
+use farm_proto::version::RENDERER_VERSION;
 
 use super::{end_job, Farm};
 use crate::config::CoordinatorConfig;
@@ -36,10 +41,26 @@ impl Farm {
     fn restore(&self, stored: Vec<StoredJob>) {
         let mut state = self.lock();
         let mut failed = Vec::new();
-        for StoredJob { record, tiles } in stored {
+        let mut restarted = Vec::new();
+        for StoredJob { record, mut tiles } in stored {
             let id = record.id;
+            let other_renderer = !record.state.is_finished() && record.renderer != RENDERER_VERSION;
+            let started_by =
+                if record.renderer.is_empty() { "an earlier renderer".to_owned() } else { record.renderer.clone() };
             let settings = match decode_settings(&record.settings) {
                 Ok(settings) => settings,
+                Err(error) if other_renderer => {
+                    let reason = format!(
+                        "it was started by renderer {started_by} and cannot be resumed by renderer \
+                         {RENDERER_VERSION}: its stored settings are in the other renderer's format ({error}); \
+                         submit it again"
+                    );
+                    tracing::error!(job = id, %reason, "a stored job of another renderer is marked failed");
+                    failed.push((id, reason));
+                    // Its id is still taken.
+                    state.jobs.skip_id(id);
+                    continue;
+                }
                 Err(error) => {
                     tracing::error!(job = id, %error, "a stored job's settings do not decode; it is marked failed");
                     failed.push((id, format!("its stored settings do not decode: {error}")));
@@ -48,6 +69,16 @@ impl Farm {
                     continue;
                 }
             };
+            if other_renderer {
+                tracing::warn!(
+                    job = id,
+                    discarded_tiles = tiles.len(),
+                    started_by = %started_by,
+                    renderer = RENDERER_VERSION,
+                    "a job started by another renderer version starts over: tiles of two renderers are never mixed"
+                );
+                tiles.clear();
+            }
             let request = JobRequest {
                 label: record.label,
                 priority: record.priority,
@@ -58,6 +89,9 @@ impl Farm {
                 bundle: record.bundle,
             };
             let (job, ignored) = Job::restore(id, request, record.state, record.error, &tiles);
+            if other_renderer {
+                restarted.push(job.record());
+            }
             if ignored > 0 {
                 tracing::warn!(job = id, ignored, "stored tiles that do not fit the job");
             }
@@ -68,6 +102,9 @@ impl Farm {
             state.jobs.add(job);
         }
         drop(state);
+        if !restarted.is_empty() {
+            self.record(restarted.into_iter().map(Change::Restart).collect());
+        }
         for (id, reason) in failed {
             self.record(vec![Change::State { job: id, state: JobState::Failed, error: Some(reason) }]);
         }

@@ -4,7 +4,7 @@
 //! The coordinator writes through [`Committer`], which groups the changes of concurrent calls into one
 //! transaction, and answers a call only once its changes are committed: a tile acknowledged to a worker is on
 //! disk. On start the farm reads everything back ([`JobStore::jobs`]) and resumes the unfinished jobs
-//! ([`farm::resume`](crate::farm::resume)).
+//! ([`farm::resume`](crate::farm::resume), which starts over the jobs another renderer version began).
 //!
 //! - [`sqlite`]: [`SqliteStore`], an embedded SQLite database (WAL mode) in `--data-dir`.
 //! - [`NullStore`]: keeps nothing, for a coordinator without `--data-dir`.
@@ -70,6 +70,9 @@ pub struct JobRecord {
     pub format: ImageFormat,
     /// The bundle the scene is prepared from again after a restart.
     pub bundle: BundleHash,
+    /// The renderer version that started it (empty for a job stored before versions were recorded): tiles of
+    /// another renderer need not be the same bytes, so a job resumed by another renderer starts over.
+    pub renderer: String,
     /// Where it is.
     pub state: JobState,
     /// Why it failed.
@@ -108,6 +111,9 @@ pub enum Change {
     },
     /// A new job.
     Job(JobRecord),
+    /// A job started over (by another renderer than the one that began it): its record replaced, its finished
+    /// tiles deleted.
+    Restart(JobRecord),
     /// A finished tile (a second copy of the same tile is ignored).
     Tile {
         /// Its job.

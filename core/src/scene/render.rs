@@ -1,4 +1,5 @@
-//! [`RenderSettings`]: the `[render]` table, i.e. how the image is made rather than what is in it.
+//! [`RenderSettings`]: the `[render]` table, i.e. how the image is made rather than what is in it, and the
+//! camera it is seen from: everything a job may change without preparing the scene again.
 //!
 //! | key | default | accepted |
 //! |---|---|---|
@@ -18,12 +19,16 @@
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
+use super::camera::Camera;
 use super::error::SceneError;
 use super::file::{colour, RenderSection};
 
 /// How the image is rendered.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct RenderSettings {
+    /// Where the image is seen from, relative to the prepared scene's anchor: a per-job setting, so one
+    /// prepared scene serves every framing (the scene file's `[camera]` is the default).
+    pub camera: Camera,
     /// Image width in pixels.
     pub width: u32,
     /// Image height in pixels.
@@ -97,8 +102,13 @@ impl RenderSettings {
     /// The largest exposure either way, in stops: far beyond any real one, and 2^64 is still a finite `f32`.
     pub const MAX_EXPOSURE: f32 = 64.0;
 
-    /// Applies the defaults to `[render]` and checks every value; `file` names the scene file in errors.
-    pub(crate) fn from_section(file: &str, section: &RenderSection) -> Result<RenderSettings, SceneError> {
+    /// Applies the defaults to `[render]` and checks every value; `file` names the scene file in errors. The
+    /// image is seen from `camera`.
+    pub(crate) fn from_section(
+        file: &str,
+        section: &RenderSection,
+        camera: Camera,
+    ) -> Result<RenderSettings, SceneError> {
         let width = section.width.unwrap_or(Self::DEFAULT_WIDTH);
         let height = section.height.unwrap_or(Self::DEFAULT_HEIGHT);
         for (key, value) in [("width", width), ("height", height)] {
@@ -129,13 +139,14 @@ impl RenderSettings {
                 format!("{max_depth} is more than {}", Self::MAX_DEPTH),
             ));
         }
-        let ambient = section.ambient.map_or(Self::DEFAULT_AMBIENT, |value| value.0);
-        let background = section.background.map_or(Vec3::ZERO, |value| value.0);
+        let ambient = section.ambient.map_or(Self::DEFAULT_AMBIENT, |value| value.vec3());
+        let background = section.background.map_or(Vec3::ZERO, |value| value.vec3());
         let exposure = section.exposure.unwrap_or(0.0);
         if let Some(problem) = exposure_problem(exposure) {
             return Err(SceneError::invalid(file, "[render] exposure", problem));
         }
         Ok(RenderSettings {
+            camera,
             width,
             height,
             spp,

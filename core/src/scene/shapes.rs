@@ -32,7 +32,7 @@
 
 use std::collections::BTreeMap;
 
-use glam::{DVec3, Vec3};
+use glam::DVec3;
 
 use super::builder::Builder;
 use super::error::SceneError;
@@ -104,18 +104,18 @@ fn shape_material<'a>(
 }
 
 /// A flat triangle.
-fn flat_triangle(positions: [Vec3; 3]) -> ObjTriangle {
+fn flat_triangle(positions: [DVec3; 3]) -> ObjTriangle {
     ObjTriangle { positions, normals: None, material: None }
 }
 
 /// The quad `a b c d` as the two triangles an OBJ face `f a b c d` makes.
-fn quad([a, b, c, d]: [Vec3; 4]) -> [ObjTriangle; 2] {
+fn quad([a, b, c, d]: [DVec3; 4]) -> [ObjTriangle; 2] {
     [flat_triangle([a, b, c]), flat_triangle([a, c, d])]
 }
 
 /// The unit square in y = 0, facing +y.
 fn plane() -> Vec<ObjTriangle> {
-    let corner = |x: f32, z: f32| Vec3::new(x, 0.0, z);
+    let corner = |x: f64, z: f64| DVec3::new(x, 0.0, z);
     quad([corner(-0.5, -0.5), corner(-0.5, 0.5), corner(0.5, 0.5), corner(0.5, -0.5)]).to_vec()
 }
 
@@ -123,7 +123,7 @@ fn plane() -> Vec<ObjTriangle> {
 fn cube() -> Vec<ObjTriangle> {
     let corner = |x: bool, y: bool, z: bool| {
         let side = |positive: bool| if positive { 0.5 } else { -0.5 };
-        Vec3::new(side(x), side(y), side(z))
+        DVec3::new(side(x), side(y), side(z))
     };
     let (f, t) = (false, true);
     let faces = [
@@ -201,7 +201,7 @@ fn sphere(subdivisions: u32, smooth: bool) -> Vec<ObjTriangle> {
     triangles
         .into_iter()
         .map(|corners| ObjTriangle {
-            positions: corners.map(|corner| corner.as_vec3()),
+            positions: corners,
             // On the unit sphere a vertex is its own normal.
             normals: smooth.then(|| corners.map(|corner| corner.as_vec3())),
             material: None,

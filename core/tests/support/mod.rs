@@ -1,9 +1,11 @@
 //! What the core's tests share: the shared models and ray makers ([`models`]), and scenes built in code for
-//! the caustics tests ([`caustics`]: the closed-form scenes) and the render and shading tests ([`render`]).
+//! the caustics tests ([`caustics`]: the closed-form scenes) and the render and shading tests ([`render`]), and
+//! scenes written as files and placed anywhere for the precision tests ([`precision`]).
 //! The two scene builders share their materials and triangles, here.
 
 pub mod caustics;
 pub mod models;
+pub mod precision;
 pub mod render;
 
 use farm_core::scene::{Material, Triangle};

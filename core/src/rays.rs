@@ -8,7 +8,7 @@ use std::io::{Read, Write};
 
 use glam::Vec3;
 
-use farm_core::geometry::{Hit, Ray};
+use crate::geometry::{Hit, Ray};
 
 /// Bytes per ray in a `.rays` file.
 pub const RAY_BYTES: usize = 24;
