@@ -62,6 +62,9 @@ enum Command {
         /// The image to write; its extension must match the job's format (.png or .exr).
         #[arg(short, long, default_value = "render.png")]
         output: PathBuf,
+        /// For a cancelled job, write the tiles it finished (every other pixel black) instead of failing.
+        #[arg(long)]
+        partial: bool,
         #[command(flatten)]
         farm: CoordinatorArgs,
     },
@@ -97,8 +100,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             println!("job {id}: {}, {}/{} tiles", state_name(status.state()), status.tiles_done, status.tiles_total);
             require_done(&status)?;
         }
-        Command::Fetch { id, output, farm } => {
-            let args = FetchArgs { coordinator: farm.dial()?, job: id, output };
+        Command::Fetch { id, output, partial, farm } => {
+            let args = FetchArgs { coordinator: farm.dial()?, job: id, output, partial };
             let bytes = block_on(fetch::run(&args))?;
             println!("job {}: wrote {} ({bytes} bytes)", id.id, args.output.display());
         }

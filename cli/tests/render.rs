@@ -197,3 +197,23 @@ fn every_bad_scene_input_reaches_the_cli_as_one_clear_line() {
         assert_one_clear_error(&output, "mesh.obj");
     }
 }
+
+#[test]
+fn an_absolute_obj_path_is_refused_as_the_readme_says() {
+    let dir = TempDir::new("absolute-obj");
+    let scene = dir.0.join("scene.toml");
+    let text_of_scene =
+        "[camera]\neye = [0, 1, 5]\nlook_at = [0, 0, 0]\nfov_y = 40\n\n[[mesh]]\nobj = \"/data/spot.obj\"\n";
+    if let Err(error) = std::fs::write(&scene, text_of_scene) {
+        panic!("writing {}: {error}", scene.display());
+    }
+    let output = farm(&["render", &scene.display().to_string(), "-o", &dir.0.join("x.png").display().to_string()]);
+    let message = "[[mesh]] #1 obj \"/data/spot.obj\": absolute paths are not allowed: write it relative to the file \
+                   that names it";
+    assert_one_clear_error(&output, message);
+    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md"))
+        .unwrap_or_else(|error| panic!("reading the README: {error}"));
+    // The README quotes the message (wrapped over two lines), so an operator knows the rule before meeting it.
+    let readme = readme.split_whitespace().collect::<Vec<_>>().join(" ");
+    assert!(readme.contains(&message.split_whitespace().collect::<Vec<_>>().join(" ")), "the README quotes it");
+}

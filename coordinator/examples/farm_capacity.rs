@@ -157,9 +157,23 @@ async fn measure(args: &Args, url: &str, pid: u32) -> anyhow::Result<()> {
         (cpu1 - cpu0) / seconds,
         (self1 - self0) / accepted * 1e6,
     );
-    let _ = client.cancel(CancelRequest { job_id: job.job_id, coordinator_instance: 0 }).await;
-    for task in tasks {
-        task.abort();
+    let _ = client.cancel(CancelRequest { job_id: job.job_id, coordinator_instance: job.coordinator_instance }).await;
+    // A simulated worker that failed (a refused join, a refused result) would otherwise only lower the
+    // figures: each failure is reported, and none may go unnoticed.
+    let mut failures = Vec::new();
+    for (index, task) in tasks.into_iter().enumerate() {
+        if !task.is_finished() {
+            task.abort();
+            continue;
+        }
+        match task.await {
+            Ok(Ok(())) => {}
+            Ok(Err(error)) => failures.push(format!("simulated worker {index}: {error:#}")),
+            Err(error) => failures.push(format!("simulated worker {index}: {error}")),
+        }
+    }
+    if let Some(first) = failures.first() {
+        bail!("{} of {} simulated workers failed; the first: {first}", failures.len(), args.workers);
     }
     Ok(())
 }
@@ -192,12 +206,13 @@ async fn simulate(
         threads: 1,
     };
     // The stream must stay open: closing it is leaving.
-    let mut events = client.join(join).await?.into_inner();
-    let worker_id = match events.message().await? {
+    let mut events = client.join(join).await.context("joining")?.into_inner();
+    let worker_id = match events.message().await.context("the welcome")? {
         Some(farm_proto::pb::WorkerEvent { event: Some(worker_event::Event::Welcome(welcome)) }) => welcome.worker_id,
         _ => bail!("no welcome"),
     };
-    let mut leases = client.lease(LeaseRequest { worker_id, want: prefetch }).await?.into_inner().leases;
+    let mut leases =
+        client.lease(LeaseRequest { worker_id, want: prefetch }).await.context("leasing")?.into_inner().leases;
     while !stop.load(Ordering::Relaxed) {
         let results: Vec<TileResult> = leases
             .iter()
@@ -212,7 +227,8 @@ async fn simulate(
         let count = results.len() as u64;
         let response = client
             .complete(CompleteRequest { worker_id, results, want: prefetch, released: Vec::new() })
-            .await?
+            .await
+            .context("returning results")?
             .into_inner();
         done.fetch_add(count, Ordering::Relaxed);
         calls.fetch_add(1, Ordering::Relaxed);
@@ -220,7 +236,8 @@ async fn simulate(
         if leases.is_empty() {
             starved.store(true, Ordering::Relaxed);
             tokio::time::sleep(Duration::from_millis(10)).await;
-            leases = client.lease(LeaseRequest { worker_id, want: prefetch }).await?.into_inner().leases;
+            leases =
+                client.lease(LeaseRequest { worker_id, want: prefetch }).await.context("leasing")?.into_inner().leases;
         }
     }
     drop(events);

@@ -28,12 +28,14 @@ pub struct Film {
     format: ImageFormat,
     /// The image's samples; empty until the first tile arrives.
     samples: Vec<u8>,
+    /// Set once the samples are freed for good ([`Film::clear`]), so a partial image is no longer offered.
+    cleared: bool,
 }
 
 impl Film {
     /// An empty film for a `width` x `height` image.
     pub fn new(width: u32, height: u32, format: ImageFormat) -> Film {
-        Film { width, height, format, samples: Vec::new() }
+        Film { width, height, format, samples: Vec::new(), cleared: false }
     }
 
     /// The bytes a tile's samples must have.
@@ -83,9 +85,22 @@ impl Film {
         Comparison::Same
     }
 
-    /// Frees the samples (the job was cancelled or failed).
+    /// Frees the samples for good (the job failed, or its finished tiles are no longer kept).
     pub fn clear(&mut self) {
         self.samples = Vec::new();
+        self.cleared = true;
+    }
+
+    /// A copy of the whole image's samples as they are, the tiles not in yet all zeros (black), for a
+    /// cancelled job's partial image; `None` once [`Film::clear`] freed them.
+    pub fn snapshot(&self) -> Option<Vec<u8>> {
+        if self.cleared {
+            return None;
+        }
+        if self.samples.is_empty() {
+            return Some(vec![0; self.stride() * self.height as usize]);
+        }
+        Some(self.samples.clone())
     }
 
     /// The whole image's samples, for the encoder ([`ImageFormat::encode_samples`]); the film is empty

@@ -218,6 +218,8 @@ impl Job {
             job.error = error;
             job.done = if state == JobState::Done { job.tile_count() } else { 0 };
             job.finish(state);
+            // Nothing of a finished job's film survives a restart.
+            job.film.clear();
             return (job, 0);
         }
         let restored = tiles.iter().filter(|tile| job.restore_tile(tile)).count();
@@ -552,14 +554,27 @@ impl Job {
         self.pending.clear();
         // The scene cache keeps the scene for later jobs if it is worth keeping; a finished job needs none.
         self.scene = None;
-        if state != JobState::Done {
+        // A cancelled job keeps its finished tiles for `farm fetch --partial`, as long as the farm keeps
+        // results ([`Job::forget_result`]).
+        if state != JobState::Done && state != JobState::Cancelled {
             self.film.clear();
         }
     }
 
-    /// The image file is no longer kept in memory (the store, if any, still has it).
+    /// The image file, or a cancelled job's finished tiles, are no longer kept in memory (the store, if any,
+    /// still has a done job's file).
     pub fn forget_result(&mut self) {
         self.result = None;
+        self.film.clear();
+    }
+
+    /// A cancelled job's image as far as it got: the samples of its finished tiles, the others black; `None`
+    /// once they are no longer kept.
+    pub fn partial_samples(&self) -> Option<Vec<u8>> {
+        if self.state != JobState::Cancelled {
+            return None;
+        }
+        self.film.snapshot()
     }
 
     /// Puts back a tile finished before a restart; false (and nothing changed) if the record does not fit.

@@ -120,7 +120,7 @@ impl Limits {
     fn check_declared_upload(&self, declared: u64) -> Result<(), FarmError> {
         if declared > self.max_upload_bytes {
             return Err(FarmError::Limit(format!(
-                "scene upload exceeds --max-upload-bytes ({}): {declared} bytes declared",
+                "scene upload exceeds the coordinator's --max-upload-bytes ({}): {declared} bytes declared",
                 self.max_upload_bytes
             )));
         }
@@ -153,7 +153,8 @@ impl Limits {
     pub fn check_queue(&self, unfinished: usize) -> Result<(), FarmError> {
         if unfinished >= self.max_queued_jobs {
             return Err(FarmError::Limit(format!(
-                "the job queue is full: {unfinished} unfinished jobs, --max-queued-jobs ({}); try again later",
+                "the job queue is full: {unfinished} unfinished jobs, the coordinator's --max-queued-jobs ({}); \
+                 try again later",
                 self.max_queued_jobs
             )));
         }
@@ -163,7 +164,7 @@ impl Limits {
     /// The refusal of an upload message tonic found larger than `--max-message-bytes` from its length prefix.
     pub fn message_too_large(&self) -> FarmError {
         FarmError::Limit(format!(
-            "a message of the scene upload exceeds --max-message-bytes ({}); send files in chunks of at most {} \
+            "a message of the scene upload exceeds the coordinator's --max-message-bytes ({}); send files in chunks of at most {} \
              bytes",
             self.max_message_bytes,
             farm_proto::CHUNK_BYTES
@@ -175,7 +176,7 @@ impl Limits {
     pub fn scene_error(&self, error: SceneError) -> FarmError {
         match error {
             SceneError::TooManyTriangles { file, limit } if limit == self.max_triangles => FarmError::Limit(format!(
-                "{file}: the scene has more triangles than --max-triangles ({})",
+                "{file}: the scene has more triangles than the coordinator's --max-triangles ({})",
                 self.max_triangles
             )),
             SceneError::TooManyTriangles { .. } => FarmError::Limit(error.to_string()),
@@ -188,7 +189,7 @@ impl Limits {
         let pixels = u64::from(width) * u64::from(height);
         if pixels > self.max_pixels {
             return Err(FarmError::Limit(format!(
-                "a {width}x{height} image has {pixels} pixels, more than --max-pixels ({})",
+                "a {width}x{height} image has {pixels} pixels, more than the coordinator's --max-pixels ({})",
                 self.max_pixels
             )));
         }
@@ -198,7 +199,7 @@ impl Limits {
     /// The samples per pixel against `--max-spp`.
     fn check_spp(&self, spp: u32) -> Result<(), FarmError> {
         if spp > self.max_spp {
-            let message = format!("{spp} is more than --max-spp ({})", self.max_spp);
+            let message = format!("{spp} is more than the coordinator's --max-spp ({})", self.max_spp);
             return Err(RenderError::InvalidSetting { setting: "spp", message }.into());
         }
         Ok(())
@@ -207,7 +208,7 @@ impl Limits {
     /// The bounce limit against `--max-depth`.
     fn check_depth(&self, depth: u32) -> Result<(), FarmError> {
         if depth > self.max_depth {
-            let message = format!("{depth} is more than --max-depth ({})", self.max_depth);
+            let message = format!("{depth} is more than the coordinator's --max-depth ({})", self.max_depth);
             return Err(RenderError::InvalidSetting { setting: "max_depth", message }.into());
         }
         Ok(())
@@ -271,23 +272,26 @@ mod tests {
         let limits = Limits { max_pixels: 100, max_spp: 4, max_depth: 3, max_queued_jobs: 2, ..Limits::default() };
         assert_eq!(
             status(limits.check_settings(&settings(11, 10, 1, 1))),
-            (Code::ResourceExhausted, "a 11x10 image has 110 pixels, more than --max-pixels (100)".into())
+            (
+                Code::ResourceExhausted,
+                "a 11x10 image has 110 pixels, more than the coordinator's --max-pixels (100)".into()
+            )
         );
         assert!(limits.check_settings(&settings(10, 10, 4, 3)).is_ok(), "the limits themselves are allowed");
         assert_eq!(
             status(limits.check_settings(&settings(1, 1, 9, 1))),
-            (Code::InvalidArgument, "spp: 9 is more than --max-spp (4)".into())
+            (Code::InvalidArgument, "spp: 9 is more than the coordinator's --max-spp (4)".into())
         );
         assert_eq!(
             status(limits.check_settings(&settings(1, 1, 1, 4))),
-            (Code::InvalidArgument, "max_depth: 4 is more than --max-depth (3)".into())
+            (Code::InvalidArgument, "max_depth: 4 is more than the coordinator's --max-depth (3)".into())
         );
         let (code, message) = status(limits.check_queue(2));
         assert_eq!(code, Code::ResourceExhausted);
-        assert!(message.contains("--max-queued-jobs (2)"), "{message}");
+        assert!(message.contains("the coordinator's --max-queued-jobs (2)"), "{message}");
         assert!(limits.check_queue(1).is_ok());
         let (code, message) = status(limits.check_declared_upload(limits.max_upload_bytes + 1));
         assert_eq!(code, Code::ResourceExhausted);
-        assert!(message.contains("exceeds --max-upload-bytes (268435456)"), "{message}");
+        assert!(message.contains("exceeds the coordinator's --max-upload-bytes (268435456)"), "{message}");
     }
 }

@@ -34,3 +34,20 @@ pub fn from_wire(format: i32) -> Option<ImageFormat> {
 pub fn to_wire(format: ImageFormat) -> i32 {
     OutputFormat::from(format).into()
 }
+
+/// A format as messages to people name it, e.g. `8-bit PNG`.
+pub fn human_name(format: OutputFormat) -> &'static str {
+    match format {
+        OutputFormat::Png8 => "8-bit PNG",
+        OutputFormat::Png16 => "16-bit PNG",
+        OutputFormat::Exr => "32-bit float OpenEXR",
+    }
+}
+
+/// The file name extension an image of `format` is written with.
+pub fn extension(format: OutputFormat) -> &'static str {
+    match format {
+        OutputFormat::Png8 | OutputFormat::Png16 => ".png",
+        OutputFormat::Exr => ".exr",
+    }
+}

@@ -181,7 +181,7 @@ fn malformed_uploads_get_clear_statuses_and_the_coordinator_still_renders() {
     assert_status(
         submit(&url, vec![spec_message(over)]),
         Code::ResourceExhausted,
-        &["scene upload exceeds --max-upload-bytes (16777216)", "16777217 bytes declared"],
+        &["scene upload exceeds the coordinator's --max-upload-bytes (16777216)", "16777217 bytes declared"],
     );
 
     // Scenes that reach outside their bundle: the coordinator never opens a path a client wrote.
@@ -198,11 +198,11 @@ fn malformed_uploads_get_clear_statuses_and_the_coordinator_still_renders() {
     // Every limit, with its flag and value named.
     let big = obj_with_triangles(100_001);
     let result = submit(&url, upload("scene.toml", &[("scene.toml", toml.clone()), ("tri.obj", big)], |_| {}));
-    assert_status(result, Code::ResourceExhausted, &["tri.obj", "--max-triangles (100000)"]);
+    assert_status(result, Code::ResourceExhausted, &["tri.obj", "the coordinator's --max-triangles (100000)"]);
     let twice_toml = format!("{}[[mesh]]\nobj = \"tri.obj\"\n", scene_toml("tri.obj", "")).into_bytes();
     let half = obj_with_triangles(60_000);
     let result = submit(&url, upload("scene.toml", &[("scene.toml", twice_toml), ("tri.obj", half)], |_| {}));
-    assert_status(result, Code::ResourceExhausted, &["--max-triangles (100000)"]);
+    assert_status(result, Code::ResourceExhausted, &["the coordinator's --max-triangles (100000)"]);
     // Overrides out of range are refused from the spec alone: no chunk follows it here.
     let refused_early = |overrides: fn(&mut JobSpec)| {
         let mut job = spec("scene.toml", &files);
@@ -210,17 +210,21 @@ fn malformed_uploads_get_clear_statuses_and_the_coordinator_still_renders() {
         submit(&url, vec![spec_message(job)])
     };
     let pixels = refused_early(|job| (job.width, job.height) = (Some(2000), Some(1000)));
-    assert_status(pixels, Code::ResourceExhausted, &["2000x1000", "--max-pixels (1000000)"]);
-    assert_status(refused_early(|job| job.spp = Some(81)), Code::InvalidArgument, &["spp: 81", "--max-spp (64)"]);
+    assert_status(pixels, Code::ResourceExhausted, &["2000x1000", "the coordinator's --max-pixels (1000000)"]);
+    assert_status(
+        refused_early(|job| job.spp = Some(81)),
+        Code::InvalidArgument,
+        &["spp: 81", "the coordinator's --max-spp (64)"],
+    );
     let depth = refused_early(|job| job.max_depth = Some(9));
-    assert_status(depth, Code::InvalidArgument, &["max_depth: 9", "--max-depth (8)"]);
+    assert_status(depth, Code::InvalidArgument, &["max_depth: 9", "the coordinator's --max-depth (8)"]);
     let quick = quick_files();
     let wide = submit(&url, upload("scene.toml", &quick, |job| job.width = Some(10_000)));
-    assert_status(wide, Code::ResourceExhausted, &["10000x120", "--max-pixels (1000000)"]);
+    assert_status(wide, Code::ResourceExhausted, &["10000x120", "the coordinator's --max-pixels (1000000)"]);
     let from_file = scene_toml("tri.obj", "max_depth = 20").replace("width = 32", "width = 1000");
     let result =
         submit(&url, upload("scene.toml", &[("scene.toml", from_file.into_bytes()), ("tri.obj", tri.clone())], |_| {}));
-    assert_status(result, Code::InvalidArgument, &["--max-depth (8)"]);
+    assert_status(result, Code::InvalidArgument, &["the coordinator's --max-depth (8)"]);
     let result = submit(&url, upload("scene.toml", &quick, |job| job.spp = Some(5)));
     assert_status(result, Code::InvalidArgument, &["perfect square"]);
     let result = submit(&url, upload("scene.toml", &quick, |job| job.tile_size = 100_000));
@@ -228,7 +232,11 @@ fn malformed_uploads_get_clear_statuses_and_the_coordinator_still_renders() {
     let result = submit(&url, upload("scene.toml", &quick, |job| job.format = 42));
     assert_status(result, Code::InvalidArgument, &["unknown output format 42"]);
     let oversized = vec![spec_message(spec("scene.toml", &[("scene.toml", 5 << 20)])), chunk(0, vec![b'#'; 5 << 20])];
-    assert_status(submit(&url, oversized), Code::ResourceExhausted, &["--max-message-bytes (4194304)"]);
+    assert_status(
+        submit(&url, oversized),
+        Code::ResourceExhausted,
+        &["the coordinator's --max-message-bytes (4194304)"],
+    );
 
     // A 2 GiB declaration followed by as many bytes as the coordinator will take: refused at the spec, so the
     // coordinator's memory does not grow by anything like the upload (nor even by the upload limit).
@@ -240,7 +248,11 @@ fn malformed_uploads_get_clear_statuses_and_the_coordinator_still_renders() {
         let mut client = FarmClient::new(channel(&url).await);
         client.submit(flood).await
     });
-    assert_status(result, Code::ResourceExhausted, &["--max-upload-bytes (16777216)", "2147483648 bytes declared"]);
+    assert_status(
+        result,
+        Code::ResourceExhausted,
+        &["the coordinator's --max-upload-bytes (16777216)", "2147483648 bytes declared"],
+    );
     let grown = resident_bytes(farm.coordinator_pid()).saturating_sub(before);
     assert!(grown < 16 << 20, "a refused 2 GiB upload grew the coordinator by {grown} bytes");
 
@@ -259,7 +271,7 @@ fn malformed_uploads_get_clear_statuses_and_the_coordinator_still_renders() {
         let mut client = FarmClient::new(channel(&url).await);
         let watched = client.watch(WatchRequest { job_id: 999, coordinator_instance: 0 }).await;
         assert_status(watched.map(|_| ()), Code::NotFound, &["no job 999"]);
-        let fetched = client.fetch(FetchRequest { job_id: 999, coordinator_instance: 0 }).await;
+        let fetched = client.fetch(FetchRequest { job_id: 999, coordinator_instance: 0, partial: false }).await;
         assert_status(fetched.map(|_| ()), Code::NotFound, &["no job 999"]);
         let cancelled = client.cancel(CancelRequest { job_id: 999, coordinator_instance: 0 }).await;
         assert_status(cancelled, Code::NotFound, &["no job 999"]);
@@ -401,12 +413,12 @@ fn a_full_queue_refuses_jobs_until_one_is_finished() {
     let first = submit(&farm.url, upload("scene.toml", &quick, |_| {})).unwrap_or_else(|status| panic!("{status}"));
     assert!(submit(&farm.url, upload("scene.toml", &quick, |_| {})).is_ok());
     let refused = submit(&farm.url, upload("scene.toml", &quick, |_| {}));
-    assert_status(refused, Code::ResourceExhausted, &["queue is full", "--max-queued-jobs (2)"]);
+    assert_status(refused, Code::ResourceExhausted, &["queue is full", "the coordinator's --max-queued-jobs (2)"]);
     let output = farm.dir.join("refused.png");
     let cli = farm.farm(&["submit", &quick_scene().display().to_string(), "-o", &output.display().to_string()]);
     let stderr = String::from_utf8_lossy(&cli.stderr);
     assert_eq!(cli.status.code(), Some(1), "{stderr}");
-    assert!(stderr.starts_with("farm: ") && stderr.contains("--max-queued-jobs (2)"), "{stderr}");
+    assert!(stderr.starts_with("farm: ") && stderr.contains("the coordinator's --max-queued-jobs (2)"), "{stderr}");
     block_on(async {
         let mut client = FarmClient::new(channel(&farm.url).await);
         let cancelled = client

@@ -90,6 +90,14 @@ fn recovers_after(stop: Stop, name: &str) {
         "after the restart exactly the missing tiles were accepted: none of the {restored} stored was redone"
     );
     assert_eq!(listing.workers.len(), 2, "both workers rejoined the restarted coordinator");
+    // The normal resume path alarms nobody: a worker drops what it rendered for the broken connection (the
+    // coordinator took those leases back) instead of sending results the restarted coordinator must refuse.
+    let log = farm.coordinator_log();
+    assert!(!log.contains("tile result refused"), "no refusals on the resume path: {log}");
+    for index in 0..2 {
+        let log = farm.worker(index).log();
+        assert!(!log.contains("refused some results"), "worker {index}: {log}");
+    }
     assert!(listing.workers.iter().all(|worker| worker.tiles_done > 0), "{listing:?}");
 }
 

@@ -4,9 +4,10 @@
 //! removes its waiting tiles at once and marks it, so a thread rendering one of its tiles throws the result
 //! away; the heartbeat's list of lost leases removes single tiles the same way.
 //!
-//! Leases belong to one coordinator instance (its job ids are unique only within it): a rendered tile travels
-//! as [`Finished`], tagged with the instance that leased it, and a worker that joins another instance
-//! ([`WorkQueue::serve_instance`]) forgets the revoked jobs and lost leases it knew by id.
+//! Leases belong to one connection (session) to one coordinator instance (its job ids are unique only within
+//! it): a rendered tile travels as [`Finished`], tagged with the session and the instance that leased it, and a
+//! worker that joins another instance ([`WorkQueue::serve_instance`]) forgets the revoked jobs and lost leases
+//! it knew by id.
 
 use std::collections::{HashSet, VecDeque};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
@@ -23,6 +24,8 @@ pub struct JobContext {
     pub id: u64,
     /// The coordinator instance that leased the job's tiles: the job id means this job only there.
     pub instance: u64,
+    /// The session (connection) that leased them: when it broke, the coordinator took the leases back.
+    pub session: u64,
     /// Its prepared scene.
     pub scene: Arc<PreparedScene>,
     /// The scene's hash, so a thread knows when its scratch space belongs to another scene.
@@ -33,13 +36,15 @@ pub struct JobContext {
     pub format: ImageFormat,
 }
 
-/// A rendered tile on its way back, with the coordinator instance whose lease it answers: a session joined to
-/// another instance (the coordinator restarted without its store) drops it, since there the same (job, tile,
-/// attempt) may name another job's tile.
+/// A rendered tile on its way back, with the session and the coordinator instance whose lease it answers: a
+/// later session drops it, since the coordinator took that lease back when the connection broke (and, on
+/// another instance, the same (job, tile, attempt) may name another job's tile).
 #[derive(Debug)]
 pub struct Finished {
     /// The instance that leased the tile.
     pub instance: u64,
+    /// The session that leased the tile.
+    pub session: u64,
     /// The tile's result.
     pub result: TileResult,
 }

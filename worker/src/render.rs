@@ -39,7 +39,7 @@ fn render_loop(queue: &WorkQueue, results: &UnboundedSender<Finished>) {
             continue;
         }
         let result = render(&assignment, &mut scratch);
-        let finished = Finished { instance: assignment.job.instance, result };
+        let finished = Finished { instance: assignment.job.instance, session: assignment.job.session, result };
         if queue.finish(&lease) && results.send(finished).is_err() {
             return;
         }

@@ -68,18 +68,26 @@ pub async fn run(
     drop(results);
     let mut scenes = SceneCache::new(config.scene_cache);
     let mut backoff = Duration::from_millis(100);
+    let mut number = 0;
     let outcome = loop {
+        number += 1;
         let mut session =
-            Session { config: &config, queue: &queue, scenes: &mut scenes, jobs: HashMap::new(), instance: 0 };
+            Session { config: &config, queue: &queue, scenes: &mut scenes, jobs: HashMap::new(), instance: 0, number };
         let mut stop_signal = stopped.clone();
         let outcome = session.run(&mut finished, &mut stop_signal, &mut backoff, &joined).await;
-        joined.send_replace(false);
+        // Whether this session had joined: only then was the coordinator lost, rather than never reached.
+        let had_joined = joined.send_replace(false);
         match outcome {
             Ok(()) => break Ok(()),
             Err(error) if error.is_permanent() => break Err(error),
             Err(error) => {
                 queue.clear_waiting();
-                tracing::warn!(%error, retry_in_ms = backoff.as_millis() as u64, "lost the coordinator; reconnecting");
+                let retry_in_ms = backoff.as_millis() as u64;
+                if had_joined {
+                    tracing::warn!(%error, retry_in_ms, "lost the coordinator; reconnecting");
+                } else {
+                    tracing::warn!(%error, retry_in_ms, "could not reach the coordinator; retrying");
+                }
                 tokio::select! {
                     _ = tokio::time::sleep(backoff) => {}
                     _ = stop_signal.wait_for(|stop| *stop) => break Ok(()),
@@ -110,6 +118,8 @@ struct Session<'a> {
     /// The coordinator instance this session joined (its welcome says): results of leases from another instance
     /// are dropped, not sent.
     instance: u64,
+    /// Counts the sessions of this worker: results of leases an earlier session took are dropped, not sent.
+    number: u64,
 }
 
 /// Aborts the heartbeat task when the session ends, however it ends.
@@ -374,22 +384,42 @@ impl Session<'_> {
             Ok(scene) => scene,
             Err(error) => return Ok(Err(format!("the worker cannot decode the scene: {error}"))),
         };
-        Ok(Ok(JobContext { id: info.job_id, instance: self.instance, scene, scene_hash: hash, settings, format }))
+        Ok(Ok(JobContext {
+            id: info.job_id,
+            instance: self.instance,
+            session: self.number,
+            scene,
+            scene_hash: hash,
+            settings,
+            format,
+        }))
     }
 
-    /// A rendered tile's result if it answers a lease of this session's coordinator instance. One leased by an
-    /// instance that has since restarted without its store is dropped: there, its (job, tile, attempt) may name
-    /// another job's tile. A restart with the store keeps the instance, and so the result.
+    /// A rendered tile's result if it answers a lease of this session. One leased by an instance that has since
+    /// restarted without its store is dropped: there, its (job, tile, attempt) may name another job's tile. One
+    /// leased by an earlier session of the same instance (the connection broke, or the coordinator restarted
+    /// with its store) is dropped too: the coordinator took that lease back when the connection broke and
+    /// hands the tile out again, and would refuse the result as a lease this worker never held.
     fn ours(&self, finished: Finished) -> Option<TileResult> {
-        if finished.instance == self.instance {
-            return Some(finished.result);
+        let (job, tile) = (finished.result.job_id, finished.result.tile);
+        if finished.instance != self.instance {
+            tracing::info!(
+                job,
+                tile,
+                "dropping a tile rendered for a coordinator instance that has restarted without its job store"
+            );
+            return None;
         }
-        tracing::info!(
-            job = finished.result.job_id,
-            tile = finished.result.tile,
-            "dropping a tile rendered for a coordinator instance that has restarted without its job store"
-        );
-        None
+        if finished.session != self.number {
+            tracing::info!(
+                job,
+                tile,
+                "dropping a tile leased before the connection broke: the coordinator took the lease back and \
+                 hands the tile out again"
+            );
+            return None;
+        }
+        Some(finished.result)
     }
 }
 

@@ -37,16 +37,22 @@ pub struct FetchArgs {
     pub job: JobRef,
     /// Where to write the image.
     pub output: PathBuf,
+    /// `--partial`: for a cancelled job, write the tiles it finished (the others black) instead of failing.
+    pub partial: bool,
 }
 
-/// Waits for the job to finish (with a progress bar), then writes its image.
+/// Waits for the job to finish (with a progress bar), then writes its image (a cancelled job's partial image
+/// with `--partial`).
 pub async fn run(args: &FetchArgs) -> anyhow::Result<u64> {
     check_extension(&args.output, None)?;
     let mut client = connect(&args.coordinator).await?;
     let status = follow_reconnecting(&mut client, args.job).await?;
-    require_done(&status)?;
+    let partial = args.partial && status.state() == JobState::Cancelled;
+    if !partial {
+        require_done(&status)?;
+    }
     check_extension(&args.output, Some(&status))?;
-    download(&mut client, args.job, &args.output).await
+    download(&mut client, args.job, &args.output, partial).await
 }
 
 /// What asking the coordinator about a job says about whether to try again.
@@ -167,23 +173,25 @@ pub fn check_extension(path: &Path, status: Option<&JobStatus>) -> anyhow::Resul
             | (ImageFormat::Exr, OutputFormat::Exr)
     );
     if !compatible {
-        let extension = if job_format == OutputFormat::Exr { ".exr" } else { ".png" };
+        let extension = farm_proto::format::extension(job_format);
         bail!(
-            "job {} was rendered as {}; name the output file with {extension}",
+            "job {} was rendered as {}, which is written only as a {extension} file (farm fetch does not \
+             convert): name the output file with {extension}, e.g. -o {}",
             status.job_id,
-            job_format.as_str_name()
+            farm_proto::format::human_name(job_format),
+            path.with_extension(&extension[1..]).display()
         );
     }
     Ok(())
 }
 
-/// Downloads the finished job's file to `path` (through a temporary file beside it, so an interrupted download
-/// leaves no half image under the real name); returns its size. A download the coordinator's going away broke
-/// is started again once it is back.
-pub async fn download(client: &mut Client, job: JobRef, path: &Path) -> anyhow::Result<u64> {
+/// Downloads the finished job's file (a cancelled job's partial image if `partial`) to `path` (through a
+/// temporary file beside it, so an interrupted download leaves no half image under the real name); returns its
+/// size. A download the coordinator's going away broke is started again once it is back.
+pub async fn download(client: &mut Client, job: JobRef, path: &Path, partial: bool) -> anyhow::Result<u64> {
     let mut outage = Outage::new();
     loop {
-        match download_once(client, job, path).await {
+        match download_once(client, job, path, partial).await {
             Ok(written) => return Ok(written),
             Err(Failure::Status(status)) if coordinator_away(&status) => outage.wait(status, job).await?,
             Err(Failure::Status(status)) => return Err(status_error(status)),
@@ -207,8 +215,8 @@ impl From<anyhow::Error> for Failure {
 }
 
 /// One download attempt.
-async fn download_once(client: &mut Client, job: JobRef, path: &Path) -> Result<u64, Failure> {
-    let request = FetchRequest { job_id: job.id, coordinator_instance: job.instance };
+async fn download_once(client: &mut Client, job: JobRef, path: &Path, partial: bool) -> Result<u64, Failure> {
+    let request = FetchRequest { job_id: job.id, coordinator_instance: job.instance, partial };
     let mut stream = client.fetch(request).await.map_err(Failure::Status)?.into_inner();
     let partial = path
         .with_extension(format!("{}.part", path.extension().and_then(|extension| extension.to_str()).unwrap_or("out")));

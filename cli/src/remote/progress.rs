@@ -1,6 +1,8 @@
-//! Following a job: the coordinator's `Watch` stream shown as a progress bar on stderr (tiles done, workers
-//! active, time left), drawn only when stderr is a terminal.
+//! Following a job: the coordinator's `Watch` stream shown on stderr. At a terminal it is a progress bar
+//! (tiles done, workers active, time left); otherwise (a log file, a CI job, a pipe) a line every
+//! [`PROGRESS_EVERY`], e.g. `farm: job 3: 120/480 tiles, 25%, 2 workers`, so a long job shows it is moving.
 
+use std::io::IsTerminal;
 use std::time::Duration;
 
 use anyhow::bail;
@@ -10,30 +12,41 @@ use indicatif::{ProgressBar, ProgressStyle};
 use super::connect::{status_error, Client};
 use super::job_ref::JobRef;
 
+/// How often a progress line is printed when stderr is not a terminal.
+pub const PROGRESS_EVERY: Duration = Duration::from_secs(5);
+
 /// Follows `job` until it finishes; returns its last status.
 pub async fn follow(client: &mut Client, job: JobRef) -> anyhow::Result<JobStatus> {
     let request = WatchRequest { job_id: job.id, coordinator_instance: job.instance };
     let mut stream = client.watch(request).await.map_err(status_error)?.into_inner();
+    let terminal = std::io::stderr().is_terminal();
     let bar = ProgressBar::hidden();
-    bar.set_draw_target(indicatif::ProgressDrawTarget::stderr());
-    bar.set_style(
-        ProgressStyle::with_template("{bar:40} {pos}/{len} tiles, {msg}, {elapsed} elapsed, ETA {eta}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-    );
-    bar.enable_steady_tick(Duration::from_millis(200));
-    let mut last = None;
-    while let Some(status) = stream.message().await.map_err(status_error)? {
+    if terminal {
+        bar.set_draw_target(indicatif::ProgressDrawTarget::stderr());
+        bar.set_style(
+            ProgressStyle::with_template("{bar:40} {pos}/{len} tiles, {msg}, {elapsed} elapsed, ETA {eta}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        bar.enable_steady_tick(Duration::from_millis(200));
+    }
+    let mut lines = tokio::time::interval_at(tokio::time::Instant::now() + PROGRESS_EVERY, PROGRESS_EVERY);
+    let mut last: Option<JobStatus> = None;
+    loop {
+        let status = tokio::select! {
+            message = stream.message() => match message.map_err(status_error)? {
+                Some(status) => status,
+                None => break,
+            },
+            _ = lines.tick(), if !terminal => {
+                if let Some(status) = &last {
+                    eprintln!("farm: {}", progress_line(status));
+                }
+                continue;
+            }
+        };
         bar.set_length(u64::from(status.tiles_total));
         bar.set_position(u64::from(status.tiles_done));
-        let workers = match status.workers_active {
-            1 => "1 worker".to_owned(),
-            n => format!("{n} workers"),
-        };
-        bar.set_message(match status.state() {
-            JobState::Queued => format!("queued, {workers}"),
-            JobState::Encoding => "encoding the image".to_owned(),
-            _ => workers,
-        });
+        bar.set_message(doing(&status));
         let finished = matches!(status.state(), JobState::Done | JobState::Failed | JobState::Cancelled);
         last = Some(status);
         if finished {
@@ -47,12 +60,36 @@ pub async fn follow(client: &mut Client, job: JobRef) -> anyhow::Result<JobStatu
     }
 }
 
+/// What the job is doing, in words: queued, the workers on it, or encoding.
+fn doing(status: &JobStatus) -> String {
+    let workers = match status.workers_active {
+        1 => "1 worker".to_owned(),
+        n => format!("{n} workers"),
+    };
+    match status.state() {
+        JobState::Queued => format!("queued, {workers}"),
+        JobState::Encoding => "encoding the image".to_owned(),
+        _ => workers,
+    }
+}
+
+/// One line of progress, e.g. `job 3: 120/480 tiles, 25%, 2 workers`.
+fn progress_line(status: &JobStatus) -> String {
+    let percent = u64::from(status.tiles_done) * 100 / u64::from(status.tiles_total.max(1));
+    let (id, done, total) = (status.job_id, status.tiles_done, status.tiles_total);
+    format!("job {id}: {done}/{total} tiles, {percent}%, {}", doing(status))
+}
+
 /// An error for a job that finished without an image, or `Ok` for a done one.
 pub fn require_done(status: &JobStatus) -> anyhow::Result<()> {
     match status.state() {
         JobState::Done => Ok(()),
         JobState::Failed => bail!("job {} failed: {}", status.job_id, status.error),
-        JobState::Cancelled => bail!("job {} was cancelled", status.job_id),
+        JobState::Cancelled => bail!(
+            "job {} was cancelled; `farm fetch --partial {} -o OUT` writes the tiles it finished",
+            status.job_id,
+            status.job_id
+        ),
         other => bail!("job {} ended the watch in state {}", status.job_id, other.as_str_name()),
     }
 }

@@ -103,7 +103,7 @@ pub async fn run(args: &SubmitArgs) -> anyhow::Result<SubmitOutcome> {
         ),
     };
     require_done(&followed)?;
-    let bytes = download(&mut client, job, &args.image.output).await?;
+    let bytes = download(&mut client, job, &args.image.output, false).await?;
     let seconds = followed.render_s.max(1e-9);
     let summary = format!(
         "job {id}: {}x{} at {} spp, {} tiles; {:.1} Mrays rendered in {:.3} s = {:.2} Mrays/s; job {:.3} s \

@@ -112,19 +112,22 @@ impl Farm {
         id
     }
 
-    /// A worker's event stream closed: it is gone, and its tiles go to the others at once.
+    /// A worker's event stream closed: it is gone, and its tiles go to the others at once. The line logged
+    /// counts as `released` the leases it gave back while stopping (the count its own log gives), and as
+    /// `taken_back` those it still held, which go to the others now.
     pub fn leave(&self, worker: WorkerId) {
         let mut state = self.lock();
         let name = state.workers.name(worker);
-        let released = state.leases.take_worker(worker);
-        for (key, _) in &released {
+        let taken_back = state.leases.take_worker(worker);
+        for (key, _) in &taken_back {
             state.jobs.update(key.job, |job| job.give_back(key.tile));
         }
-        state.workers.remove(worker);
-        if !released.is_empty() {
+        let released = state.workers.remove(worker).map_or(0, |entry| entry.released);
+        if !taken_back.is_empty() {
             state.workers.announce_work();
         }
-        tracing::info!(worker = %name, released = released.len(), workers = state.workers.len(), "worker left");
+        let (taken_back, workers) = (taken_back.len(), state.workers.len());
+        tracing::info!(worker = %name, released, taken_back, workers, "worker left");
     }
 
     /// Up to `want` new leases for `worker`.
@@ -206,11 +209,13 @@ impl Farm {
     }
 
     /// A stopping worker gives back leases it will not render: their tiles go to the others at once. Leases it
-    /// no longer holds (expired, done elsewhere) are skipped.
+    /// no longer holds (expired, done elsewhere) are skipped: `released` counts what the worker gave back (as
+    /// its own log does), `requeued` the tiles that went back to the queue for it.
     pub fn release(&self, worker: WorkerId, leases: Vec<LeaseId>) -> Result<(), FarmError> {
         let mut state = self.lock();
         self.heard_from(&mut state, worker)?;
-        let mut released = 0;
+        let released = leases.len() as u64;
+        let mut requeued = 0;
         for lease in leases {
             let key = lease.key();
             if !state.leases.holds(worker, &key, lease.attempt) {
@@ -218,12 +223,18 @@ impl Farm {
             }
             let _ = state.leases.release(&key);
             state.jobs.update(key.job, |job| job.give_back(key.tile));
-            released += 1;
+            requeued += 1;
+        }
+        if let Some(entry) = state.workers.get_mut(worker) {
+            entry.released += released;
+        }
+        if requeued > 0 {
+            FarmCounters::add(&self.counters.leases_released, requeued);
+            state.workers.announce_work();
         }
         if released > 0 {
-            FarmCounters::add(&self.counters.leases_released, released);
-            state.workers.announce_work();
-            tracing::info!(worker = %state.workers.name(worker), released, "leases given back by a stopping worker");
+            let name = state.workers.name(worker);
+            tracing::info!(worker = %name, released, requeued, "leases given back by a stopping worker");
         }
         Ok(())
     }

@@ -1,13 +1,14 @@
 //! A finished job's image file: its samples encoded by the core's encoder on a blocking thread, with the lock
 //! released, then the job marked done (or failed). Finished results are bounded in memory: the image files of
-//! the last `keep_results` done jobs are kept; older ones are read back from the store with `--data-dir`, and
-//! are reported expired without it.
+//! the last `keep_results` done jobs are kept (with the finished tiles of cancelled jobs, for their partial
+//! image); older ones are read back from the store with `--data-dir`, and are reported expired without it.
+//! A cancelled job's partial image is encoded the same way, when it is asked for.
 
 use std::sync::Arc;
 
 use bytes::Bytes;
 
-use super::Farm;
+use super::{retain, Farm};
 use crate::ids::{JobId, JobState};
 use crate::store::Change;
 
@@ -31,11 +32,7 @@ impl Farm {
                     let running_s = state.jobs.get(id).map_or(0.0, |job| job.running_seconds());
                     tracing::info!(job = id, bytes = file.len(), running_s, "job done");
                     farm.record(vec![Change::Result { job: id, file }]);
-                    state.retained.push_back(id);
-                    while state.retained.len() > farm.config.keep_results.max(1) {
-                        let Some(oldest) = state.retained.pop_front() else { break };
-                        state.jobs.update(oldest, |job| job.forget_result());
-                    }
+                    retain(&mut state, id, farm.config.keep_results);
                 }
                 Err(error) => {
                     tracing::error!(job = id, %error, "encoding the image failed");

@@ -3,7 +3,7 @@
 //! types, never the wire's.
 //!
 //! - this file: the farm's state, its life (stop, close), and what clients ask about jobs: cancel, status,
-//!   the listing, a finished job's file, a prepared scene;
+//!   the listing, a finished job's file (or a cancelled one's partial image), a prepared scene;
 //! - [`submit`]: admitting a submission and queueing its job;
 //! - [`dispatch`]: the worker side: joining and leaving, leases, results, heartbeats and the expiry sweep;
 //! - [`encode`]: a finished job's image file, made off the lock, and how many are kept in memory;
@@ -56,7 +56,8 @@ struct FarmState {
     leases: LeaseTable,
     /// The joined workers.
     workers: WorkerRegistry,
-    /// The done jobs whose image file is in memory, oldest first: at most `keep_results`.
+    /// The done jobs whose image file is in memory, and the cancelled ones whose finished tiles are, oldest
+    /// first: at most `keep_results`.
     retained: VecDeque<JobId>,
 }
 
@@ -220,6 +221,8 @@ impl Farm {
             return Ok(job.state());
         }
         end_job(&mut state, id, JobState::Cancelled, None);
+        // Its finished tiles stay for `farm fetch --partial`, counted among the results kept in memory.
+        retain(&mut state, id, self.config.keep_results);
         drop(state);
         self.record(vec![Change::State { job: id, state: JobState::Cancelled, error: None }]);
         tracing::info!(job = id, "job cancelled");
@@ -282,7 +285,11 @@ impl Farm {
                     job.error().unwrap_or("no reason given")
                 )))
             }
-            (_, JobState::Cancelled) => return Err(FarmError::WrongState(format!("job {id} was cancelled"))),
+            (_, JobState::Cancelled) => {
+                return Err(FarmError::WrongState(format!(
+                    "job {id} was cancelled; `farm fetch --partial` writes the tiles it finished"
+                )))
+            }
             (_, state) => {
                 return Err(FarmError::WrongState(format!(
                     "job {id} is {} ({} of {} tiles done); wait for it with `farm fetch` or `farm watch`",
@@ -309,6 +316,32 @@ impl Farm {
         }
     }
 
+    /// A cancelled job's image as far as it got (its finished tiles, the others black), encoded on a blocking
+    /// thread; for any other job, [`Farm::result`].
+    pub async fn partial_result(&self, id: JobId) -> Result<(Bytes, ImageFormat), FarmError> {
+        let partial = {
+            let state = self.lock();
+            let job = state.jobs.get(id).ok_or(FarmError::NoJob(id))?;
+            let request = job.request();
+            let shape = (request.format, request.settings.width, request.settings.height);
+            (job.state() == JobState::Cancelled).then(|| (job.partial_samples(), shape))
+        };
+        let Some((samples, (format, width, height))) = partial else { return self.result(id) };
+        let Some(samples) = samples else {
+            return Err(FarmError::Expired(format!(
+                "job {id}'s finished tiles are no longer kept: this coordinator keeps the last {} results in \
+                 memory (--keep-results), and a cancelled job's tiles not across a restart",
+                self.config.keep_results
+            )));
+        };
+        let encoded = tokio::task::spawn_blocking(move || format.encode_samples(width, height, samples))
+            .await
+            .map_err(|error| error.to_string())
+            .and_then(|encoded| encoded.map_err(|error| error.to_string()));
+        let failed = |error| FarmError::WrongState(format!("encoding job {id}'s partial image: {error}"));
+        encoded.map(|file| (Bytes::from(file), format)).map_err(failed)
+    }
+
     /// The prepared scene with this hash, if a cached scene or a job has it.
     pub fn blob(&self, hash: &SceneHash) -> Option<SceneBlob> {
         if let Some(blob) = self.scenes.blob(hash) {
@@ -318,6 +351,16 @@ impl Farm {
         let blob =
             state.jobs.iter().filter_map(|job| job.scene()).map(|scene| &scene.blob).find(|blob| blob.hash() == hash);
         blob.cloned()
+    }
+}
+
+/// Counts job `id`'s image file (or a cancelled job's finished tiles) among those kept in memory, forgetting
+/// the oldest beyond `keep` (at least one is always kept).
+fn retain(state: &mut FarmState, id: JobId, keep: usize) {
+    state.retained.push_back(id);
+    while state.retained.len() > keep.max(1) {
+        let Some(oldest) = state.retained.pop_front() else { break };
+        state.jobs.update(oldest, |job| job.forget_result());
     }
 }
 

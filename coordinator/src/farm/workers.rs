@@ -50,6 +50,9 @@ pub struct WorkerEntry {
     pub last_seen: Instant,
     /// Tiles it returned that were accepted, for `farm jobs` and the tests.
     pub tiles_done: u64,
+    /// Leases it gave back unrendered while stopping, for the line logged when it leaves: the worker logs the
+    /// same count as it stops, so the two logs agree.
+    pub released: u64,
     /// Whether its last request for leases got fewer than it wanted: such a worker is told when work arrives,
     /// the others are busy anyway and need no message.
     pub starved: bool,
@@ -70,8 +73,10 @@ impl WorkerRegistry {
     pub fn add(&mut self, name: String, threads: u32, events: EventSender) -> WorkerId {
         self.next_id += 1;
         let id = self.next_id;
-        self.workers
-            .insert(id, WorkerEntry { name, threads, events, last_seen: Instant::now(), tiles_done: 0, starved: true });
+        self.workers.insert(
+            id,
+            WorkerEntry { name, threads, events, last_seen: Instant::now(), tiles_done: 0, released: 0, starved: true },
+        );
         id
     }
 

@@ -88,7 +88,11 @@ impl FarmApi for ClientService {
     async fn fetch(&self, request: Request<FetchRequest>) -> Result<Response<Self::FetchStream>, Status> {
         let request = request.into_inner();
         self.farm.check_instance(request.job_id, request.coordinator_instance)?;
-        let (file, format) = self.farm.result(request.job_id)?;
+        let (file, format) = if request.partial {
+            self.farm.partial_result(request.job_id).await?
+        } else {
+            self.farm.result(request.job_id)?
+        };
         let total_size = file.len() as u64;
         let chunks: Vec<Result<ResultChunk, Status>> = (0..file.len().max(1))
             .step_by(CHUNK_BYTES)
