@@ -8,8 +8,10 @@
 //! - `limits.rs`: every check a submission passes, and what one request may make the coordinator hold.
 //! - `scenes.rs`: each bundle loaded, prepared (octree and caustics) and serialized once, and cached.
 //! - `farm/`: the scheduling: admitting and queueing jobs, the job queue in priority order, leases, the joined
-//!   workers, taking results, encoding the finished image, resuming after a restart.
-//! - `jobs.rs`: a job and every change of its state; `film.rs`: its finished tiles as the image file's samples;
+//!   workers, taking results, encoding the finished image (and a cancelled job's partial one), resuming after a
+//!   restart.
+//! - `jobs.rs`: a job and every change of its state; `film.rs`: its finished tiles as the image file's samples
+//!   (kept after a cancel for `farm fetch --partial`);
 //!   `tile_order.rs`: centre-first tile order.
 //! - `store/`: the job store behind `--data-dir` (SQLite) and its group commits.
 //! - `ids.rs`: the ids and states everything shares; `config.rs`: the tunables; `error.rs`: errors with

@@ -55,7 +55,7 @@ fn a_worker_that_never_reached_the_coordinator_says_it_could_not_reach_it() {
 
 #[test]
 fn a_stopping_worker_and_the_coordinator_count_the_same_released_leases() {
-    let mut farm = TestFarm::start("released", 10_000);
+    let farm = TestFarm::start("released", 10_000);
     let command = farm.worker_command(&["--threads", "1", "--prefetch", "4", "--name", "stopping"]);
     let mut worker = Process::spawn("worker", command, &farm.dir.join("worker.log"));
     farm.joined_workers_at_least(1);

@@ -14,7 +14,8 @@
 //! - [`session`]: one connection's life: join, heartbeats, leases and results, events; and [`run`], which
 //!   reconnects until shutdown.
 //! - [`scene_cache`]: prepared scenes by hash, downloaded on first use, bounded.
-//! - [`queue`]: the local queue of leased tiles that the render threads take from.
+//! - [`queue`]: the local queue of leased tiles that the render threads take from; a finished tile is tagged
+//!   with the session that leased it, and a later session drops it.
 //! - [`render`]: the render threads.
 //! - [`error`](mod@error): [`WorkerError`].
 

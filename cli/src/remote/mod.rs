@@ -3,8 +3,9 @@
 //!
 //! - [`connect`]: dialling the coordinator, and a gRPC status as one line for the user.
 //! - [`submit`]: upload a scene bundle, follow the job, write the image.
-//! - [`progress`]: following a job with a progress bar (tiles done, workers active, time left).
-//! - [`fetch`]: downloading a finished job's image file.
+//! - [`progress`]: following a job with a progress bar (tiles done, workers active, time left), or a line every
+//!   5 s when stderr is not a terminal.
+//! - [`fetch`]: downloading a finished job's image file, or with `--partial` a cancelled job's finished tiles.
 //! - [`jobs`]: listing and cancelling jobs.
 //! - [`job_ref`]: how a client names a job (`ID@INSTANCE`), so a restarted coordinator cannot answer for another.
 
