@@ -112,7 +112,9 @@ def shipping():
     with tempfile.TemporaryDirectory() as directory:
         farm = Farm(directory, workers=0, threads=2)
         try:
-            farm.farm("submit", scene, "--detach", "--width", "64", "--height", "48")
+            # The scene names ../shared's models beside the repository: the upload root is the folder of both.
+            root = os.path.dirname(ROOT)
+            farm.farm("submit", scene, "--root", root, "--detach", "--width", "64", "--height", "48")
             with open(os.path.join(directory, "coordinator.log")) as file:
                 prepared = next(line for line in file if "scene prepared" in line)
             log = open(os.path.join(directory, "worker.log"), "w")

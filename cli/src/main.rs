@@ -40,6 +40,13 @@ enum Command {
         /// Queue the job, print its reference (ID@INSTANCE) and return; collect it later with `farm fetch JOB -o OUT`.
         #[arg(long)]
         detach: bool,
+        /// Upload only files under DIR (symbolic links resolved); default: the scene file's folder. A file the
+        /// scene names outside it is refused by name.
+        #[arg(long, value_name = "DIR")]
+        root: Option<PathBuf>,
+        /// List the files that would be uploaded (after the --root check) and stop, without connecting.
+        #[arg(long)]
+        dry_run: bool,
         #[command(flatten)]
         farm: CoordinatorArgs,
     },
@@ -83,10 +90,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Render(args) => println!("{}", render::run(&args)?.summary_line()),
         Command::TraceRays(args) => println!("{}", serde_json::to_string(&trace_rays::run(&args)?)?),
-        Command::Submit { image, tile, priority, detach, farm } => {
-            let args = SubmitArgs { coordinator: farm.dial()?, image, tile_size: tile, priority, detach };
+        Command::Submit { image, tile, priority, detach, root, dry_run, farm } => {
+            let args =
+                SubmitArgs { coordinator: farm.dial()?, image, tile_size: tile, priority, detach, root, dry_run };
             match block_on(submit::run(&args))? {
                 SubmitOutcome::Queued(id) => println!("{id}"),
+                SubmitOutcome::Listed(listing) => println!("{listing}"),
                 SubmitOutcome::Written { summary, .. } => println!("{summary}"),
             }
         }

@@ -4,10 +4,12 @@
 //! programs what kind of failure it is: the user's input (INVALID_ARGUMENT), a limit (RESOURCE_EXHAUSTED), an
 //! unknown id (NOT_FOUND), the wrong moment (FAILED_PRECONDITION), or the coordinator's own fault (INTERNAL).
 
+use std::sync::Arc;
+
 use farm_core::render::RenderError;
 use farm_core::scene::SceneError;
 use farm_proto::blob::BlobError;
-use tonic::Status;
+use tonic::{Code, Status};
 
 use crate::ids::{JobId, WorkerId};
 use crate::store::StoreError;
@@ -72,20 +74,30 @@ pub enum FarmError {
     /// Something the coordinator should not have let happen.
     #[error("internal error: {0}")]
     Internal(String),
+    /// Why the preparation of a scene failed, shared by every submission that waited for that one preparation.
+    #[error("{0}")]
+    Prepared(Arc<FarmError>),
+}
+
+impl FarmError {
+    /// The status code the error travels as.
+    fn code(&self) -> Code {
+        match self {
+            FarmError::Scene(_) | FarmError::Settings(_) | FarmError::Upload(_) => Code::InvalidArgument,
+            FarmError::TooLarge(_) | FarmError::Limit(_) => Code::ResourceExhausted,
+            FarmError::NoJob(_) | FarmError::OtherInstance { .. } | FarmError::NoWorker(_) | FarmError::Expired(_) => {
+                Code::NotFound
+            }
+            FarmError::Stopping => Code::Unavailable,
+            FarmError::WrongState(_) | FarmError::Refused(_) => Code::FailedPrecondition,
+            FarmError::Blob(_) | FarmError::Store(_) | FarmError::Internal(_) => Code::Internal,
+            FarmError::Prepared(error) => error.code(),
+        }
+    }
 }
 
 impl From<FarmError> for Status {
     fn from(error: FarmError) -> Status {
-        let message = error.to_string();
-        match error {
-            FarmError::Scene(_) | FarmError::Settings(_) | FarmError::Upload(_) => Status::invalid_argument(message),
-            FarmError::TooLarge(_) | FarmError::Limit(_) => Status::resource_exhausted(message),
-            FarmError::NoJob(_) | FarmError::OtherInstance { .. } | FarmError::NoWorker(_) | FarmError::Expired(_) => {
-                Status::not_found(message)
-            }
-            FarmError::Stopping => Status::unavailable(message),
-            FarmError::WrongState(_) | FarmError::Refused(_) => Status::failed_precondition(message),
-            FarmError::Blob(_) | FarmError::Store(_) | FarmError::Internal(_) => Status::internal(message),
-        }
+        Status::new(error.code(), error.to_string())
     }
 }

@@ -5,14 +5,18 @@
 //! ([`Limits::check_queue`]); everything the job spec alone says (its overrides, tile size, declared files and
 //! their names) before a chunk of it is read ([`Limits::check_spec`]); the triangles while the OBJ files are
 //! parsed ([`Limits::scene_error`]); the final settings, the renderer's own checks and the coordinator's, before
-//! the job (and its image buffer) exists ([`Limits::job_settings`]). A refusal names the flag and its value, so
+//! the job (and its image buffer) exists ([`Limits::job_settings`]); the lights, the caustic pass, the time and
+//! the blob while the scene is prepared ([`Limits::caustic_budget`], ...); the reply before the job it announces
+//! is queued ([`Limits::check_reply`]). A refusal names the flag and its value, so
 //! the user knows what to ask the operator for: RESOURCE_EXHAUSTED for sizes, counts and the queue,
 //! INVALID_ARGUMENT for settings out of range and malformed specs.
 //!
 //! Nothing here knows the farm: the callers pass in what is checked.
 
 use std::collections::BTreeSet;
+use std::time::{Duration, Instant};
 
+use farm_core::caustics::{BudgetLimit, CausticBudget};
 use farm_core::render::{RenderError, RenderOverrides};
 use farm_core::scene::{RenderSettings, SceneBundle, SceneError};
 use farm_proto::pb::JobSpec;
@@ -38,6 +42,19 @@ pub struct Limits {
     /// The largest gRPC message the coordinator decodes or encodes: bulk data moves in chunks of
     /// [`farm_proto::CHUNK_BYTES`] and the largest tile result is 3 MiB, so nothing legitimate comes near it.
     pub max_message_bytes: usize,
+    /// The most point lights a scene may have: each is a shadow ray per shading point of every job, and a
+    /// caustic source per specular triangle it reaches.
+    pub max_lights: usize,
+    /// The most beams the caustic pass of one scene may trace: its time.
+    pub max_caustic_beams: u64,
+    /// The most caustic triangles one scene's pass may store: its memory and blob.
+    pub max_caustic_triangles: u64,
+    /// The largest prepared scene (blob) in bytes: the coordinator caches it and every worker downloads it.
+    pub max_scene_blob_bytes: u64,
+    /// The longest one scene may take to load and prepare.
+    pub max_prepare: Duration,
+    /// The most scenes prepared at once: each takes the cores and the memory of a preparation.
+    pub max_preparations: usize,
 }
 
 impl Limits {
@@ -55,6 +72,24 @@ impl Limits {
     pub const DEFAULT_MAX_QUEUED_JOBS: usize = 64;
     /// 4 MiB, tonic's own default: four 1 MiB chunks, and more than the 3 MiB of a 512 x 512 float tile.
     pub const DEFAULT_MAX_MESSAGE_BYTES: usize = 4 << 20;
+    /// 16 lights: the project's scenes have one; each light costs every job a shadow ray per shading point,
+    /// and issue 15's glass scene 0.3 CPU-s and 14 MB of preparation a light (65 lights: 20 s, 1.04 GB).
+    pub const DEFAULT_MAX_LIGHTS: usize = 16;
+    /// 2^23 (8,388,608) beams: 28 times the 299,665 of bench/caustics/nefertiti-glass.toml, the project's
+    /// heaviest caustic pass (5.3 s on all cores, BENCHMARKS.md table 5b).
+    pub const DEFAULT_MAX_CAUSTIC_BEAMS: u64 = 1 << 23;
+    /// 2^21 (2,097,152) caustic triangles: 45 times nefertiti-glass's 45,771; about 70 bytes each in the blob,
+    /// so at most about 150 MB of it.
+    pub const DEFAULT_MAX_CAUSTIC_TRIANGLES: u64 = 1 << 21;
+    /// 512 MiB: what every worker downloads and holds decoded, and each of the `--scene-cache` entries; the
+    /// 1.1-million-triangle bunnies scene, the project's largest, is far below (see README).
+    pub const DEFAULT_MAX_SCENE_BLOB_BYTES: u64 = 512 << 20;
+    /// 120 s: 23 times nefertiti-glass's caustic pass; a preparation holds cores the running jobs' tiles
+    /// would use, and the submitting client waits for it.
+    pub const DEFAULT_MAX_PREPARE: Duration = Duration::from_secs(120);
+    /// 2 at once: a long preparation leaves room for another scene's, so a small submission does not wait
+    /// behind a big one, and the memory of preparations stays at twice one's.
+    pub const DEFAULT_MAX_PREPARATIONS: usize = 2;
     /// The smallest `--max-message-bytes` that still carries a 512 x 512 float tile (3 MiB) and its framing.
     pub const MIN_MESSAGE_BYTES: usize = (3 << 20) + (64 << 10);
     /// The largest tile side: a 512 x 512 tile of floats (3 MiB) still fits in one gRPC message.
@@ -183,6 +218,81 @@ impl Limits {
         }
     }
 
+    /// The caustic pass's budget for a preparation that must end by `deadline`.
+    pub fn caustic_budget(&self, deadline: Instant) -> CausticBudget {
+        CausticBudget {
+            max_beams: self.max_caustic_beams,
+            max_caustic_triangles: self.max_caustic_triangles,
+            deadline: Some(deadline),
+        }
+    }
+
+    /// The lights of a loaded scene against `--max-lights`.
+    pub fn check_lights(&self, file: &str, lights: usize) -> Result<(), FarmError> {
+        if lights > self.max_lights {
+            return Err(FarmError::Limit(format!(
+                "{file}: the scene has {lights} lights, more than --max-lights ({})",
+                self.max_lights
+            )));
+        }
+        Ok(())
+    }
+
+    /// The refusal of a scene whose caustic pass crossed a limit of its budget.
+    pub fn caustics_error(&self, file: &str, limit: BudgetLimit) -> FarmError {
+        FarmError::Limit(match limit {
+            BudgetLimit::Beams => format!(
+                "{file}: the caustic pass needs more than --max-caustic-beams ({}) beams",
+                self.max_caustic_beams
+            ),
+            BudgetLimit::CausticTriangles => format!(
+                "{file}: the caustic pass makes more than --max-caustic-triangles ({}) caustic triangles",
+                self.max_caustic_triangles
+            ),
+            BudgetLimit::Time => return self.prepare_time_error(file),
+        })
+    }
+
+    /// The refusal of a scene whose preparation took longer than `--max-prepare-seconds`.
+    pub fn prepare_time_error(&self, file: &str) -> FarmError {
+        FarmError::Limit(format!(
+            "{file}: preparing the scene takes longer than --max-prepare-seconds ({})",
+            self.max_prepare.as_secs()
+        ))
+    }
+
+    /// A prepared scene's size against `--max-scene-blob-bytes`.
+    pub fn check_blob(&self, file: &str, bytes: usize) -> Result<(), FarmError> {
+        if bytes as u64 > self.max_scene_blob_bytes {
+            return Err(FarmError::Limit(format!(
+                "{file}: the prepared scene is {bytes} bytes, more than --max-scene-blob-bytes ({})",
+                self.max_scene_blob_bytes
+            )));
+        }
+        Ok(())
+    }
+
+    /// The refusal of a new scene when `--max-preparations` scenes are being prepared already.
+    pub fn preparations_busy(&self) -> FarmError {
+        FarmError::Limit(format!(
+            "{} other scenes are being prepared, --max-preparations ({}); try again later",
+            self.max_preparations, self.max_preparations
+        ))
+    }
+
+    /// A reply of `bytes` against `--max-message-bytes`: checked before the job it announces is queued, so a
+    /// client never misses hearing of a job that exists.
+    pub fn check_reply(&self, bytes: usize) -> Result<(), FarmError> {
+        if bytes > self.max_message_bytes {
+            return Err(FarmError::Limit(format!(
+                "the reply to this submission would be {bytes} bytes, more than --max-message-bytes ({}); \
+                 nothing was queued (a shorter label makes it smaller)",
+                self.max_message_bytes
+            )));
+        }
+        Ok(())
+    }
+
     /// The image size against `--max-pixels`.
     fn check_pixels(&self, width: u32, height: u32) -> Result<(), FarmError> {
         let pixels = u64::from(width) * u64::from(height);
@@ -224,6 +334,12 @@ impl Default for Limits {
             max_depth: Self::DEFAULT_MAX_DEPTH,
             max_queued_jobs: Self::DEFAULT_MAX_QUEUED_JOBS,
             max_message_bytes: Self::DEFAULT_MAX_MESSAGE_BYTES,
+            max_lights: Self::DEFAULT_MAX_LIGHTS,
+            max_caustic_beams: Self::DEFAULT_MAX_CAUSTIC_BEAMS,
+            max_caustic_triangles: Self::DEFAULT_MAX_CAUSTIC_TRIANGLES,
+            max_scene_blob_bytes: Self::DEFAULT_MAX_SCENE_BLOB_BYTES,
+            max_prepare: Self::DEFAULT_MAX_PREPARE,
+            max_preparations: Self::DEFAULT_MAX_PREPARATIONS,
         }
     }
 }

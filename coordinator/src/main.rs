@@ -110,6 +110,30 @@ struct LimitFlags {
     #[arg(long, default_value_t = Limits::DEFAULT_MAX_MESSAGE_BYTES as u64)]
     #[arg(value_parser = clap::value_parser!(u64).range(Limits::MIN_MESSAGE_BYTES as u64..=1 << 30))]
     max_message_bytes: u64,
+    /// The most point lights a scene may have.
+    #[arg(long, default_value_t = Limits::DEFAULT_MAX_LIGHTS as u64)]
+    #[arg(value_parser = clap::value_parser!(u64).range(0..=1 << 20))]
+    max_lights: u64,
+    /// The most beams one scene's caustic pass may trace.
+    #[arg(long, default_value_t = Limits::DEFAULT_MAX_CAUSTIC_BEAMS)]
+    #[arg(value_parser = clap::value_parser!(u64).range(1..))]
+    max_caustic_beams: u64,
+    /// The most caustic triangles one scene's caustic pass may make.
+    #[arg(long, default_value_t = Limits::DEFAULT_MAX_CAUSTIC_TRIANGLES)]
+    #[arg(value_parser = clap::value_parser!(u64).range(1..))]
+    max_caustic_triangles: u64,
+    /// The largest prepared scene (what every worker downloads), in bytes.
+    #[arg(long, default_value_t = Limits::DEFAULT_MAX_SCENE_BLOB_BYTES)]
+    #[arg(value_parser = clap::value_parser!(u64).range(1..))]
+    max_scene_blob_bytes: u64,
+    /// The longest one scene may take to load and prepare, in seconds.
+    #[arg(long, default_value_t = Limits::DEFAULT_MAX_PREPARE.as_secs())]
+    #[arg(value_parser = clap::value_parser!(u64).range(1..=86_400))]
+    max_prepare_seconds: u64,
+    /// The most scenes prepared at once; a new scene beyond them is refused until one is done.
+    #[arg(long, default_value_t = Limits::DEFAULT_MAX_PREPARATIONS as u64)]
+    #[arg(value_parser = clap::value_parser!(u64).range(1..=64))]
+    max_preparations: u64,
 }
 
 impl LimitFlags {
@@ -124,6 +148,12 @@ impl LimitFlags {
             max_depth: self.max_depth,
             max_queued_jobs: size(self.max_queued_jobs),
             max_message_bytes: size(self.max_message_bytes),
+            max_lights: size(self.max_lights),
+            max_caustic_beams: self.max_caustic_beams,
+            max_caustic_triangles: self.max_caustic_triangles,
+            max_scene_blob_bytes: self.max_scene_blob_bytes,
+            max_prepare: Duration::from_secs(self.max_prepare_seconds),
+            max_preparations: size(self.max_preparations),
         }
     }
 }

@@ -1,19 +1,27 @@
 //! [`Scenes`]: every bundle prepared once. A submission (or a job resumed after a restart) asks
 //! [`Scenes::get_or_prepare`] for the scene of its bundle: a scene made from the same files before is taken from
-//! the cache, and a new one is loaded, validated, prepared ([`PreparedScene::prepare`]: the octree and the
-//! caustic pass) and serialized, on a blocking thread, while the farm goes on. Workers cache by the blob's hash,
-//! so a second job on the same files also downloads nothing.
+//! the cache, one being prepared for another submission is waited for, and a new one is loaded, validated,
+//! prepared ([`PreparedScene::prepare_with`]: the octree and the caustic pass) and serialized on a blocking
+//! thread. Workers cache by the blob's hash, so a second job on the same files also downloads nothing.
+//!
+//! Preparing is the one step whose cost the scene file sets, so it is bounded on every side: the lights, the
+//! caustic pass's beams and caustic triangles, the time and the blob's size ([`Limits`], each refusal naming
+//! its flag), and how many scenes are prepared at once (`--max-preparations`; a new scene beyond them is refused
+//! at once rather than queued, since a waiting submission would hold its whole upload in memory). No lock is
+//! held while a scene is prepared: another scene's submission, a cached scene's, and every running job go on.
 //!
 //! The cache is bounded by entry count, least recently used out first. A job holds its own reference to its
 //! scene, so an evicted scene stays downloadable for as long as a job needs it.
 
-use std::collections::VecDeque;
+use std::collections::{HashMap, VecDeque};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Instant;
 
+use farm_core::caustics::{CausticParams, PassOutcome};
 use farm_core::render::PreparedScene;
 use farm_core::scene::{RenderSettings, Scene, SceneBundle};
 use farm_proto::blob::{short_hex, SceneBlob, SceneHash};
+use tokio::sync::{watch, OwnedSemaphorePermit, Semaphore};
 
 use crate::error::FarmError;
 use crate::ids::BundleHash;
@@ -30,46 +38,125 @@ pub struct PreparedEntry {
     pub warnings: Vec<String>,
 }
 
-/// The prepared scenes, and the one preparation at a time.
+/// How a preparation ended, as every submission waiting for it sees it.
+type Outcome = Result<Arc<PreparedEntry>, Arc<FarmError>>;
+
+/// Whether a caller waits for a preparation slot or is refused when none is free.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Slot {
+    /// A client's submission: refused at once when `--max-preparations` scenes are being prepared.
+    RefuseWhenBusy,
+    /// A job resumed after a restart: nobody waits on it, so it waits its turn.
+    WaitForOne,
+}
+
+/// The prepared scenes, and the preparations under way.
 #[derive(Debug)]
 pub struct Scenes {
     /// Recently prepared scenes, most recently used last.
     cache: Mutex<VecDeque<(BundleHash, Arc<PreparedEntry>)>>,
     /// The most scenes kept.
     capacity: usize,
-    /// Held while a scene is prepared, so two submissions of the same new scene prepare it once (the second
-    /// finds it cached) rather than twice: preparing takes every core, and the second preparation would be
-    /// wasted work and a second blob for the workers to download.
-    preparing: tokio::sync::Mutex<()>,
-    /// Where parsing stops (`--max-triangles`).
+    /// The bundles being prepared, each with where its outcome will be published: a second submission of the
+    /// same new bundle waits for the first's preparation instead of preparing it again (which would take the
+    /// cores twice and give the workers a second blob to download).
+    preparing: Mutex<HashMap<BundleHash, watch::Receiver<Option<Outcome>>>>,
+    /// One permit per preparation that may run at once (`--max-preparations`).
+    slots: Arc<Semaphore>,
+    /// What a scene may cost.
     limits: Limits,
 }
 
 impl Scenes {
     /// No scenes yet; at most `capacity` kept.
     pub fn new(capacity: usize, limits: Limits) -> Scenes {
-        Scenes { cache: Mutex::new(VecDeque::new()), capacity, preparing: tokio::sync::Mutex::new(()), limits }
+        Scenes {
+            cache: Mutex::new(VecDeque::new()),
+            capacity,
+            preparing: Mutex::new(HashMap::new()),
+            slots: Arc::new(Semaphore::new(limits.max_preparations.max(1))),
+            limits,
+        }
     }
 
-    /// The prepared scene of `bundle`, whose hash is `key`: the cached one made from the same files, or a new
-    /// one; and whether it was cached.
+    /// The prepared scene of `bundle`, whose hash is `key`: the cached one made from the same files, the one
+    /// being prepared from them, or a new one; and whether this call prepared nothing.
     pub async fn get_or_prepare(
-        &self,
+        self: &Arc<Self>,
         key: BundleHash,
         bundle: Arc<SceneBundle>,
+        slot: Slot,
     ) -> Result<(Arc<PreparedEntry>, bool), FarmError> {
-        let preparing = self.preparing.lock().await;
         if let Some(scene) = self.get(&key) {
             return Ok((scene, true));
         }
-        let limits = self.limits;
-        let scene = tokio::task::spawn_blocking(move || prepare(&bundle, &limits))
+        let waited = match slot {
+            Slot::WaitForOne => Some(
+                Arc::clone(&self.slots)
+                    .acquire_owned()
+                    .await
+                    .map_err(|error| FarmError::Internal(format!("waiting to prepare the scene: {error}")))?,
+            ),
+            Slot::RefuseWhenBusy => None,
+        };
+        let (mut outcome, started) = {
+            let mut preparing = self.preparing.lock().unwrap_or_else(PoisonError::into_inner);
+            // Looked at again under the lock: a preparation publishes to the cache before it leaves `preparing`.
+            if let Some(scene) = self.get(&key) {
+                return Ok((scene, true));
+            }
+            match preparing.get(&key) {
+                Some(outcome) => (outcome.clone(), false),
+                None => {
+                    let permit = match waited {
+                        Some(permit) => permit,
+                        None => {
+                            Arc::clone(&self.slots).try_acquire_owned().map_err(|_| self.limits.preparations_busy())?
+                        }
+                    };
+                    let (sender, outcome) = watch::channel(None);
+                    preparing.insert(key, outcome.clone());
+                    self.spawn_preparation(key, bundle, permit, sender);
+                    (outcome, true)
+                }
+            }
+        };
+        let published = outcome
+            .wait_for(Option::is_some)
             .await
-            .map_err(|error| FarmError::Internal(format!("preparing the scene: {error}")))??;
-        let scene = Arc::new(scene);
-        self.insert(key, Arc::clone(&scene));
-        drop(preparing);
-        Ok((scene, false))
+            .map_err(|_| FarmError::Internal("the scene's preparation ended without an outcome".into()))?;
+        match published.as_ref() {
+            Some(Ok(scene)) => Ok((Arc::clone(scene), !started)),
+            Some(Err(error)) => Err(FarmError::Prepared(Arc::clone(error))),
+            None => Err(FarmError::Internal("the scene's preparation ended without an outcome".into())),
+        }
+    }
+
+    /// Prepares `bundle` in a task of its own, so that it finishes, is cached and is told to everyone waiting
+    /// even when the client that asked for it goes away.
+    fn spawn_preparation(
+        self: &Arc<Self>,
+        key: BundleHash,
+        bundle: Arc<SceneBundle>,
+        permit: OwnedSemaphorePermit,
+        sender: watch::Sender<Option<Outcome>>,
+    ) {
+        let scenes = Arc::clone(self);
+        tokio::spawn(async move {
+            let limits = scenes.limits;
+            let outcome = match tokio::task::spawn_blocking(move || prepare(&bundle, &limits)).await {
+                Ok(Ok(scene)) => Ok(Arc::new(scene)),
+                Ok(Err(error)) => Err(Arc::new(error)),
+                Err(error) => Err(Arc::new(FarmError::Internal(format!("preparing the scene: {error}")))),
+            };
+            if let Ok(scene) = &outcome {
+                scenes.insert(key, Arc::clone(scene));
+            }
+            scenes.preparing.lock().unwrap_or_else(PoisonError::into_inner).remove(&key);
+            drop(permit);
+            // Nobody may be waiting any more (every submitter went away): nothing to tell then.
+            let _ = sender.send(Some(outcome));
+        });
     }
 
     /// The blob with this hash, if a cached scene has it.
@@ -123,17 +210,30 @@ fn bundle_hash(bundle: &SceneBundle) -> BundleHash {
     *hasher.finalize().as_bytes()
 }
 
-/// Loads, prepares and serializes the scene; parsing stops at `--max-triangles`.
+/// Loads, prepares and serializes the scene within the limits: parsing stops at `--max-triangles`, the caustic
+/// pass at its budget, and each of the others is checked as soon as what it limits is known.
 fn prepare(bundle: &SceneBundle, limits: &Limits) -> Result<PreparedEntry, FarmError> {
     let started = Instant::now();
+    let deadline = started + limits.max_prepare;
+    let file = bundle.scene_name.as_str();
     let scene = Scene::load_limited(bundle, limits.max_triangles).map_err(|error| limits.scene_error(error))?;
+    limits.check_lights(file, scene.lights.len())?;
     let loaded = started.elapsed();
     let base_settings = scene.render;
     let warnings = scene.warnings.clone();
     let triangles = scene.triangles.len();
-    let prepared = PreparedScene::prepare(scene);
+    let params = CausticParams { budget: limits.caustic_budget(deadline), ..CausticParams::default() };
+    let prepared = PreparedScene::prepare_with(scene, &params);
+    if let PassOutcome::OverBudget(limit) = prepared.caustics().stats().outcome {
+        return Err(limits.caustics_error(file, limit));
+    }
+    // The octree is built before the pass looks at the clock.
+    if Instant::now() > deadline {
+        return Err(limits.prepare_time_error(file));
+    }
     let built = started.elapsed();
     let blob = SceneBlob::encode(&prepared)?;
+    limits.check_blob(file, blob.bytes().len())?;
     tracing::info!(
         scene = %bundle.scene_name,
         triangles,

@@ -2,7 +2,8 @@
 //! the coordinator's `Farm` service.
 //!
 //! - [`connect`]: dialling the coordinator, and a gRPC status as one line for the user.
-//! - [`submit`]: upload a scene bundle, follow the job, write the image.
+//! - [`submit`]: upload a scene bundle, follow the job, write the image; [`upload_root`]: which files may be
+//!   uploaded.
 //! - [`progress`]: following a job with a progress bar (tiles done, workers active, time left).
 //! - [`fetch`]: downloading a finished job's image file.
 //! - [`jobs`]: listing and cancelling jobs.
@@ -14,3 +15,4 @@ pub mod job_ref;
 pub mod jobs;
 pub mod progress;
 pub mod submit;
+pub mod upload_root;

@@ -1,7 +1,9 @@
 //! `farm submit`: reads the scene file and every file it references (on this machine: the coordinator never
-//! opens a path a client names), uploads them as a bundle, follows the job with a progress bar and writes the
+//! opens a path a client names), checks that they are under the upload root ([`super::upload_root`]), uploads
+//! them as a bundle, follows the job with a progress bar and writes the
 //! image, byte for byte what `farm render` writes for the same scene and settings.
 
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{bail, Context};
@@ -16,6 +18,7 @@ use super::connect::{connect, status_error};
 use super::fetch::{download, follow_reconnecting};
 use super::job_ref::JobRef;
 use super::progress::require_done;
+use super::upload_root::{files_under_root, listing};
 use crate::image_args::ImageArgs;
 
 /// What `farm submit` was asked.
@@ -31,6 +34,10 @@ pub struct SubmitArgs {
     pub priority: i32,
     /// Queue the job, print its id and return, instead of following it.
     pub detach: bool,
+    /// The folder every uploaded file must be under; `None` for the scene file's.
+    pub root: Option<PathBuf>,
+    /// List what would be uploaded and stop, sending nothing.
+    pub dry_run: bool,
 }
 
 /// What happened, for the summary line.
@@ -38,6 +45,8 @@ pub struct SubmitArgs {
 pub enum SubmitOutcome {
     /// `--detach`: the job, to name in later commands.
     Queued(JobRef),
+    /// `--dry-run`: what would be uploaded, to print.
+    Listed(String),
     /// The image was written.
     Written {
         /// The job.
@@ -53,8 +62,25 @@ pub async fn run(args: &SubmitArgs) -> anyhow::Result<SubmitOutcome> {
     let format = args.image.format()?;
     let label = args.image.scene_name();
     let bundle = match &args.image.scene {
-        Some(path) => SceneBundle::from_scene_file(path)?,
-        None => default_scene_bundle().context("the built-in default scene")?,
+        Some(path) => {
+            let bundle = SceneBundle::from_scene_file(path)?;
+            let (root, files) = files_under_root(path, args.root.as_deref(), &bundle)?;
+            if args.dry_run {
+                return Ok(SubmitOutcome::Listed(listing(&root, &files)));
+            }
+            bundle
+        }
+        None => {
+            let bundle = default_scene_bundle().context("the built-in default scene")?;
+            if args.dry_run {
+                let total = bundle.total_bytes();
+                return Ok(SubmitOutcome::Listed(format!(
+                    "the built-in default scene: {} files, {total} bytes from the binary; nothing was sent",
+                    bundle.files.len()
+                )));
+            }
+            bundle
+        }
     };
     let upload_bytes = bundle.total_bytes();
     let mut client = connect(&args.coordinator).await?;

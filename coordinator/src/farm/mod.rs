@@ -13,7 +13,8 @@
 //!
 //! One mutex guards jobs, leases and workers together, so every operation sees them agree; each holds it for
 //! microseconds (a tile result is a copy of its rows). The slow steps, preparing a scene and encoding an image,
-//! run on blocking threads with the lock released, and so do the store's commits (see [`store`](crate::store)):
+//! run on blocking threads with the lock released (and a preparation holds no lock at all, see
+//! [`Scenes`](crate::scenes::Scenes)), and so do the store's commits (see [`store`](crate::store)):
 //! a call waits for its commit after releasing the lock.
 
 pub mod dispatch;
@@ -39,7 +40,7 @@ use crate::config::CoordinatorConfig;
 use crate::error::FarmError;
 use crate::ids::{BundleHash, InstanceId, JobId, JobState};
 use crate::jobs::JobSummary;
-use crate::scenes::{PreparedEntry, Scenes};
+use crate::scenes::{PreparedEntry, Scenes, Slot};
 use crate::stats::FarmCounters;
 use crate::store::committer::Pending;
 use crate::store::{Change, Committer, JobStore};
@@ -72,7 +73,7 @@ pub struct Farm {
     /// Woken whenever a job changes state, for the watchers.
     changed: Notify,
     /// The prepared scenes, each bundle prepared once.
-    scenes: Scenes,
+    scenes: Arc<Scenes>,
     /// Where jobs, scenes, tiles and results are kept across restarts, for reads.
     store: Arc<dyn JobStore>,
     /// The store's writer, with group commits; `None` when the store keeps nothing.
@@ -115,7 +116,7 @@ impl Farm {
     /// A coordinator with no jobs and no workers over `store`.
     fn with_store(config: CoordinatorConfig, store: Arc<dyn JobStore>) -> Arc<Farm> {
         let committer = store.durable().then(|| Committer::start(Arc::clone(&store)));
-        let scenes = Scenes::new(config.scene_cache_entries, config.limits);
+        let scenes = Arc::new(Scenes::new(config.scene_cache_entries, config.limits));
         Arc::new(Farm {
             state: Mutex::new(FarmState::default()),
             config,
@@ -201,13 +202,14 @@ impl Farm {
     }
 
     /// The prepared scene of `bundle` (whose hash is `key`), counted as prepared or as a cache hit; and whether
-    /// it was cached.
+    /// it was cached (or prepared for another submission).
     async fn prepared_scene(
         &self,
         key: BundleHash,
         bundle: Arc<SceneBundle>,
+        slot: Slot,
     ) -> Result<(Arc<PreparedEntry>, bool), FarmError> {
-        let (scene, cached) = self.scenes.get_or_prepare(key, bundle).await?;
+        let (scene, cached) = self.scenes.get_or_prepare(key, bundle, slot).await?;
         FarmCounters::bump(if cached { &self.counters.scene_cache_hits } else { &self.counters.scenes_prepared });
         Ok((scene, cached))
     }

@@ -15,6 +15,7 @@ use super::{end_job, Farm};
 use crate::config::CoordinatorConfig;
 use crate::ids::{BundleHash, JobId, JobState};
 use crate::jobs::{Job, JobRequest, Restart};
+use crate::scenes::Slot;
 use crate::store::{Change, JobStore, NullStore, SqliteStore, StoreError, StoredJob};
 
 impl Farm {
@@ -118,7 +119,8 @@ impl Farm {
             .map_err(|error| format!("reading the scene bundle: {error}"))?
             .map_err(|error| error.to_string())?;
         let Some(files) = loaded else { return Err("its scene bundle is not in the store".into()) };
-        let (scene, _) = self.prepared_scene(bundle, Arc::new(files)).await.map_err(|error| error.to_string())?;
+        let (scene, _) =
+            self.prepared_scene(bundle, Arc::new(files), Slot::WaitForOne).await.map_err(|error| error.to_string())?;
         let mut state = self.lock();
         if state.jobs.update(id, |job| job.attach_scene(scene)) != Some(true) {
             return Ok(());

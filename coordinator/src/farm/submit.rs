@@ -13,7 +13,7 @@ use super::Farm;
 use crate::error::FarmError;
 use crate::ids::{InstanceId, JobId};
 use crate::jobs::{Job, JobRequest, JobSummary};
-use crate::scenes::hash_bundle;
+use crate::scenes::{hash_bundle, Slot};
 use crate::store::Change;
 
 /// What a client asks to render (its scene comes as the bundle beside it).
@@ -73,19 +73,22 @@ impl Farm {
     }
 
     /// Queues a job: prepares its scene unless a cached one was made from the same files, applies and checks
-    /// the settings, and lays out its tiles.
-    pub async fn submit(
+    /// the settings, lays out its tiles, and makes the client's reply with `reply` before queueing anything: a
+    /// reply that cannot be made (it would not fit in a message, say) refuses the submission, so no job is
+    /// queued that its client never hears of.
+    pub async fn submit<R>(
         self: &Arc<Self>,
         mut admission: Admission,
         order: JobOrder,
         bundle: SceneBundle,
-    ) -> Result<Submitted, FarmError> {
+        reply: impl FnOnce(&Submitted) -> Result<R, FarmError>,
+    ) -> Result<R, FarmError> {
         if self.is_stopping() {
             return Err(FarmError::Stopping);
         }
         let bundle = Arc::new(bundle);
         let key = hash_bundle(&bundle).await?;
-        let (scene, scene_cached) = self.prepared_scene(key, Arc::clone(&bundle)).await?;
+        let (scene, scene_cached) = self.prepared_scene(key, Arc::clone(&bundle), Slot::RefuseWhenBusy).await?;
         let settings = self.config.limits.job_settings(&order.overrides, &scene.base_settings)?;
         let tile_size = order.tile_size.unwrap_or(self.config.default_tile_size);
         let request = JobRequest {
@@ -100,6 +103,8 @@ impl Farm {
         let warnings = scene.warnings.clone();
         let id = self.lock().jobs.next_id();
         let job = Job::new(id, request, Arc::clone(&scene));
+        let submitted = Submitted { id, summary: job.summary(0), warnings, scene_cached, instance: self.instance() };
+        let reply = reply(&submitted)?;
         // The job is on disk before the client hears of it, so a restart resumes what the client is watching.
         if self.durable() {
             let changes = vec![Change::Bundle { hash: key, bundle: Arc::clone(&bundle) }, Change::Job(job.record())];
@@ -117,7 +122,6 @@ impl Farm {
             scene_cached,
             "job queued"
         );
-        let summary = job.summary(0);
         let mut state = self.lock();
         state.jobs.add(job);
         // The job holds its place now.
@@ -126,6 +130,6 @@ impl Farm {
         state.workers.announce_work();
         drop(state);
         self.notify_changed();
-        Ok(Submitted { id, summary, warnings, scene_cached, instance: self.instance() })
+        Ok(reply)
     }
 }

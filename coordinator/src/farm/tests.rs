@@ -51,7 +51,9 @@ fn order() -> JobOrder {
 /// Submits [`order`] on [`bundle`], as the client service does.
 async fn submit(farm: &Arc<Farm>) -> Submitted {
     let admission = farm.admit().unwrap_or_else(|error| panic!("admit: {error}"));
-    farm.submit(admission, order(), bundle()).await.unwrap_or_else(|error| panic!("submit: {error}"))
+    farm.submit(admission, order(), bundle(), |submitted| Ok(submitted.clone()))
+        .await
+        .unwrap_or_else(|error| panic!("submit: {error}"))
 }
 
 /// Looks at job `id`.

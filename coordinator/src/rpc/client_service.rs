@@ -9,12 +9,14 @@ use farm_proto::pb::{
     ResultChunk, SubmitRequest, SubmitResponse, WatchRequest,
 };
 use farm_proto::CHUNK_BYTES;
+use prost::Message;
 use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
 
 use super::upload::receive;
 use super::wire::{job_status, listing, submit_response, wire_state};
+use crate::farm::submit::Submitted;
 use crate::farm::Farm;
 
 /// How often a watcher is sent progress while nothing but tile counts changes.
@@ -49,8 +51,15 @@ impl FarmApi for ClientService {
                 return Err(error.into());
             }
         };
-        match self.farm.submit(admission, order, bundle).await {
-            Ok(submitted) => Ok(Response::new(submit_response(submitted))),
+        let limits = self.farm.config.limits;
+        // The reply is made, and its size checked, before the job is queued.
+        let reply = |submitted: &Submitted| {
+            let response = submit_response(submitted.clone());
+            limits.check_reply(response.encoded_len())?;
+            Ok(response)
+        };
+        match self.farm.submit(admission, order, bundle, reply).await {
+            Ok(response) => Ok(Response::new(response)),
             Err(error) => {
                 tracing::info!(%error, "submission refused");
                 Err(error.into())

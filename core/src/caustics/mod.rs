@@ -71,7 +71,7 @@
 //! merged in source order, so the map is the same bytes for any thread count. Everything is IEEE arithmetic and
 //! `libm` (the solid angle's `atan2`).
 //!
-//! - [`params`]: [`CausticParams`], [`IrradianceMode`].
+//! - [`params`]: [`CausticParams`], [`IrradianceMode`], [`CausticBudget`]; [`budget`]: keeping a pass to its budget.
 //! - [`surfaces`]: which triangles are specular and which receive, and the receivers' planes.
 //! - [`flux`]: a beam's flux as it leaves the light.
 //! - [`beam`]: beams, their sub-triangles and corner rays.
@@ -86,6 +86,7 @@
 //! - [`pass`]: [`trace_caustics`], all of it on several threads.
 
 mod beam;
+mod budget;
 mod chain;
 mod clip;
 mod corner_irradiance;
@@ -99,7 +100,7 @@ pub mod stats;
 mod subdivision;
 mod surfaces;
 
-pub use params::{CausticParams, IrradianceMode};
+pub use params::{CausticBudget, CausticParams, IrradianceMode};
 pub use pass::trace_caustics;
 pub use receiver_index::{CausticMap, CausticTriangle};
-pub use stats::{CausticStats, PassOutcome};
+pub use stats::{BudgetLimit, CausticStats, PassOutcome};

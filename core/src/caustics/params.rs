@@ -4,6 +4,8 @@
 //! speed against error tables of BENCHMARKS.md chose, and tests and benchmarks pass their own to
 //! [`crate::render::PreparedScene::prepare_with`].
 
+use std::time::Instant;
+
 use serde::{Deserialize, Serialize};
 
 /// How the irradiance varies over one caustic triangle.
@@ -43,6 +45,33 @@ pub struct CausticParams {
     pub min_weight: f32,
     /// Threads for the pass; 0 takes all cores.
     pub threads: usize,
+    /// Where the pass gives up ([`super::PassOutcome::OverBudget`]); unlimited by default.
+    pub budget: CausticBudget,
+}
+
+/// How much work a caustic pass may do before it gives up, for a coordinator that prepares scenes it did not
+/// write: the cost of the pass grows with lights times specular triangles times splits, with no bound the scene
+/// file states. Within the budget the pass is exactly the unlimited one.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CausticBudget {
+    /// The most beams traced ([`super::CausticStats::beams`]): the pass's time.
+    pub max_beams: u64,
+    /// The most caustic triangles stored (before the map is built): the map's memory and the scene blob's size.
+    pub max_caustic_triangles: u64,
+    /// When the pass gives up however far it got.
+    pub deadline: Option<Instant>,
+}
+
+impl CausticBudget {
+    /// No limit at all: what `farm render` uses on the user's own scene.
+    pub const UNLIMITED: CausticBudget =
+        CausticBudget { max_beams: u64::MAX, max_caustic_triangles: u64::MAX, deadline: None };
+}
+
+impl Default for CausticBudget {
+    fn default() -> CausticBudget {
+        CausticBudget::UNLIMITED
+    }
 }
 
 impl CausticParams {
@@ -67,6 +96,7 @@ impl Default for CausticParams {
             irradiance: IrradianceMode::Interpolated,
             min_weight: 1.0 / 32.0,
             threads: 0,
+            budget: CausticBudget::UNLIMITED,
         }
     }
 }

@@ -14,6 +14,7 @@ use std::time::Instant;
 
 use glam::{DVec2, DVec3, Vec3};
 
+use super::budget::Meter;
 use super::chain::{wound_normal, Scenery};
 use super::clip::signed_area;
 use super::corner_irradiance::CornerSums;
@@ -34,7 +35,8 @@ const STACK_BYTES: usize = 16 << 20;
 type SourceOutput = (Deposits, CausticStats);
 
 /// Runs the caustic pass of `scene`, whose triangles `octree` was built over, with the scene file's
-/// `caustics`, `falloff` and `max_depth`.
+/// `caustics`, `falloff` and `max_depth`; an empty map with [`PassOutcome::OverBudget`] if it crosses a limit
+/// of [`CausticParams::budget`].
 pub fn trace_caustics(scene: &Scene, octree: &Octree, params: &CausticParams) -> CausticMap {
     let started = Instant::now();
     let finish = |outcome: PassOutcome| {
@@ -60,7 +62,11 @@ pub fn trace_caustics(scene: &Scene, octree: &Octree, params: &CausticParams) ->
         0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
         n => n,
     };
-    let outputs = trace_all(&tracer, &sources, threads);
+    let meter = Meter::new(params.budget);
+    let outputs = trace_all(&tracer, &sources, threads, &meter);
+    if let Some(limit) = meter.crossed() {
+        return finish(PassOutcome::OverBudget(limit));
+    }
 
     let mut stats = CausticStats { outcome: PassOutcome::Traced, ..Default::default() };
     let mut beams: Vec<LandedBeam> = Vec::new();
@@ -119,18 +125,26 @@ fn sources(scene: &Scene, surfaces: &Surfaces, params: &CausticParams) -> Vec<So
     sources
 }
 
-/// Traces every source on `threads` threads; the outputs come back in source order.
-fn trace_all(tracer: &Tracer, sources: &[Source], threads: usize) -> Vec<SourceOutput> {
+/// Traces every source on `threads` threads, until the meter's budget is spent; the outputs come back in
+/// source order.
+fn trace_all(tracer: &Tracer, sources: &[Source], threads: usize, meter: &Meter) -> Vec<SourceOutput> {
     let next = AtomicUsize::new(0);
     let worker = || -> Vec<(usize, SourceOutput)> {
         let mut scratch = RayScratch::new(tracer.scenery.octree);
         let mut done = Vec::new();
-        loop {
+        while meter.crossed().is_none() {
             let index = next.fetch_add(1, Ordering::Relaxed);
             let Some(source) = sources.get(index) else { break };
-            let mut work =
-                Work { scratch: &mut scratch, deposits: Deposits::default(), stats: CausticStats::default() };
+            let mut work = Work {
+                scratch: &mut scratch,
+                deposits: Deposits::default(),
+                stats: CausticStats::default(),
+                meter,
+                reported_beams: 0,
+                reported_pieces: 0,
+            };
             tracer.trace_source(source, &mut work);
+            work.report();
             done.push((index, (work.deposits, work.stats)));
         }
         done

@@ -22,6 +22,20 @@ pub enum PassOutcome {
     NothingReachable,
     /// The beams were traced.
     Traced,
+    /// The pass gave up at a limit of its [`CausticBudget`](super::CausticBudget), and the map is empty.
+    OverBudget(BudgetLimit),
+}
+
+/// Which limit of a [`CausticBudget`](super::CausticBudget) a pass crossed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BudgetLimit {
+    /// `max_beams`.
+    Beams,
+    /// `max_caustic_triangles`.
+    CausticTriangles,
+    /// `deadline`.
+    Time,
 }
 
 /// Counts and flux sums of one caustic pass.

@@ -32,6 +32,7 @@
 use glam::{DVec2, DVec3, Vec3};
 
 use super::beam::{point_at, Branch, CornerRay, Domain, Path};
+use super::budget::{Meter, REPORT_EVERY};
 use super::chain::{
     agree, arrive, land, nearly_one_surface, scatter, wound_normal, Agreement, Arrival, Landing, Scenery,
 };
@@ -125,6 +126,32 @@ pub(crate) struct Work<'s> {
     pub deposits: Deposits,
     /// The counts and fluxes so far.
     pub stats: CausticStats,
+    /// The pass's budget, which every thread reports to.
+    pub meter: &'s Meter,
+    /// The beams of `stats` already reported to `meter`.
+    pub reported_beams: u64,
+    /// The pieces of `deposits` already reported to `meter`.
+    pub reported_pieces: u64,
+}
+
+impl Work<'_> {
+    /// Counts one more beam, reporting to the meter every [`REPORT_EVERY`]; false once the pass is over its
+    /// budget, and the beam is then not traced.
+    fn spend_beam(&mut self) -> bool {
+        self.stats.beams += 1;
+        if self.stats.beams - self.reported_beams >= REPORT_EVERY {
+            self.report();
+        }
+        self.meter.crossed().is_none()
+    }
+
+    /// Reports the beams and caustic triangles made since the last report.
+    pub fn report(&mut self) {
+        let pieces = self.deposits.pieces.len() as u64;
+        self.meter.report(self.stats.beams - self.reported_beams, pieces.saturating_sub(self.reported_pieces));
+        self.reported_beams = self.stats.beams;
+        self.reported_pieces = pieces;
+    }
 }
 
 impl Tracer<'_> {
@@ -160,7 +187,9 @@ impl Tracer<'_> {
 
     /// Traces one beam from the light, taking only the `forced` branches until they run out.
     fn process(&self, job: &Job, domain: Domain, forced: Path, work: &mut Work) {
-        work.stats.beams += 1;
+        if !work.spend_beam() {
+            return;
+        }
         let exact = domain.corners.map(|bary| point_at(&job.corners, bary));
         let source_area = 0.5 * (exact[1] - exact[0]).cross(exact[2] - exact[0]).length();
         let light = job.light.position.as_dvec3();
@@ -251,7 +280,9 @@ impl Tracer<'_> {
 
     /// A beam leaving a surface: what its corners meet next.
     fn cast(&self, beam: &Beam, rays: &[CornerRay; 3], carried: Carried, work: &mut Work) {
-        work.stats.beams += 1;
+        if !work.spend_beam() {
+            return;
+        }
         let landings = rays.map(|ray| land(&self.scenery, &ray.probe, work.scratch));
         let arriving =
             Arriving { light: beam.job.light_index, rays, flux: carried.flux, source_area: beam.source_area };

@@ -9,7 +9,7 @@ use super::bundle::resolve_reference;
 use super::material::{parse_mtl, MaterialLibrary};
 use super::normals::{smooth_normals, MeshNormals, VertexNormals};
 use super::obj::{parse_obj, plural, ObjMesh, ObjTriangle};
-use super::{Material, SceneBundle, SceneError, Transform, Triangle, MAX_TRIANGLES};
+use super::{Material, SceneBundle, SceneError, Transform, Triangle, Warnings, MAX_TRIANGLES};
 
 /// Whether a triangle's edges have an exactly zero cross product.
 pub(super) fn is_degenerate([a, b, c]: &[Vec3; 3]) -> bool {
@@ -34,8 +34,8 @@ pub(super) struct Builder<'a> {
     material_index: HashMap<MaterialKey, u32>,
     /// The scene's triangles so far.
     pub(super) triangles: Vec<Triangle>,
-    /// The scene's warnings so far.
-    pub(super) warnings: Vec<String>,
+    /// The scene's warnings so far, deduplicated and capped.
+    pub(super) warnings: Warnings,
     /// Parsed OBJ files by bundle name.
     meshes: HashMap<String, ObjMesh>,
     /// Parsed material libraries by bundle name; `None` for one that is not in the bundle.
@@ -88,7 +88,7 @@ impl<'a> Builder<'a> {
             materials: Vec::new(),
             material_index: HashMap::new(),
             triangles: Vec::new(),
-            warnings: Vec::new(),
+            warnings: Warnings::new(),
             meshes: HashMap::new(),
             libraries: HashMap::new(),
         }
@@ -271,7 +271,7 @@ impl<'a> Builder<'a> {
             let library = match self.bundle.get(name) {
                 Some(bytes) => {
                     let library = parse_mtl(name, bytes)?;
-                    self.warnings.extend(library.warnings.iter().cloned());
+                    self.warnings.append(&library.warnings);
                     Some(library)
                 }
                 None => {

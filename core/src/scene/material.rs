@@ -66,6 +66,7 @@ use serde::{Deserialize, Serialize};
 
 use super::error::SceneError;
 use super::file::{colour, finite_number, MaterialSection};
+use super::warnings::Warnings;
 
 /// How a surface reflects, refracts and shades.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -150,8 +151,9 @@ impl Material {
 pub(crate) struct MaterialLibrary {
     /// The materials; a name may appear twice, and then the later one is the one that counts.
     pub materials: Vec<Material>,
-    /// Problems that did not stop loading, each naming the file and line.
-    pub warnings: Vec<String>,
+    /// Problems that did not stop loading, each naming the file and line; capped, so a file of bad lines
+    /// cannot make millions.
+    pub warnings: Warnings,
 }
 
 /// What an MTL file says about one material, before [`map_mtl`] turns it into a [`Material`].
@@ -185,7 +187,7 @@ struct MtlMaterial {
 /// are out of range (negative colours, opacities outside 0..=1) are errors with the line.
 pub(crate) fn parse_mtl(file: &str, bytes: &[u8]) -> Result<MaterialLibrary, SceneError> {
     let mut raw: Vec<MtlMaterial> = Vec::new();
-    let mut warnings = Vec::new();
+    let mut warnings = Warnings::new();
     for (index, line) in bytes.split(|&byte| byte == b'\n').enumerate() {
         let number = index + 1;
         let text = String::from_utf8_lossy(line);
@@ -252,7 +254,7 @@ struct Statement<'a> {
 
 impl Statement<'_> {
     /// A colour: one number for gray or three; `None` (with a warning) for `spectral` and `xyz` colours.
-    fn colour(&self, warnings: &mut Vec<String>) -> Result<Option<Vec3>, SceneError> {
+    fn colour(&self, warnings: &mut Warnings) -> Result<Option<Vec3>, SceneError> {
         if let Some(kind @ ("spectral" | "xyz")) = self.values.first().copied() {
             warnings.push(format!(
                 "{}: line {}: {} {kind} colours are not supported; ignored",
@@ -309,7 +311,7 @@ impl Statement<'_> {
 }
 
 /// Maps what an MTL file says to a [`Material`], following the tables in the module documentation.
-fn map_mtl(file: &str, mtl: &MtlMaterial, warnings: &mut Vec<String>) -> Material {
+fn map_mtl(file: &str, mtl: &MtlMaterial, warnings: &mut Warnings) -> Material {
     let kd = mtl.kd.unwrap_or(Material::DEFAULT_KD);
     let specular = mtl.ks.unwrap_or(Vec3::ZERO);
     let opacity = mtl.d.or(mtl.tr.map(|tr| 1.0 - tr));

@@ -25,7 +25,8 @@
 //! back to a file line or a shape.
 //! Zero-area triangles stay in the list, flagged [`Triangle::degenerate`], so indices do not shift; the
 //! octree leaves them out. Problems that do not stop loading (skipped lines and points, zero-area
-//! triangles, missing material libraries, unknown material names) are collected in [`Scene::warnings`].
+//! triangles, missing material libraries, unknown material names) are collected in [`Scene::warnings`],
+//! deduplicated and capped ([`warnings`]) so that no file can make them large.
 
 mod builder;
 pub mod bundle;
@@ -39,6 +40,7 @@ pub mod obj;
 pub mod render;
 pub mod shapes;
 pub mod transform;
+pub mod warnings;
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
@@ -55,6 +57,7 @@ pub use material::Material;
 pub use normals::VertexNormals;
 pub use render::{CausticsMode, Falloff, RenderSettings, ToneMap};
 pub use transform::Transform;
+pub use warnings::Warnings;
 
 use builder::{degenerate_warning, is_degenerate, Builder};
 use bundle::resolve_reference;
@@ -78,7 +81,8 @@ pub struct Scene {
     pub materials: Vec<Material>,
     /// The triangles in world space: mesh after mesh, each in its file's order.
     pub triangles: Vec<Triangle>,
-    /// Human-readable problems that did not stop loading, each naming its file, for the CLI to print.
+    /// Human-readable problems that did not stop loading, each naming its file, for the CLI to print; the same
+    /// text once with its count, and at most [`Warnings::MAX_DISTINCT`] texts.
     pub warnings: Vec<String>,
 }
 
@@ -180,7 +184,7 @@ impl Scene {
             lights,
             materials: builder.materials,
             triangles: builder.triangles,
-            warnings: builder.warnings,
+            warnings: builder.warnings.into_lines(),
         })
     }
 

@@ -317,6 +317,12 @@ impl Parser<'_> {
         for word in words {
             let corner = self.corner(number, word)?;
             self.corners.push(corner);
+            // Refused at the corner that crosses the limit (a face of n corners makes n - 2 triangles), so one
+            // huge face stores no more corners than the limit allows.
+            let made = (self.corners.len() - start).saturating_sub(2);
+            if self.triangle_count.saturating_add(made) > self.max_triangles {
+                return Err(SceneError::TooManyTriangles { file: self.file.to_owned(), limit: self.max_triangles });
+            }
         }
         let len = self.corners.len() - start;
         if len < 3 {
@@ -328,9 +334,6 @@ impl Parser<'_> {
             ));
         }
         self.triangle_count += len - 2;
-        if self.triangle_count > self.max_triangles {
-            return Err(SceneError::TooManyTriangles { file: self.file.to_owned(), limit: self.max_triangles });
-        }
         self.faces.push(Face { line: number, start, len, material: self.current_material });
         Ok(())
     }
