@@ -6,7 +6,8 @@
 //! - `rpc/`: the gRPC edge: the server ([`run`]), the `Farm` service for clients and the `Worker` service for
 //!   workers, the token check, receiving an upload, and the mapping between wire messages and the types below.
 //! - `limits.rs`: every check a submission passes, and what one request may make the coordinator hold.
-//! - `scenes.rs`: each bundle loaded, prepared (octree and caustics) and serialized once, and cached.
+//! - `scenes.rs`: each bundle loaded, prepared (octree and caustics) and serialized once, within its limits and
+//!   with no lock held, and cached.
 //! - `farm/`: the scheduling: admitting and queueing jobs, the job queue in priority order, leases, the joined
 //!   workers, taking results, encoding the finished image, resuming after a restart.
 //! - `jobs.rs`: a job and every change of its state; `film.rs`: its finished tiles as the image file's samples;

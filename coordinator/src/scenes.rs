@@ -106,7 +106,11 @@ impl Scenes {
                 return Ok((scene, true));
             }
             match preparing.get(&key) {
-                Some(outcome) => (outcome.clone(), false),
+                Some(outcome) => {
+                    // Waiting for another's preparation takes no slot.
+                    drop(waited);
+                    (outcome.clone(), false)
+                }
                 None => {
                     let permit = match waited {
                         Some(permit) => permit,
@@ -232,11 +236,15 @@ fn prepare(bundle: &SceneBundle, limits: &Limits) -> Result<PreparedEntry, FarmE
         return Err(limits.prepare_time_error(file));
     }
     let built = started.elapsed();
+    let caustics = *prepared.caustics().stats();
     let blob = SceneBlob::encode(&prepared)?;
     limits.check_blob(file, blob.bytes().len())?;
     tracing::info!(
         scene = %bundle.scene_name,
         triangles,
+        lights = prepared.scene().lights.len(),
+        caustic_beams = caustics.beams,
+        caustic_triangles = caustics.caustic_triangles,
         blob = %short_hex(blob.hash()),
         blob_bytes = blob.bytes().len(),
         load_s = loaded.as_secs_f64(),
