@@ -2,7 +2,8 @@
 //! the coordinator's `Farm` service.
 //!
 //! - [`connect`]: dialling the coordinator, and a gRPC status as one line for the user.
-//! - [`submit`]: upload a scene bundle, follow the job, write the image.
+//! - [`submit`]: upload a scene bundle, follow the job, write the image; [`upload_root`]: which files may be
+//!   uploaded.
 //! - [`progress`]: following a job with a progress bar (tiles done, workers active, time left), or a line every
 //!   5 s when stderr is not a terminal.
 //! - [`fetch`]: downloading a finished job's image file, or with `--partial` a cancelled job's finished tiles.
@@ -15,3 +16,4 @@ pub mod job_ref;
 pub mod jobs;
 pub mod progress;
 pub mod submit;
+pub mod upload_root;
