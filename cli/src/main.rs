@@ -72,6 +72,14 @@ enum Command {
         #[command(flatten)]
         farm: CoordinatorArgs,
     },
+    /// Deletes a finished (done, cancelled or failed) job: the coordinator forgets it, its image and its
+    /// stored data.
+    Delete {
+        /// The job: ID@INSTANCE as `farm submit --detach` prints it, or the ID `farm jobs` lists.
+        id: JobRef,
+        #[command(flatten)]
+        farm: CoordinatorArgs,
+    },
 }
 
 fn main() {
@@ -109,6 +117,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 farm_proto::pb::JobState::Cancelled => println!("job {id} cancelled"),
                 other => println!("job {id} had finished already: {}", state_name(other)),
             }
+        }
+        Command::Delete { id, farm } => {
+            let state = block_on(jobs::delete(&farm.dial()?, id))?;
+            println!("job {} deleted ({})", id.id, state_name(state));
         }
     }
     Ok(())

@@ -24,6 +24,12 @@ pub struct CoordinatorConfig {
     /// How many finished jobs' image files stay in memory; older ones are read from the store, or are gone
     /// without one.
     pub keep_results: usize,
+    /// How many finished jobs are kept (in memory, and in the store with their image files); older ones are
+    /// forgotten as new jobs come in (`farm/delete.rs` says why forgetting, not refusing).
+    pub keep_jobs: usize,
+    /// The most bytes the store's data may take before new submissions are refused (`--max-data-bytes`); the
+    /// jobs already queued still finish, so it is a budget with headroom, not a hard cap.
+    pub max_data_bytes: u64,
     /// How much one request may make the coordinator hold or do.
     pub limits: Limits,
 }
@@ -34,6 +40,14 @@ impl CoordinatorConfig {
     /// The default tile side: per-tile overhead is below 1% from 32 up, and smaller tiles balance the end of a
     /// job better (BENCHMARKS.md, the farm section).
     pub const DEFAULT_TILE_SIZE: u32 = 32;
+
+    /// The default `--keep-jobs`: a week of a busy studio's jobs, at a few hundred bytes of memory each (its
+    /// settings and label); what the store keeps of them is bounded by `--max-data-bytes`.
+    pub const DEFAULT_KEEP_JOBS: usize = 1000;
+
+    /// The default `--max-data-bytes`, 64 GiB: `--keep-jobs` image files of 64 MiB each on average; an operator
+    /// sets it to what the data directory's disk can spare.
+    pub const DEFAULT_MAX_DATA_BYTES: u64 = 64 << 30;
 
     /// The configuration for a lease timeout, everything else default.
     pub fn with_lease_timeout(lease_timeout: Duration) -> CoordinatorConfig {
@@ -54,6 +68,8 @@ impl Default for CoordinatorConfig {
             scene_cache_entries: 8,
             data_dir: None,
             keep_results: 16,
+            keep_jobs: Self::DEFAULT_KEEP_JOBS,
+            max_data_bytes: Self::DEFAULT_MAX_DATA_BYTES,
             limits: Limits::default(),
         }
     }

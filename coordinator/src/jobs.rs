@@ -28,12 +28,16 @@ use crate::film::{Comparison, Film};
 use crate::ids::{BundleHash, JobId, JobState, WorkerId};
 use crate::scenes::PreparedEntry;
 use crate::store::{JobRecord, TileRecord};
-use crate::tile_order::center_out;
+use crate::tile_grid::TileGrid;
+use crate::tile_order::CenterOut;
 
 /// The number of different workers a tile may fail on before its job fails.
 pub const MAX_TILE_FAILURES: usize = 3;
 /// The number of tiles of one job a worker may fail before it gets no more of that job.
 pub const MAX_WORKER_FAILURES: u32 = 3;
+/// The most bytes of a worker's reason for a failed tile that a job keeps: the reasons become the job's error,
+/// which every listing carries.
+const MAX_REASON_BYTES: usize = 512;
 
 /// Where one tile is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -46,7 +50,8 @@ enum TileState {
     Done,
 }
 
-/// One tile's bookkeeping.
+/// One tile's bookkeeping, from when it is first handed out (a tile never handed out has none: pending, no
+/// attempts).
 #[derive(Debug, Clone, Copy)]
 struct TileSlot {
     /// Where it is.
@@ -170,12 +175,16 @@ pub struct Job {
     rendered: Option<Instant>,
     /// When it finished.
     finished: Option<Instant>,
-    /// The tiles, in grid order (a tile's index is its position here).
-    tiles: Vec<Tile>,
-    /// Each tile's state, by index.
-    slots: Vec<TileSlot>,
-    /// Tiles to hand out, centre first; may hold indices whose tile has since been done (skipped when reached).
-    pending: VecDeque<u32>,
+    /// The tiles, each computed from its index.
+    grid: TileGrid,
+    /// The state of each tile handed out so far (or restored done), by index: a job's bookkeeping grows with
+    /// the tiles handed out, never with the tiles it has.
+    slots: HashMap<u32, TileSlot>,
+    /// The tiles never handed out, centre first; skips tiles restored done from the store.
+    order: CenterOut,
+    /// Tiles given back, to hand out again before the order's next: may hold indices whose tile has since been
+    /// done (a late result of an expired lease), dropped when reached.
+    returned: VecDeque<u32>,
     /// Tiles done.
     done: u32,
     /// Rays traced for the tiles done.
@@ -231,9 +240,7 @@ impl Job {
     /// A queued job with its tiles laid out and every one pending, without a scene.
     fn laid_out(id: JobId, request: JobRequest) -> Job {
         let (width, height) = (request.settings.width, request.settings.height);
-        let tiles: Vec<Tile> = Tile::grid(width, height, request.tile_size).collect();
-        let pending = center_out(&tiles, width, height).into();
-        let slots = vec![TileSlot { state: TileState::Pending, attempts: 0, holder: 0 }; tiles.len()];
+        let grid = TileGrid::new(width, height, request.tile_size);
         let film = Film::new(width, height, request.format);
         Job {
             id,
@@ -244,9 +251,10 @@ impl Job {
             started: None,
             rendered: None,
             finished: None,
-            tiles,
-            slots,
-            pending,
+            grid,
+            slots: HashMap::new(),
+            order: CenterOut::new(grid),
+            returned: VecDeque::new(),
             done: 0,
             rays: 0,
             film,
@@ -298,9 +306,14 @@ impl Job {
         self.done
     }
 
-    /// The number of tiles.
+    /// The number of tiles (a job has at most `u32::MAX`: [`Limits`](crate::limits::Limits) refuses more).
     pub fn tile_count(&self) -> u32 {
-        self.tiles.len() as u32
+        u32::try_from(self.grid.count()).unwrap_or(u32::MAX)
+    }
+
+    /// Tile `index`'s state: a tile never handed out is pending.
+    fn tile_state(&self, index: u32) -> TileState {
+        self.slots.get(&index).map_or(TileState::Pending, |slot| slot.state)
     }
 
     /// Seconds from its first tile out to its end, or to now.
@@ -361,23 +374,21 @@ impl Job {
         if !self.hands_out_tiles() || !self.accepts(worker) {
             return None;
         }
-        let mut skipped = Vec::new();
-        let mut found = None;
-        while let Some(index) = self.pending.pop_front() {
-            if self.slots.get(index as usize).is_none_or(|slot| slot.state != TileState::Pending) {
-                continue;
-            }
-            if self.failures.get(&index).is_some_and(|failed| failed.iter().any(|(by, _)| *by == worker)) {
-                skipped.push(index);
-                continue;
-            }
-            found = self.lease_slot(index, worker);
-            break;
+        // Given-back tiles first, in the order they came back; those that failed on this worker stay for others.
+        self.returned.retain(|&index| self.slots.get(&index).is_some_and(|slot| slot.state == TileState::Pending));
+        let failed_here =
+            |index: &u32| self.failures.get(index).is_some_and(|failed| failed.iter().any(|(by, _)| *by == worker));
+        if let Some(position) = self.returned.iter().position(|index| !failed_here(index)) {
+            let index = self.returned.remove(position)?;
+            return self.lease_slot(index, worker);
         }
-        for index in skipped.into_iter().rev() {
-            self.pending.push_front(index);
+        // A tile never handed out cannot have failed; one restored done is skipped.
+        while let Some(index) = self.order.next() {
+            if self.tile_state(index) == TileState::Pending {
+                return self.lease_slot(index, worker);
+            }
         }
-        found
+        None
     }
 
     /// Whether `worker` may get tiles of this job: it has not failed too many of them.
@@ -387,8 +398,8 @@ impl Job {
 
     /// Marks a pending tile leased; returns it with its attempt number.
     fn lease_slot(&mut self, index: u32, worker: WorkerId) -> Option<(u32, u32, Tile)> {
-        let tile = *self.tiles.get(index as usize)?;
-        let slot = self.slots.get_mut(index as usize)?;
+        let tile = self.grid.tile(index)?;
+        let slot = self.slots.entry(index).or_insert(TileSlot { state: TileState::Pending, attempts: 0, holder: 0 });
         slot.state = TileState::Leased;
         slot.attempts += 1;
         slot.holder = worker;
@@ -401,10 +412,10 @@ impl Job {
 
     /// Give back: a leased tile goes back to the front of the queue, so it is redone before anything else.
     pub fn give_back(&mut self, index: u32) {
-        if let Some(slot) = self.slots.get_mut(index as usize) {
+        if let Some(slot) = self.slots.get_mut(&index) {
             if slot.state == TileState::Leased {
                 slot.state = TileState::Pending;
-                self.pending.push_front(index);
+                self.returned.push_front(index);
             }
         }
     }
@@ -427,16 +438,25 @@ impl Job {
         outcome: Result<(Bytes, u64), String>,
         lease_held: bool,
     ) -> Result<Delivery, String> {
-        let (Some(slot), Some(&tile)) = (self.slots.get(index as usize).copied(), self.tiles.get(index as usize))
-        else {
+        let Some(tile) = self.grid.tile(index) else {
             return Err(format!("job {} has no tile {index}", self.id));
         };
-        if attempt == 0 || attempt > slot.attempts {
+        if attempt == 0 {
             return Err("that attempt was never handed out".into());
         }
         if matches!(self.state, JobState::Cancelled | JobState::Failed) {
             return Ok(Delivery::Stopped);
         }
+        if self.state == JobState::Done {
+            // Its per-tile bookkeeping is gone (see `finish`): a late copy is only compared with the store's.
+            return match outcome {
+                Ok((samples, _)) if samples.len() == self.film.tile_bytes(&tile) => Ok(Delivery::AfterEnd(samples)),
+                Ok(_) | Err(_) => Ok(Delivery::Stopped),
+            };
+        }
+        let Some(slot) = self.slots.get(&index).copied().filter(|slot| attempt <= slot.attempts) else {
+            return Err("that attempt was never handed out".into());
+        };
         if !self.was_given(index, attempt, worker) {
             return Err("this worker does not hold that attempt".into());
         }
@@ -458,7 +478,7 @@ impl Job {
             return Ok(Delivery::Duplicate(self.film.compare(&tile, &samples)));
         }
         self.film.insert(&tile, &samples);
-        if let Some(slot) = self.slots.get_mut(index as usize) {
+        if let Some(slot) = self.slots.get_mut(&index) {
             slot.state = TileState::Done;
         }
         self.done += 1;
@@ -474,8 +494,7 @@ impl Job {
     /// Whether `worker` was given attempt `attempt` at tile `index`: its result for it is legitimate, however
     /// late.
     fn was_given(&self, index: u32, attempt: u32, worker: WorkerId) -> bool {
-        let latest =
-            self.slots.get(index as usize).is_some_and(|slot| slot.attempts == attempt && slot.holder == worker);
+        let latest = self.slots.get(&index).is_some_and(|slot| slot.attempts == attempt && slot.holder == worker);
         latest || self.ended.get(&(index, attempt)) == Some(&worker)
     }
 
@@ -492,6 +511,7 @@ impl Job {
         if lease_held {
             self.give_back(index);
         }
+        let reason = shortened(reason, MAX_REASON_BYTES);
         let failed = self.failures.entry(index).or_default();
         if !failed.iter().any(|(by, _)| *by == worker) {
             failed.push((worker, reason));
@@ -501,7 +521,7 @@ impl Job {
         let failed_here = self.worker_failures.entry(worker).or_insert(0);
         *failed_here += 1;
         let worker_shut_out = *failed_here == MAX_WORKER_FAILURES;
-        let done = self.slots.get(index as usize).is_some_and(|slot| slot.state == TileState::Done);
+        let done = self.tile_state(index) == TileState::Done;
         if workers_failed < MAX_TILE_FAILURES || done {
             return TileFailure { worker_shut_out, job_failed: None };
         }
@@ -549,7 +569,11 @@ impl Job {
     fn finish(&mut self, state: JobState) {
         self.state = state;
         self.finished = Some(Instant::now());
-        self.pending.clear();
+        self.returned.clear();
+        // Nothing is handed out any more: the per-tile bookkeeping goes too (late results find no slot and are
+        // told so, as for a cancelled job), and so does the order.
+        self.slots = HashMap::new();
+        self.order = CenterOut::new(TileGrid::new(0, 0, 1));
         // The scene cache keeps the scene for later jobs if it is worth keeping; a finished job needs none.
         self.scene = None;
         if state != JobState::Done {
@@ -564,13 +588,13 @@ impl Job {
 
     /// Puts back a tile finished before a restart; false (and nothing changed) if the record does not fit.
     fn restore_tile(&mut self, record: &TileRecord) -> bool {
-        let index = record.tile as usize;
-        let (Some(slot), Some(tile)) = (self.slots.get_mut(index), self.tiles.get(index)) else { return false };
-        if slot.state == TileState::Done || record.samples.len() != self.film.tile_bytes(tile) {
+        let index = record.tile;
+        let Some(tile) = self.grid.tile(index) else { return false };
+        if self.tile_state(index) == TileState::Done || record.samples.len() != self.film.tile_bytes(&tile) {
             return false;
         }
-        self.film.insert(tile, &record.samples);
-        slot.state = TileState::Done;
+        self.film.insert(&tile, &record.samples);
+        self.slots.insert(index, TileSlot { state: TileState::Done, attempts: 0, holder: 0 });
         self.done += 1;
         self.rays += record.rays;
         true
@@ -608,6 +632,20 @@ impl Job {
     /// A tile's rectangle, for tests.
     #[cfg(test)]
     pub fn tile(&self, index: u32) -> Option<Tile> {
-        self.tiles.get(index as usize).copied()
+        self.grid.tile(index)
     }
+}
+
+/// `text` cut to at most `limit` bytes at a character boundary, marked as cut.
+fn shortened(mut text: String, limit: usize) -> String {
+    if text.len() <= limit {
+        return text;
+    }
+    let mut end = limit;
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    text.truncate(end);
+    text.push_str("...");
+    text
 }

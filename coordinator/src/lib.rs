@@ -10,7 +10,8 @@
 //! - `farm/`: the scheduling: admitting and queueing jobs, the job queue in priority order, leases, the joined
 //!   workers, taking results, encoding the finished image, resuming after a restart.
 //! - `jobs.rs`: a job and every change of its state; `film.rs`: its finished tiles as the image file's samples;
-//!   `tile_order.rs`: centre-first tile order.
+//!   `tile_grid.rs`: its tiles, each computed from its index; `tile_order.rs`: centre-first tile order, as a
+//!   merge that stores nothing per tile.
 //! - `store/`: the job store behind `--data-dir` (SQLite) and its group commits.
 //! - `ids.rs`: the ids and states everything shares; `config.rs`: the tunables; `error.rs`: errors with
 //!   their gRPC codes; `stats.rs`: counters; `metrics.rs`: the Prometheus endpoint (`--metrics`).
@@ -30,6 +31,7 @@ mod rpc;
 mod scenes;
 mod stats;
 mod store;
+mod tile_grid;
 mod tile_order;
 
 pub use config::CoordinatorConfig;

@@ -38,6 +38,8 @@ pub struct Limits {
     /// The largest gRPC message the coordinator decodes or encodes: bulk data moves in chunks of
     /// [`farm_proto::CHUNK_BYTES`] and the largest tile result is 3 MiB, so nothing legitimate comes near it.
     pub max_message_bytes: usize,
+    /// The longest job label: every listing carries every label, so its page size and memory grow with them.
+    pub max_label_bytes: usize,
 }
 
 impl Limits {
@@ -59,12 +61,24 @@ impl Limits {
     pub const MIN_MESSAGE_BYTES: usize = (3 << 20) + (64 << 10);
     /// The largest tile side: a 512 x 512 tile of floats (3 MiB) still fits in one gRPC message.
     pub const MAX_TILE_SIZE: u32 = 512;
+    /// 1 KiB: a scene path as a user types it, several times over.
+    pub const DEFAULT_MAX_LABEL_BYTES: usize = 1024;
+    /// The most jobs on one page of `ListJobs`: a few hundred KiB with labels of typical length; the page is
+    /// cut shorter if its statuses would pass half of `--max-message-bytes`.
+    pub const LIST_PAGE_JOBS: usize = 500;
 
     /// Refuses a job spec for anything it says on its own, before any of its upload is read: overrides out of
     /// range, a tile too large for one message, declared files beyond the limits, and file names no bundle may
     /// have.
     pub fn check_spec(&self, spec: &JobSpec) -> Result<(), FarmError> {
         self.check_overrides(spec)?;
+        if spec.label.len() > self.max_label_bytes {
+            return Err(FarmError::Limit(format!(
+                "the job label is {} bytes, more than --max-label-bytes ({})",
+                spec.label.len(),
+                self.max_label_bytes
+            )));
+        }
         if spec.tile_size > Self::MAX_TILE_SIZE {
             return Err(FarmError::Upload(format!(
                 "tile size {} is more than {} (a tile's result must fit in one message)",
@@ -148,6 +162,21 @@ impl Limits {
         self.check_depth(settings.max_depth)
     }
 
+    /// Refuses a job of more tiles than a tile index can number (`u32`): possible only with a `--max-pixels`
+    /// above 2^32 and tiny tiles.
+    pub fn check_tiles(&self, settings: &RenderSettings, tile_size: u32) -> Result<(), FarmError> {
+        let tiles = crate::tile_grid::TileGrid::new(settings.width, settings.height, tile_size).count();
+        if tiles > u64::from(u32::MAX) {
+            return Err(FarmError::Limit(format!(
+                "a {}x{} image in tiles of {tile_size} has {tiles} tiles, more than {}; use larger tiles",
+                settings.width,
+                settings.height,
+                u32::MAX
+            )));
+        }
+        Ok(())
+    }
+
     /// Refuses one more job when `unfinished` jobs are already queued, running or encoding (or admitted and on
     /// their way).
     pub fn check_queue(&self, unfinished: usize) -> Result<(), FarmError> {
@@ -224,6 +253,7 @@ impl Default for Limits {
             max_depth: Self::DEFAULT_MAX_DEPTH,
             max_queued_jobs: Self::DEFAULT_MAX_QUEUED_JOBS,
             max_message_bytes: Self::DEFAULT_MAX_MESSAGE_BYTES,
+            max_label_bytes: Self::DEFAULT_MAX_LABEL_BYTES,
         }
     }
 }

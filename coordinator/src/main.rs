@@ -43,6 +43,15 @@ struct Cli {
     #[arg(long, default_value_t = CoordinatorConfig::default().keep_results as u64)]
     #[arg(value_parser = clap::value_parser!(u64).range(1..))]
     keep_results: u64,
+    /// Finished jobs kept (in memory, and in --data-dir with their image files); the oldest beyond it are
+    /// forgotten as new jobs come in, as `farm delete` forgets one.
+    #[arg(long, default_value_t = CoordinatorConfig::DEFAULT_KEEP_JOBS as u64)]
+    #[arg(value_parser = clap::value_parser!(u64).range(1..=1 << 24))]
+    keep_jobs: u64,
+    /// Bytes the job store's data may take in --data-dir before new submissions are refused.
+    #[arg(long, default_value_t = CoordinatorConfig::DEFAULT_MAX_DATA_BYTES)]
+    #[arg(value_parser = clap::value_parser!(u64).range(1..))]
+    max_data_bytes: u64,
     #[command(flatten)]
     security: SecurityArgs,
     /// Serve Prometheus metrics at http://ADDR/metrics (port 0 picks one; the address is printed).
@@ -110,6 +119,10 @@ struct LimitFlags {
     #[arg(long, default_value_t = Limits::DEFAULT_MAX_MESSAGE_BYTES as u64)]
     #[arg(value_parser = clap::value_parser!(u64).range(Limits::MIN_MESSAGE_BYTES as u64..=1 << 30))]
     max_message_bytes: u64,
+    /// The longest job label, in bytes.
+    #[arg(long, default_value_t = Limits::DEFAULT_MAX_LABEL_BYTES as u64)]
+    #[arg(value_parser = clap::value_parser!(u64).range(1..=1 << 16))]
+    max_label_bytes: u64,
 }
 
 impl LimitFlags {
@@ -124,6 +137,7 @@ impl LimitFlags {
             max_depth: self.max_depth,
             max_queued_jobs: size(self.max_queued_jobs),
             max_message_bytes: size(self.max_message_bytes),
+            max_label_bytes: size(self.max_label_bytes),
         }
     }
 }
@@ -146,6 +160,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         default_tile_size: cli.tile_size,
         data_dir: cli.data_dir.clone(),
         keep_results: cli.keep_results as usize,
+        keep_jobs: cli.keep_jobs as usize,
+        max_data_bytes: cli.max_data_bytes,
         limits: cli.limits.limits(),
         ..CoordinatorConfig::with_lease_timeout(Duration::from_millis(cli.lease_timeout_ms))
     };

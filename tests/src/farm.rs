@@ -290,7 +290,7 @@ impl TestFarm {
     pub fn farm_command(&self, args: &[&str]) -> Command {
         let mut command = Command::new(binary("farm"));
         command.args(args).env("FARM_COORDINATOR", &self.url).env_remove("FARM_TOKEN").env_remove("FARM_TLS_CA");
-        let farm_commands = ["submit", "jobs", "watch", "fetch", "cancel"];
+        let farm_commands = ["submit", "jobs", "watch", "fetch", "cancel", "delete"];
         if args.first().is_some_and(|command| farm_commands.contains(command)) {
             command.args(self.security_args());
         }

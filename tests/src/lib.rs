@@ -6,6 +6,7 @@
 //!   and whose log is shown when it does.
 //! - [`farm`]: a coordinator on an ephemeral loopback port with workers, and the `farm` client against it,
 //!   with or without a token and TLS.
+//! - [`memory`]: a process's peak memory, and an address-space limit put on it.
 //! - [`metrics`]: scraping a coordinator's Prometheus metrics over TCP.
 //! - [`rpc`]: reading a live coordinator's jobs and counters over gRPC, and waiting for a condition.
 //! - [`scenes`]: the scenes the tests render, and `farm render`'s images of them to compare against.
@@ -14,6 +15,7 @@
 
 pub mod bins;
 pub mod farm;
+pub mod memory;
 pub mod metrics;
 pub mod process;
 pub mod rpc;

@@ -21,16 +21,27 @@ pub fn list(url: &str) -> ListJobsResponse {
     list_with(&Dial::plain(url))
 }
 
-/// The jobs, workers and counters of a coordinator that may want a token or TLS.
+/// The jobs (every page), workers and counters of a coordinator that may want a token or TLS.
 pub fn list_with(dial: &Dial) -> ListJobsResponse {
     block_on(async {
         let url = &dial.url;
         let channel = dial.connect().await.unwrap_or_else(|error| panic!("connecting to {url}: {error}"));
-        FarmClient::new(channel)
-            .list_jobs(ListJobsRequest {})
-            .await
-            .unwrap_or_else(|status| panic!("listing jobs: {status}"))
-            .into_inner()
+        let mut client = FarmClient::new(channel);
+        let mut jobs = Vec::new();
+        let mut after_job_id = 0;
+        loop {
+            let mut page = client
+                .list_jobs(ListJobsRequest { after_job_id, max_jobs: 0 })
+                .await
+                .unwrap_or_else(|status| panic!("listing jobs: {status}"))
+                .into_inner();
+            jobs.append(&mut page.jobs);
+            if page.next_after_job_id <= after_job_id {
+                page.jobs = jobs;
+                return page;
+            }
+            after_job_id = page.next_after_job_id;
+        }
     })
 }
 

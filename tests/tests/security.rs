@@ -84,7 +84,7 @@ fn calls_without_or_with_a_wrong_token_are_unauthenticated_on_both_services() {
         let dial = Dial { url: farm.url.clone(), token: token.map(|text| Token::new(text).unwrap()), tls_ca: None };
         let (farm_call, worker_join, worker_lease) = block_on(async {
             let channel = dial.connect().await.unwrap_or_else(|error| panic!("{error}"));
-            let farm_call = FarmClient::new(channel.clone()).list_jobs(ListJobsRequest {}).await.map(|_| ());
+            let farm_call = FarmClient::new(channel.clone()).list_jobs(ListJobsRequest::default()).await.map(|_| ());
             let mut worker = WorkerClient::new(channel);
             let join = JoinRequest { name: "intruder".into(), ..JoinRequest::default() };
             let worker_join = worker.join(join).await.map(|_| ());

@@ -1,16 +1,28 @@
-//! `farm jobs`, `farm watch` and `farm cancel`.
+//! `farm jobs`, `farm watch`, `farm cancel` and `farm delete`.
 
 use farm_proto::dial::Dial;
-use farm_proto::pb::{CancelRequest, JobState, JobStatus, ListJobsRequest, ListJobsResponse};
+use farm_proto::pb::{CancelRequest, DeleteJobRequest, JobState, JobStatus, ListJobsRequest, ListJobsResponse};
 
 use super::connect::{connect, status_error};
 use super::job_ref::JobRef;
 use super::progress::follow;
 
-/// The coordinator's jobs and counters.
+/// The coordinator's jobs, every page of them, with the workers and counters of the last page.
 pub async fn list(coordinator: &Dial) -> anyhow::Result<ListJobsResponse> {
     let mut client = connect(coordinator).await?;
-    Ok(client.list_jobs(ListJobsRequest {}).await.map_err(status_error)?.into_inner())
+    let mut jobs = Vec::new();
+    let mut after_job_id = 0;
+    loop {
+        let request = ListJobsRequest { after_job_id, max_jobs: 0 };
+        let mut page = client.list_jobs(request).await.map_err(status_error)?.into_inner();
+        jobs.append(&mut page.jobs);
+        // A page that does not move on would loop forever: only a later id continues.
+        if page.next_after_job_id <= after_job_id {
+            page.jobs = jobs;
+            return Ok(page);
+        }
+        after_job_id = page.next_after_job_id;
+    }
 }
 
 /// The listing as `farm jobs` prints it: a table, then the counters on one line.
@@ -78,6 +90,14 @@ pub async fn cancel(coordinator: &Dial, job: JobRef) -> anyhow::Result<JobState>
     let mut client = connect(coordinator).await?;
     let request = CancelRequest { job_id: job.id, coordinator_instance: job.instance };
     let response = client.cancel(request).await.map_err(status_error)?.into_inner();
+    Ok(response.state())
+}
+
+/// Deletes a finished job; returns the state it had finished in.
+pub async fn delete(coordinator: &Dial, job: JobRef) -> anyhow::Result<JobState> {
+    let mut client = connect(coordinator).await?;
+    let request = DeleteJobRequest { job_id: job.id, coordinator_instance: job.instance };
+    let response = client.delete_job(request).await.map_err(status_error)?.into_inner();
     Ok(response.state())
 }
 

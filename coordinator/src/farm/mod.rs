@@ -5,6 +5,7 @@
 //! - this file: the farm's state, its life (stop, close), and what clients ask about jobs: cancel, status,
 //!   the listing, a finished job's file, a prepared scene;
 //! - [`submit`]: admitting a submission and queueing its job;
+//! - [`delete`]: forgetting finished jobs, one by `farm delete`, the oldest beyond `--keep-jobs`;
 //! - [`dispatch`]: the worker side: joining and leaving, leases, results, heartbeats and the expiry sweep;
 //! - [`encode`]: a finished job's image file, made off the lock, and how many are kept in memory;
 //! - [`resume`]: a farm opened from its store, resuming the unfinished jobs;
@@ -16,6 +17,7 @@
 //! run on blocking threads with the lock released, and so do the store's commits (see [`store`](crate::store)):
 //! a call waits for its commit after releasing the lock.
 
+pub mod delete;
 pub mod dispatch;
 pub mod encode;
 pub mod leases;
@@ -81,11 +83,13 @@ pub struct Farm {
     stopping: AtomicBool,
 }
 
-/// Every job and worker, for `farm jobs`.
+/// A page of jobs and every worker, for `farm jobs`.
 #[derive(Debug, Clone)]
 pub struct Listing {
-    /// Every job since the coordinator started, by id.
+    /// The page's jobs, by id.
     pub jobs: Vec<JobSummary>,
+    /// Whether jobs with later ids follow the page.
+    pub more: bool,
     /// The joined workers, by id.
     pub workers: Vec<WorkerSummary>,
     /// The coordinator instance the job ids belong to.
@@ -239,11 +243,12 @@ impl Farm {
         Ok(job.summary(active))
     }
 
-    /// Every job and worker.
-    pub fn list(&self) -> Listing {
+    /// Up to `max_jobs` jobs with ids after `after`, and every worker.
+    pub fn list(&self, after: JobId, max_jobs: usize) -> Listing {
         let state = self.lock();
         let active = state.leases.workers_per_job();
-        let jobs = state.jobs.iter().map(|job| job.summary(active.get(&job.id()).copied().unwrap_or(0))).collect();
+        let (page, more) = state.jobs.page(after, max_jobs);
+        let jobs = page.into_iter().map(|job| job.summary(active.get(&job.id()).copied().unwrap_or(0))).collect();
         let mut workers: Vec<WorkerSummary> = state
             .workers
             .iter()
@@ -256,7 +261,7 @@ impl Farm {
             })
             .collect();
         workers.sort_by_key(|worker| worker.id);
-        Listing { jobs, workers, instance: self.instance(), durable: self.durable() }
+        Listing { jobs, more, workers, instance: self.instance(), durable: self.durable() }
     }
 
     /// The jobs by state, the leases and the workers, for the metrics.

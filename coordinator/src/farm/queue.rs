@@ -73,6 +73,26 @@ impl JobQueue {
         self.refile(id);
     }
 
+    /// Takes job `id` out (a finished job being forgotten); its id is never given again.
+    pub fn remove(&mut self, id: JobId) -> Option<Job> {
+        let job = self.jobs.remove(&id)?;
+        self.runnable.remove(&(Reverse(job.request().priority), id));
+        Some(job)
+    }
+
+    /// The ids of the finished jobs, oldest first.
+    pub fn finished_ids(&self) -> Vec<JobId> {
+        self.jobs.values().filter(|job| job.state().is_finished()).map(Job::id).collect()
+    }
+
+    /// Up to `max` jobs with ids after `after`, by id, and whether more follow.
+    pub fn page(&self, after: JobId, max: usize) -> (Vec<&Job>, bool) {
+        let mut jobs = self.jobs.range(after.saturating_add(1)..).map(|(_, job)| job);
+        let page: Vec<&Job> = jobs.by_ref().take(max).collect();
+        let more = jobs.next().is_some();
+        (page, more)
+    }
+
     /// Changes job `id` by `change` (one of the job's own transitions), and files it again in the order.
     pub fn update<R>(&mut self, id: JobId, change: impl FnOnce(&mut Job) -> R) -> Option<R> {
         let job = self.jobs.get_mut(&id)?;

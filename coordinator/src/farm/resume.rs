@@ -28,6 +28,7 @@ impl Farm {
         let stored = store.jobs()?;
         let farm = Farm::with_store(config, store);
         farm.restore(stored);
+        farm.forget_beyond_cap();
         Ok(farm)
     }
 

@@ -66,8 +66,17 @@ impl Drop for Admission {
 
 impl Farm {
     /// Takes a place in the queue for a submission, refused when `--max-queued-jobs` jobs are unfinished (or
-    /// admitted): checked before the upload is read, so a full queue costs nothing.
+    /// admitted), or the store holds more than `--max-data-bytes`: checked before the upload is read, so a
+    /// full queue costs nothing.
     pub fn admit(self: &Arc<Self>) -> Result<Admission, FarmError> {
+        let stored = self.store.data_bytes()?;
+        if stored > self.config.max_data_bytes {
+            return Err(FarmError::Limit(format!(
+                "the job store holds {stored} bytes, more than --max-data-bytes ({}); delete finished jobs \
+                 with `farm delete JOB` (or ask the operator for a lower --keep-jobs)",
+                self.config.max_data_bytes
+            )));
+        }
         self.lock().jobs.reserve(&self.config.limits)?;
         Ok(Admission { farm: Arc::clone(self), held: true })
     }
@@ -88,6 +97,7 @@ impl Farm {
         let (scene, scene_cached) = self.prepared_scene(key, Arc::clone(&bundle)).await?;
         let settings = self.config.limits.job_settings(&order.overrides, &scene.base_settings)?;
         let tile_size = order.tile_size.unwrap_or(self.config.default_tile_size);
+        self.config.limits.check_tiles(&settings, tile_size)?;
         let request = JobRequest {
             label: if order.label.is_empty() { bundle.scene_name.clone() } else { order.label },
             priority: order.priority,
@@ -125,6 +135,7 @@ impl Farm {
         admission.held = false;
         state.workers.announce_work();
         drop(state);
+        self.forget_beyond_cap();
         self.notify_changed();
         Ok(Submitted { id, summary, warnings, scene_cached, instance: self.instance() })
     }

@@ -1,12 +1,12 @@
-//! The `Farm` gRPC service for clients: submit, watch, fetch, list, cancel.
+//! The `Farm` gRPC service for clients: submit, watch, fetch, list, cancel, delete.
 
 use std::sync::Arc;
 use std::time::Duration;
 
 use farm_proto::pb::farm_server::Farm as FarmApi;
 use farm_proto::pb::{
-    CancelRequest, CancelResponse, FetchRequest, JobState as WireState, JobStatus, ListJobsRequest, ListJobsResponse,
-    ResultChunk, SubmitRequest, SubmitResponse, WatchRequest,
+    CancelRequest, CancelResponse, DeleteJobRequest, DeleteJobResponse, FetchRequest, JobState as WireState, JobStatus,
+    ListJobsRequest, ListJobsResponse, ResultChunk, SubmitRequest, SubmitResponse, WatchRequest,
 };
 use farm_proto::CHUNK_BYTES;
 use tokio::sync::mpsc;
@@ -16,6 +16,7 @@ use tonic::{Request, Response, Status, Streaming};
 use super::upload::receive;
 use super::wire::{job_status, listing, submit_response, wire_state};
 use crate::farm::Farm;
+use crate::limits::Limits;
 
 /// How often a watcher is sent progress while nothing but tile counts changes.
 const WATCH_INTERVAL: Duration = Duration::from_millis(250);
@@ -105,8 +106,16 @@ impl FarmApi for ClientService {
         Ok(Response::new(tokio_stream::iter(chunks)))
     }
 
-    async fn list_jobs(&self, _request: Request<ListJobsRequest>) -> Result<Response<ListJobsResponse>, Status> {
-        Ok(Response::new(listing(self.farm.list(), &self.farm.counters)))
+    async fn list_jobs(&self, request: Request<ListJobsRequest>) -> Result<Response<ListJobsResponse>, Status> {
+        let request = request.into_inner();
+        let max_jobs = match request.max_jobs as usize {
+            0 => Limits::LIST_PAGE_JOBS,
+            asked => asked.min(Limits::LIST_PAGE_JOBS),
+        };
+        let page = self.farm.list(request.after_job_id, max_jobs);
+        // Half the message for the jobs leaves the rest for the workers and the counters.
+        let job_bytes = self.farm.config.limits.max_message_bytes / 2;
+        Ok(Response::new(listing(page, &self.farm.counters, job_bytes)))
     }
 
     async fn cancel(&self, request: Request<CancelRequest>) -> Result<Response<CancelResponse>, Status> {
@@ -114,6 +123,13 @@ impl FarmApi for ClientService {
         self.farm.check_instance(request.job_id, request.coordinator_instance)?;
         let state = self.farm.cancel(request.job_id)?;
         Ok(Response::new(CancelResponse { state: wire_state(state).into() }))
+    }
+
+    async fn delete_job(&self, request: Request<DeleteJobRequest>) -> Result<Response<DeleteJobResponse>, Status> {
+        let request = request.into_inner();
+        self.farm.check_instance(request.job_id, request.coordinator_instance)?;
+        let state = self.farm.delete(request.job_id).await?;
+        Ok(Response::new(DeleteJobResponse { state: wire_state(state).into() }))
     }
 }
 

@@ -6,6 +6,7 @@ use farm_proto::pb::{
     worker_event, FarmStats, JobInfo, JobRevoked, JobState as WireState, JobStatus, LeaseRef, LeaseResponse,
     ListJobsResponse, SubmitResponse, TileLease, TileResult, WorkAvailable, WorkerEvent, WorkerStatus,
 };
+use prost::Message;
 use tonic::Status;
 
 use crate::farm::dispatch::{Grant, TileReport};
@@ -64,8 +65,24 @@ pub fn submit_response(submitted: Submitted) -> SubmitResponse {
     }
 }
 
-/// Every job, every worker and the counters, for `farm jobs`.
-pub fn listing(listing: Listing, counters: &FarmCounters) -> ListJobsResponse {
+/// A page of jobs, every worker and the counters, for `farm jobs`; the page is cut short before its job statuses
+/// pass `job_bytes` encoded (but holds at least one), so the answer always fits in a message.
+pub fn listing(listing: Listing, counters: &FarmCounters, job_bytes: usize) -> ListJobsResponse {
+    let mut jobs = Vec::new();
+    let mut bytes = 0;
+    let mut cut = false;
+    for summary in listing.jobs {
+        let status = job_status(summary);
+        // The field's tag and length prefix come on top of the message.
+        let size = status.encoded_len() + 16;
+        if !jobs.is_empty() && bytes + size > job_bytes {
+            cut = true;
+            break;
+        }
+        bytes += size;
+        jobs.push(status);
+    }
+    let next_after_job_id = if cut || listing.more { jobs.last().map_or(0, |last: &JobStatus| last.job_id) } else { 0 };
     let workers: Vec<WorkerStatus> = listing
         .workers
         .into_iter()
@@ -78,11 +95,12 @@ pub fn listing(listing: Listing, counters: &FarmCounters) -> ListJobsResponse {
         })
         .collect();
     ListJobsResponse {
-        jobs: listing.jobs.into_iter().map(job_status).collect(),
+        jobs,
         stats: Some(farm_stats(counters, workers.len())),
         workers,
         coordinator_instance: listing.instance,
         jobs_survive_restart: listing.durable,
+        next_after_job_id,
     }
 }
 

@@ -11,7 +11,7 @@
 //! - [`committer`]: the writer thread and its group commits.
 //!
 //! The trait is small on purpose: a server database (several coordinators sharing one store) implements the
-//! same six methods.
+//! same seven methods.
 
 pub mod committer;
 pub mod sqlite;
@@ -131,6 +131,12 @@ pub enum Change {
         /// The encoded file.
         file: Bytes,
     },
+    /// A finished job forgotten (`farm delete`, `--keep-jobs`): its row, tiles and image file, and its bundle
+    /// once no other job was submitted with it.
+    Delete {
+        /// The job.
+        job: JobId,
+    },
 }
 
 /// Where the coordinator's state survives it.
@@ -151,6 +157,8 @@ pub trait JobStore: Send + Sync + Debug {
     fn result(&self, job: JobId) -> Result<Option<Vec<u8>>, StoreError>;
     /// A finished tile's samples, while its job has no image file yet.
     fn tile(&self, job: JobId, tile: u32) -> Result<Option<Vec<u8>>, StoreError>;
+    /// The bytes the store's data takes on disk, against `--max-data-bytes`.
+    fn data_bytes(&self) -> Result<u64, StoreError>;
 }
 
 /// A new instance id, from the standard library's per-process random hash keys (seeded by the operating system)
@@ -211,5 +219,9 @@ impl JobStore for NullStore {
 
     fn tile(&self, _job: JobId, _tile: u32) -> Result<Option<Vec<u8>>, StoreError> {
         Ok(None)
+    }
+
+    fn data_bytes(&self) -> Result<u64, StoreError> {
+        Ok(0)
     }
 }

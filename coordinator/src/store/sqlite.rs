@@ -76,6 +76,8 @@ impl SqliteStore {
         let version: i64 = writer.query_row("PRAGMA user_version", [], |row| row.get(0)).map_err(open_error)?;
         match version {
             0 => {
+                // Before the first table: only then can SQLite give deleted jobs' pages back to the file system.
+                writer.execute_batch("PRAGMA auto_vacuum = INCREMENTAL").map_err(open_error)?;
                 writer.execute_batch(SCHEMA).map_err(open_error)?;
                 writer.execute_batch(&format!("PRAGMA user_version = {SCHEMA_VERSION}")).map_err(open_error)?;
             }
@@ -193,6 +195,7 @@ impl JobStore for SqliteStore {
                         transaction.prepare_cached("DELETE FROM tiles WHERE job = ?1")?.execute([*job as i64])?;
                     }
                 }
+                Change::Delete { job } => delete_job(&transaction, *job)?,
                 Change::Result { job, file } => {
                     transaction
                         .prepare_cached("INSERT OR REPLACE INTO results (job, file) VALUES (?1, ?2)")?
@@ -205,6 +208,10 @@ impl JobStore for SqliteStore {
             }
         }
         transaction.commit()?;
+        if changes.iter().any(|change| matches!(change, Change::Delete { .. })) {
+            // Gives the freed pages back (a database made before auto_vacuum keeps them for later rows instead).
+            connection.execute_batch("PRAGMA incremental_vacuum")?;
+        }
         Ok(())
     }
 
@@ -287,6 +294,17 @@ impl JobStore for SqliteStore {
             .optional()?)
     }
 
+    fn data_bytes(&self) -> Result<u64, StoreError> {
+        let connection = Self::locked(&self.reader);
+        let used: i64 = connection.query_row(
+            "SELECT (page_count - freelist_count) * page_size FROM pragma_page_count, pragma_freelist_count, \
+             pragma_page_size",
+            [],
+            |row| row.get(0),
+        )?;
+        Ok(used.max(0) as u64)
+    }
+
     fn tile(&self, job: JobId, tile: u32) -> Result<Option<Vec<u8>>, StoreError> {
         let connection = Self::locked(&self.reader);
         Ok(connection
@@ -295,6 +313,26 @@ impl JobStore for SqliteStore {
             })
             .optional()?)
     }
+}
+
+/// Deletes a finished job's rows, and its bundle once no other job refers to it.
+fn delete_job(transaction: &rusqlite::Transaction<'_>, job: JobId) -> Result<(), StoreError> {
+    for table in ["DELETE FROM tiles WHERE job = ?1", "DELETE FROM results WHERE job = ?1"] {
+        transaction.prepare_cached(table)?.execute([job as i64])?;
+    }
+    let bundle: Option<Vec<u8>> = transaction
+        .prepare_cached("DELETE FROM jobs WHERE id = ?1 RETURNING bundle")?
+        .query_row([job as i64], |row| row.get(0))
+        .optional()?;
+    let Some(bundle) = bundle else { return Ok(()) };
+    let used: bool = transaction
+        .prepare_cached("SELECT EXISTS (SELECT 1 FROM jobs WHERE bundle = ?1)")?
+        .query_row([&bundle], |row| row.get(0))?;
+    if !used {
+        transaction.prepare_cached("DELETE FROM bundle_files WHERE hash = ?1")?.execute([&bundle])?;
+        transaction.prepare_cached("DELETE FROM bundles WHERE hash = ?1")?.execute([&bundle])?;
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -1,0 +1,223 @@
+//! What a job costs the coordinator, and that nothing it keeps grows forever: a job of tens of millions of tiles
+//! is taken under a container-sized address-space limit and costs nothing until its tiles are handed out;
+//! finished jobs can be deleted, and the number kept is capped; and the farm goes on rendering other jobs byte
+//! for byte as `farm render` does.
+
+use std::time::Duration;
+
+use farm_proto::pb::farm_client::FarmClient;
+use farm_proto::pb::{
+    submit_request::Part, FileChunk, FileEntry, JobSpec, JobState, ListJobsRequest, SubmitRequest, SubmitResponse,
+};
+use farm_tests::farm::{assert_success, TestFarm};
+use farm_tests::memory::{limit_address_space, peak_resident_bytes};
+use farm_tests::rpc::{block_on, channel};
+use farm_tests::scenes::{quick_scene, reference_png};
+use tonic::{Code, Status};
+
+/// Long enough for any of these jobs on a loaded two-core machine.
+const JOB_TIMEOUT: Duration = Duration::from_secs(180);
+
+/// Submits the quick scene with `args`, waits for its image, and checks it is `farm render`'s.
+fn render_quick_scene(farm: &TestFarm, name: &str, args: &[&str]) {
+    let scene = quick_scene().display().to_string();
+    let output = farm.dir.join(&format!("{name}.png"));
+    let mut submit = vec!["submit", &scene, "-o"];
+    let output_arg = output.display().to_string();
+    submit.push(&output_arg);
+    submit.extend_from_slice(args);
+    assert_success(&farm.farm(&submit), name);
+    let image = std::fs::read(&output).unwrap_or_else(|error| panic!("reading {}: {error}", output.display()));
+    assert!(image == reference_png(Some(quick_scene()), &[]), "{name}: the farm's image differs from farm render's");
+}
+
+/// `farm submit --detach` of the quick scene with `args`; returns the job's id.
+fn submit_detached(farm: &TestFarm, args: &[&str]) -> u64 {
+    let scene = quick_scene().display().to_string();
+    let output = farm.dir.join("detached.png").display().to_string();
+    let mut submit = vec!["submit", scene.as_str(), "--detach", "-o", output.as_str()];
+    submit.extend_from_slice(args);
+    let submitted = farm.farm(&submit);
+    assert_success(&submitted, "farm submit --detach");
+    let reference = String::from_utf8_lossy(&submitted.stdout).trim().to_owned();
+    let id = reference.split('@').next().unwrap_or_default();
+    id.parse().unwrap_or_else(|error| panic!("farm submit printed {reference:?}: {error}"))
+}
+
+/// 8192 x 8192 in tiles of one pixel is 67 million tiles: laid out up front (36 bytes a tile, sorted), it
+/// needed more than a 2 GiB address space and aborted the coordinator, losing every job it held.
+#[test]
+fn a_job_of_67_million_tiles_costs_nothing_until_its_tiles_are_handed_out() {
+    let mut farm = TestFarm::start("bounded-grid", 5_000);
+    let pid = farm.coordinator_pid();
+    limit_address_space(pid, 2 << 30);
+    let huge = submit_detached(&farm, &["--width", "8192", "--height", "8192", "--tile", "1"]);
+    let listing = farm.list();
+    let job = listing.jobs.iter().find(|job| job.job_id == huge).unwrap_or_else(|| panic!("{listing:?}"));
+    assert_eq!(job.tiles_total, 8192 * 8192);
+    assert_eq!(job.state(), JobState::Queued);
+    let queued_peak = peak_resident_bytes(pid);
+    assert!(queued_peak < 128 << 20, "the queued job made a peak of {queued_peak} bytes");
+
+    // Its tiles are handed out centre first, and a later job of higher priority renders byte for byte.
+    farm.add_worker(2);
+    farm.wait_for("tiles of the huge job", JOB_TIMEOUT, |listing| {
+        listing.jobs.iter().any(|job| job.job_id == huge && job.tiles_done >= 1000)
+    });
+    render_quick_scene(&farm, "after-huge", &["--priority", "1"]);
+    assert_success(&farm.farm(&["cancel", &huge.to_string()]), "farm cancel");
+    let peak = peak_resident_bytes(pid);
+    // The film of the huge job (8192 x 8192 x 3 bytes, 192 MiB) is allocated at its first tile, untouched pages
+    // cost nothing; the tiles handed out cost their leases.
+    assert!(peak < 512 << 20, "peak {peak} bytes");
+    eprintln!("coordinator peak RSS: {queued_peak} bytes with the job queued, {peak} bytes after");
+}
+
+/// `farm ARGS`, expected to fail: its stderr.
+fn refused(farm: &TestFarm, args: &[&str]) -> String {
+    let output = farm.farm(args);
+    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
+    assert_eq!(output.status.code(), Some(1), "farm {args:?} should fail: {stderr}");
+    assert!(stderr.starts_with("farm: ") && stderr.lines().count() == 1, "one line: {stderr}");
+    stderr
+}
+
+/// The ids `farm jobs` lists.
+fn listed_ids(farm: &TestFarm) -> Vec<u64> {
+    farm.list().jobs.iter().map(|job| job.job_id).collect()
+}
+
+/// Finished jobs were never freed and could not be deleted; a restart laid every old job out again.
+#[test]
+fn finished_jobs_are_deleted_on_request_and_beyond_the_cap_and_stay_gone_after_a_restart() {
+    let data = farm_tests::temp::TempDir::new("bounded-delete-data");
+    let data_dir = data.path().display().to_string();
+    let listen = format!("127.0.0.1:{}", farm_tests::farm::free_port());
+    let args = ["--data-dir", data_dir.as_str(), "--keep-jobs", "2"];
+    let mut farm = TestFarm::start_on("bounded-delete", 5_000, &listen, Default::default(), &args);
+
+    // No worker yet: the jobs stay queued until cancelled.
+    let first = submit_detached(&farm, &[]);
+    let message = refused(&farm, &["delete", &first.to_string()]);
+    assert!(message.contains(&format!("job {first} is queued; cancel it first")), "{message}");
+    assert_success(&farm.farm(&["cancel", &first.to_string()]), "farm cancel");
+    let deleted = farm.farm(&["delete", &first.to_string()]);
+    assert_success(&deleted, "farm delete");
+    assert_eq!(String::from_utf8_lossy(&deleted.stdout).trim(), format!("job {first} deleted (cancelled)"));
+    assert!(!listed_ids(&farm).contains(&first));
+    let message = refused(&farm, &["delete", &first.to_string()]);
+    assert!(message.contains(&format!("no job {first}")), "{message}");
+
+    // Three cancelled jobs, then a fourth submission: only the newest two finished ones are kept.
+    let cancelled: Vec<u64> = (0..3)
+        .map(|_| {
+            let id = submit_detached(&farm, &["--width", "2048", "--height", "2048", "--tile", "1"]);
+            assert_success(&farm.farm(&["cancel", &id.to_string()]), "farm cancel");
+            id
+        })
+        .collect();
+    let last = submit_detached(&farm, &[]);
+    assert_eq!(listed_ids(&farm), [cancelled[1], cancelled[2], last], "the oldest finished job is forgotten");
+    let message = refused(&farm, &["fetch", &cancelled[0].to_string(), "-o", "unused.png"]);
+    assert!(message.contains(&format!("no job {}", cancelled[0])), "{message}");
+
+    // A restart reads back only what is kept, without laying out the cancelled jobs' 4 million tiles each.
+    assert!(farm.terminate_coordinator(JOB_TIMEOUT).is_some_and(|status| status.success()));
+    farm.restart_coordinator();
+    assert_eq!(listed_ids(&farm), [cancelled[1], cancelled[2], last]);
+    let restarted_peak = peak_resident_bytes(farm.coordinator_pid());
+    assert!(restarted_peak < 128 << 20, "the restarted coordinator peaked at {restarted_peak} bytes");
+    eprintln!("restarted coordinator peak RSS: {restarted_peak} bytes");
+
+    // The farm goes on: the queued job renders byte for byte, and a done job is deleted with its image.
+    farm.add_worker(2);
+    let output = farm.dir.join("last.png").display().to_string();
+    assert_success(&farm.farm(&["fetch", &last.to_string(), "-o", &output]), "farm fetch");
+    let image = std::fs::read(&output).unwrap_or_else(|error| panic!("reading {output}: {error}"));
+    assert!(image == reference_png(Some(quick_scene()), &[]), "the resumed job's image differs from farm render's");
+    assert_success(&farm.farm(&["delete", &last.to_string()]), "farm delete of a done job");
+    let message = refused(&farm, &["fetch", &last.to_string(), "-o", &output]);
+    assert!(message.contains(&format!("no job {last}")), "{message}");
+    render_quick_scene(&farm, "after-delete", &[]);
+}
+
+/// The data directory's budget: past it, new submissions are refused with one line naming the flag and
+/// `farm delete`; deleting a finished job (and so its scene and image) lets them in again.
+#[test]
+fn a_full_data_budget_refuses_submissions_until_finished_jobs_are_deleted() {
+    let data = farm_tests::temp::TempDir::new("bounded-budget-data");
+    let data_dir = data.path().display().to_string();
+    // An empty store takes a few pages; the quick scene's bundle (80 KB) and its image take it past this.
+    let args = ["--data-dir", data_dir.as_str(), "--max-data-bytes", "100000"];
+    let mut farm = TestFarm::start_with_args("bounded-budget", 5_000, &args);
+    farm.add_worker(2);
+    let done = submit_detached(&farm, &[]);
+    farm.wait_for("the job to finish", JOB_TIMEOUT, |listing| {
+        listing.jobs.iter().any(|job| job.job_id == done && job.state() == JobState::Done)
+    });
+    let scene = quick_scene().display().to_string();
+    let message = refused(&farm, &["submit", &scene, "--detach"]);
+    assert!(message.contains("more than --max-data-bytes (100000)") && message.contains("farm delete"), "{message}");
+    assert!(farm.list().jobs.len() == 1, "the refused submission queued nothing");
+    assert_success(&farm.farm(&["delete", &done.to_string()]), "farm delete");
+    render_quick_scene(&farm, "after-budget", &[]);
+}
+
+/// The quick scene uploaded over gRPC with this label.
+fn submit_labelled(url: &str, label: String) -> Result<SubmitResponse, Status> {
+    let dir = quick_scene().parent().map(std::path::Path::to_path_buf).unwrap_or_default();
+    let names = ["scene.toml", "room.obj", "room.mtl", "short_block.obj", "tall_block.obj", "glass_sphere.obj"];
+    let files: Vec<Vec<u8>> = names
+        .iter()
+        .map(|name| std::fs::read(dir.join(name)).unwrap_or_else(|error| panic!("reading {name}: {error}")))
+        .collect();
+    let entries =
+        names.iter().zip(&files).map(|(name, bytes)| FileEntry { name: (*name).to_owned(), size: bytes.len() as u64 });
+    let spec = JobSpec { scene_name: "scene.toml".into(), files: entries.collect(), label, ..JobSpec::default() };
+    let mut messages = vec![SubmitRequest { part: Some(Part::Spec(spec)) }];
+    for (file, bytes) in files.into_iter().enumerate() {
+        let chunk = FileChunk { file: file as u32, data: bytes.into() };
+        messages.push(SubmitRequest { part: Some(Part::Chunk(chunk)) });
+    }
+    block_on(async {
+        let mut client = FarmClient::new(channel(url).await);
+        client.submit(tokio_stream::iter(messages)).await.map(tonic::Response::into_inner)
+    })
+}
+
+/// Two jobs with 2.5 MB labels made every `ListJobs` fail for good (OUT_OF_RANGE, the answer passed the
+/// message limit), and jobs could not be deleted.
+#[test]
+fn labels_are_bounded_and_the_listing_comes_in_pages_that_fit_a_message() {
+    // The smallest message limit, and labels up to 64 KiB: 40 jobs' labels are 2.5 MB, too many for one page.
+    let args = ["--max-message-bytes", "3211264", "--max-label-bytes", "65536"];
+    let mut farm = TestFarm::start_with_args("bounded-listing", 5_000, &args);
+    let refused = submit_labelled(&farm.url, "x".repeat(2_500_000));
+    let status = refused.err().unwrap_or_else(|| panic!("a 2.5 MB label was taken"));
+    assert_eq!(status.code(), Code::ResourceExhausted, "{}", status.message());
+    assert_eq!(status.message(), "the job label is 2500000 bytes, more than --max-label-bytes (65536)");
+
+    let ids: Vec<u64> = (0..40)
+        .map(|n| {
+            let label = format!("{n:02}").repeat(32_000);
+            submit_labelled(&farm.url, label).unwrap_or_else(|status| panic!("job {n}: {status}")).job_id
+        })
+        .collect();
+    let first_page = block_on(async {
+        let mut client = FarmClient::new(channel(&farm.url).await);
+        client.list_jobs(ListJobsRequest::default()).await.map(tonic::Response::into_inner)
+    })
+    .unwrap_or_else(|status| panic!("the first page: {status}"));
+    let on_page = first_page.jobs.len();
+    assert!(on_page > 0 && on_page < ids.len(), "{on_page} of {} jobs on the first page", ids.len());
+    assert_eq!(first_page.next_after_job_id, ids[on_page - 1], "the next page starts after the page's last job");
+    let listed: Vec<u64> = farm.list().jobs.iter().map(|job| job.job_id).collect();
+    assert_eq!(listed, ids, "every job, over the pages");
+    let jobs = farm.farm(&["jobs"]);
+    assert_success(&jobs, "farm jobs");
+    assert_eq!(String::from_utf8_lossy(&jobs.stdout).matches("3939").count(), 32_000 / 2, "job 39's label");
+
+    // The farm goes on: a job of higher priority renders byte for byte.
+    farm.add_worker(2);
+    render_quick_scene(&farm, "after-labels", &["--priority", "1"]);
+}
