@@ -69,8 +69,9 @@ pub struct JobRequest {
     pub label: String,
     /// Higher runs first.
     pub priority: i32,
-    /// The settings it renders with, overrides applied and checked.
-    pub settings: RenderSettings,
+    /// The settings it renders with, overrides applied and checked; `None` for a stored job whose settings no
+    /// longer decode, which is restored failed, to be seen and deleted.
+    pub settings: Option<RenderSettings>,
     /// The settings as the bytes a lease carries.
     pub settings_bytes: Bytes,
     /// The tile side.
@@ -90,8 +91,8 @@ pub struct JobSummary {
     pub state: JobState,
     /// How `farm jobs` names it.
     pub label: String,
-    /// Its settings.
-    pub settings: RenderSettings,
+    /// Its settings (`None`: they no longer decode).
+    pub settings: Option<RenderSettings>,
     /// The tile side.
     pub tile_size: u32,
     /// Higher runs first.
@@ -239,7 +240,7 @@ impl Job {
 
     /// A queued job with its tiles laid out and every one pending, without a scene.
     fn laid_out(id: JobId, request: JobRequest) -> Job {
-        let (width, height) = (request.settings.width, request.settings.height);
+        let (width, height) = request.settings.map_or((0, 0), |settings| (settings.width, settings.height));
         let grid = TileGrid::new(width, height, request.tile_size);
         let film = Film::new(width, height, request.format);
         Job {

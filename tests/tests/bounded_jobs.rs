@@ -221,3 +221,92 @@ fn labels_are_bounded_and_the_listing_comes_in_pages_that_fit_a_message() {
     farm.add_worker(2);
     render_quick_scene(&farm, "after-labels", &["--priority", "1"]);
 }
+
+/// Runs `sql` on the coordinator's database in `data_dir` (the coordinator stopped).
+fn damage(data_dir: &std::path::Path, sql: &str) {
+    let connection = rusqlite::Connection::open(data_dir.join("farm.sqlite"))
+        .unwrap_or_else(|error| panic!("opening the store: {error}"));
+    connection.execute_batch(sql).unwrap_or_else(|error| panic!("{sql}: {error}"));
+}
+
+/// The listed job `id`'s state and error.
+fn job_state(farm: &TestFarm, id: u64) -> (JobState, String) {
+    let listing = farm.list();
+    let job = listing.jobs.iter().find(|job| job.job_id == id).unwrap_or_else(|| panic!("no job {id}: {listing:?}"));
+    (job.state(), job.error.clone())
+}
+
+/// One bad row refused the whole store, a job whose settings did not decode disappeared, tampered bundles and
+/// images were used as they were, and a stored id of -1 made the next id wrap to 0.
+#[test]
+fn a_damaged_store_fails_the_damaged_jobs_alone_and_checks_what_it_reads_back() {
+    let data = farm_tests::temp::TempDir::new("bounded-store-data");
+    let data_dir = data.path().display().to_string();
+    let listen = format!("127.0.0.1:{}", farm_tests::farm::free_port());
+    let args = ["--data-dir", data_dir.as_str()];
+    let mut farm = TestFarm::start_on("bounded-store", 5_000, &listen, Default::default(), &args);
+    let worker = farm.add_worker(2);
+    render_quick_scene(&farm, "done-before", &[]);
+    farm.worker(worker).kill();
+    let (bad_format, bad_settings, good) =
+        (submit_detached(&farm, &[]), submit_detached(&farm, &[]), submit_detached(&farm, &[]));
+    assert!(farm.terminate_coordinator(JOB_TIMEOUT).is_some_and(|status| status.success()));
+    damage(
+        data.path(),
+        &format!(
+            "UPDATE jobs SET format = 99 WHERE id = {bad_format}; UPDATE jobs SET settings = x'ff' WHERE id = {bad_settings}; \
+             UPDATE results SET file = x'89504e47' WHERE job = 1; \
+             INSERT INTO jobs SELECT -1, label, priority, settings, tile_size, format, bundle, 'queued', error FROM jobs WHERE id = {good};"
+        ),
+    );
+
+    farm.restart_coordinator();
+    let (state, error) = job_state(&farm, bad_format);
+    assert_eq!(state, JobState::Failed);
+    assert_eq!(error, "its stored row is damaged: its format column holds 99, not an output format");
+    let (state, error) = job_state(&farm, bad_settings);
+    assert_eq!(state, JobState::Failed);
+    assert!(error.starts_with("its stored settings do not decode: "), "{error}");
+    assert_eq!(job_state(&farm, good).0, JobState::Queued);
+    assert_eq!(listed_ids(&farm), [1, bad_format, bad_settings, good], "the row with id -1 is refused");
+    let message = refused(&farm, &["fetch", "1", "-o", &farm.dir.join("tampered.png").display().to_string()]);
+    assert!(message.contains("an image file of job 1 that no longer matches its hash"), "{message}");
+    assert_eq!(message.matches("the job store").count(), 1, "said once: {message}");
+
+    // The rest goes on: the good job renders, the damaged ones are deleted, and the next id follows on.
+    farm.add_worker(2);
+    let output = farm.dir.join("good.png").display().to_string();
+    assert_success(&farm.farm(&["fetch", &good.to_string(), "-o", &output]), "farm fetch");
+    let image = std::fs::read(&output).unwrap_or_else(|error| panic!("reading {output}: {error}"));
+    assert!(image == reference_png(Some(quick_scene()), &[]), "the good job's image differs from farm render's");
+    for id in [bad_format, bad_settings] {
+        assert_success(&farm.farm(&["delete", &id.to_string()]), "farm delete of a damaged job");
+    }
+    assert_eq!(submit_detached(&farm, &["--priority", "1"]), good + 1);
+}
+
+/// A scene bundle changed in the store would render another image under the job's name: the resumed job fails
+/// with the reason instead.
+#[test]
+fn a_tampered_bundle_fails_its_resumed_job() {
+    let data = farm_tests::temp::TempDir::new("bounded-bundle-data");
+    let data_dir = data.path().display().to_string();
+    let listen = format!("127.0.0.1:{}", farm_tests::farm::free_port());
+    let args = ["--data-dir", data_dir.as_str()];
+    let mut farm = TestFarm::start_on("bounded-bundle", 5_000, &listen, Default::default(), &args);
+    let queued = submit_detached(&farm, &[]);
+    assert!(farm.terminate_coordinator(JOB_TIMEOUT).is_some_and(|status| status.success()));
+    // The room's first line, rewritten: still an OBJ that loads, so only the hash can tell.
+    damage(data.path(), "UPDATE bundle_files SET bytes = CAST(replace(CAST(bytes AS TEXT), 'v ', 'v  ') AS BLOB) WHERE name = 'room.obj';");
+    farm.restart_coordinator();
+    let listing = farm.wait_for("the resumed job to fail", JOB_TIMEOUT, |listing| {
+        listing.jobs.iter().any(|job| job.job_id == queued && job.state() == JobState::Failed)
+    });
+    let job = listing.jobs.iter().find(|job| job.job_id == queued).unwrap_or_else(|| panic!("{listing:?}"));
+    assert_eq!(
+        job.error,
+        "resuming after a restart: its stored scene bundle no longer matches its hash (the store was changed)"
+    );
+    farm.add_worker(2);
+    render_quick_scene(&farm, "after-bundle", &[]);
+}

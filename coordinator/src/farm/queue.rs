@@ -60,11 +60,6 @@ impl JobQueue {
         self.last_id
     }
 
-    /// Later ids follow `id` (a stored job that could not be read back keeps its id).
-    pub fn skip_id(&mut self, id: JobId) {
-        self.last_id = self.last_id.max(id);
-    }
-
     /// Adds a job (a new one, or one read back from the store, whose id later ids follow).
     pub fn add(&mut self, job: Job) {
         let id = job.id();

@@ -15,6 +15,7 @@ use super::{end_job, Farm};
 use crate::config::CoordinatorConfig;
 use crate::ids::{BundleHash, JobId, JobState};
 use crate::jobs::{Job, JobRequest, Restart};
+use crate::scenes::hash_bundle;
 use crate::store::{Change, JobStore, NullStore, SqliteStore, StoreError, StoredJob};
 
 impl Farm {
@@ -39,14 +40,17 @@ impl Farm {
         let mut failed = Vec::new();
         for StoredJob { record, tiles } in stored {
             let id = record.id;
+            let (mut end, mut error) = (record.state, record.error);
             let settings = match decode_settings(&record.settings) {
-                Ok(settings) => settings,
-                Err(error) => {
-                    tracing::error!(job = id, %error, "a stored job's settings do not decode; it is marked failed");
-                    failed.push((id, format!("its stored settings do not decode: {error}")));
-                    // Its id is still taken.
-                    state.jobs.skip_id(id);
-                    continue;
+                Ok(settings) => Some(settings),
+                // A finished job needs its settings no more: it stays as it was (a done one can be fetched).
+                Err(_) if end.is_finished() => None,
+                Err(decode) => {
+                    tracing::error!(job = id, error = %decode, "a stored job's settings do not decode; it is marked failed");
+                    let reason = format!("its stored settings do not decode: {decode}");
+                    failed.push((id, reason.clone()));
+                    (end, error) = (JobState::Failed, Some(reason));
+                    None
                 }
             };
             let request = JobRequest {
@@ -58,7 +62,7 @@ impl Farm {
                 format: record.format,
                 bundle: record.bundle,
             };
-            let (job, ignored) = Job::restore(id, request, record.state, record.error, &tiles);
+            let (job, ignored) = Job::restore(id, request, end, error, &tiles);
             if ignored > 0 {
                 tracing::warn!(job = id, ignored, "stored tiles that do not fit the job");
             }
@@ -119,7 +123,12 @@ impl Farm {
             .map_err(|error| format!("reading the scene bundle: {error}"))?
             .map_err(|error| error.to_string())?;
         let Some(files) = loaded else { return Err("its scene bundle is not in the store".into()) };
-        let (scene, _) = self.prepared_scene(bundle, Arc::new(files)).await.map_err(|error| error.to_string())?;
+        let files = Arc::new(files);
+        // A bundle changed in the store would render another image under the job's name.
+        if hash_bundle(&files).await.map_err(|error| error.to_string())? != bundle {
+            return Err("its stored scene bundle no longer matches its hash (the store was changed)".into());
+        }
+        let (scene, _) = self.prepared_scene(bundle, files).await.map_err(|error| error.to_string())?;
         let mut state = self.lock();
         if state.jobs.update(id, |job| job.attach_scene(scene)) != Some(true) {
             return Ok(());

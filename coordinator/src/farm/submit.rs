@@ -101,7 +101,7 @@ impl Farm {
         let request = JobRequest {
             label: if order.label.is_empty() { bundle.scene_name.clone() } else { order.label },
             priority: order.priority,
-            settings,
+            settings: Some(settings),
             settings_bytes: Bytes::from(encode_settings(&settings)?),
             tile_size,
             format: order.format,

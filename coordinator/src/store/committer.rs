@@ -80,7 +80,7 @@ impl Committer {
                     group.push(next);
                 }
                 let all: Vec<&Change> = group.iter().flat_map(|queued| &queued.changes).collect();
-                let outcome = store.apply(&all).map_err(|error| error.to_string());
+                let outcome = store.apply(&all).map_err(|error| format!("committing: {error}"));
                 match &outcome {
                     Ok(()) => {
                         counted_transactions.fetch_add(1, Ordering::Relaxed);

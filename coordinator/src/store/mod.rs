@@ -45,8 +45,8 @@ pub enum StoreError {
     /// The database holds something this coordinator cannot use.
     #[error("the job store holds {0}")]
     Corrupt(String),
-    /// A group commit failed; every call in the group gets its message.
-    #[error("committing to the job store: {0}")]
+    /// A group commit failed; every call in the group gets its message (which names the store already).
+    #[error("{0}")]
     Commit(String),
     /// The writer thread has stopped (the coordinator is shutting down).
     #[error("the job store is closed")]

@@ -13,6 +13,7 @@ use std::sync::{Mutex, MutexGuard, PoisonError};
 
 use bytes::Bytes;
 use farm_core::scene::SceneBundle;
+use rusqlite::types::Value;
 use rusqlite::{params, Connection, OptionalExtension};
 
 use super::{new_instance_id, Change, JobRecord, JobStore, StoreError, StoredJob, TileRecord};
@@ -44,6 +45,10 @@ CREATE TABLE IF NOT EXISTS results (job INTEGER PRIMARY KEY, file BLOB NOT NULL)
 /// Added to layout 1 without a version change (a database without it gets it, and a new instance id, on open):
 /// the coordinator instance whose job ids the database holds.
 const META: &str = "CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value INTEGER NOT NULL);";
+
+/// Added to layout 1 the same way: each image file's BLAKE3 hash, checked when the file is read back (a file
+/// stored before the table existed has none, and is served unchecked).
+const RESULT_HASHES: &str = "CREATE TABLE IF NOT EXISTS result_hashes (job INTEGER PRIMARY KEY, hash BLOB NOT NULL);";
 
 /// The SQLite job store.
 #[derive(Debug)]
@@ -89,6 +94,7 @@ impl SqliteStore {
             }
         }
         writer.execute_batch(META).map_err(open_error)?;
+        writer.execute_batch(RESULT_HASHES).map_err(open_error)?;
         // SQLite integers are signed: the id is stored as the same 64 bits.
         writer
             .execute(
@@ -201,6 +207,9 @@ impl JobStore for SqliteStore {
                         .prepare_cached("INSERT OR REPLACE INTO results (job, file) VALUES (?1, ?2)")?
                         .execute(params![*job as i64, &file[..]])?;
                     transaction
+                        .prepare_cached("INSERT OR REPLACE INTO result_hashes (job, hash) VALUES (?1, ?2)")?
+                        .execute(params![*job as i64, &blake3::hash(file).as_bytes()[..]])?;
+                    transaction
                         .prepare_cached("UPDATE jobs SET state = ?2, error = NULL WHERE id = ?1")?
                         .execute(params![*job as i64, state_name(JobState::Done)])?;
                     transaction.prepare_cached("DELETE FROM tiles WHERE job = ?1")?.execute([*job as i64])?;
@@ -220,36 +229,15 @@ impl JobStore for SqliteStore {
         let mut select = connection.prepare(
             "SELECT id, label, priority, settings, tile_size, format, bundle, state, error FROM jobs ORDER BY id",
         )?;
-        let rows = select.query_map([], |row| {
-            Ok((
-                row.get::<_, i64>(0)?,
-                row.get::<_, String>(1)?,
-                row.get::<_, i32>(2)?,
-                row.get::<_, Vec<u8>>(3)?,
-                row.get::<_, u32>(4)?,
-                row.get::<_, i32>(5)?,
-                row.get::<_, Vec<u8>>(6)?,
-                row.get::<_, String>(7)?,
-                row.get::<_, Option<String>>(8)?,
-            ))
-        })?;
+        let mut rows = select.query([])?;
         let mut jobs = Vec::new();
-        for row in rows {
-            let (id, label, priority, settings, tile_size, format, bundle, state, error) = row?;
-            let format = farm_proto::format::from_wire(format)
-                .ok_or_else(|| StoreError::Corrupt(format!("job {id} with the unknown output format {format}")))?;
-            let record = JobRecord {
-                id: id as JobId,
-                label,
-                priority,
-                settings: Bytes::from(settings),
-                tile_size,
-                format,
-                bundle: parse_hash(&bundle)?,
-                state: parse_state(&state)?,
-                error,
-            };
-            jobs.push(StoredJob { record, tiles: Vec::new() });
+        while let Some(row) = rows.next()? {
+            // Each column as whatever it holds: a bad value fails its job, not the store.
+            let columns: Vec<Value> = (0..9).map(|column| row.get(column)).collect::<Result<_, _>>()?;
+            match job_record(&columns) {
+                Ok(record) => jobs.push(StoredJob { record, tiles: Vec::new() }),
+                Err(reason) => tracing::error!(row = ?columns.first(), %reason, "a stored job row is skipped"),
+            }
         }
         let mut tiles = connection.prepare("SELECT tile, rays, samples FROM tiles WHERE job = ?1")?;
         for job in jobs.iter_mut().filter(|job| !job.record.state.is_finished()) {
@@ -289,9 +277,20 @@ impl JobStore for SqliteStore {
 
     fn result(&self, job: JobId) -> Result<Option<Vec<u8>>, StoreError> {
         let connection = Self::locked(&self.reader);
-        Ok(connection
-            .query_row("SELECT file FROM results WHERE job = ?1", [job as i64], |row| row.get(0))
-            .optional()?)
+        let stored: Option<(Vec<u8>, Option<Vec<u8>>)> = connection
+            .query_row(
+                "SELECT file, hash FROM results LEFT JOIN result_hashes USING (job) WHERE job = ?1",
+                [job as i64],
+                |row| Ok((row.get(0)?, row.get(1)?)),
+            )
+            .optional()?;
+        let Some((file, hash)) = stored else { return Ok(None) };
+        if hash.is_some_and(|hash| hash[..] != blake3::hash(&file).as_bytes()[..]) {
+            return Err(StoreError::Corrupt(format!(
+                "an image file of job {job} that no longer matches its hash (the store was changed)"
+            )));
+        }
+        Ok(Some(file))
     }
 
     fn data_bytes(&self) -> Result<u64, StoreError> {
@@ -315,9 +314,98 @@ impl JobStore for SqliteStore {
     }
 }
 
+/// The largest job id read back: later ids count up from the largest, and must stay positive as SQLite's
+/// signed integers for as long as a farm could submit jobs (2^62 of them).
+const MAX_STORED_ID: i64 = 1 << 62;
+
+/// A job row's record. A value that cannot be what its column should hold makes the job failed, with the
+/// reason, so `farm jobs` shows it and `farm delete` can remove it; only a row without a usable id (one that
+/// is not a positive integer up to [`MAX_STORED_ID`], which later ids would wrap from) is refused outright.
+fn job_record(columns: &[Value]) -> Result<JobRecord, String> {
+    let id = match columns.first() {
+        Some(Value::Integer(id)) if (1..=MAX_STORED_ID).contains(id) => *id as JobId,
+        other => {
+            let id = describe(other.unwrap_or(&Value::Null));
+            return Err(format!("the job id {id} is not in 1..={MAX_STORED_ID}, so later ids would wrap"));
+        }
+    };
+    let mut problems = Vec::new();
+    let mut wrong = |index: usize, name: &str, kind: &str| {
+        let value = describe(columns.get(index).unwrap_or(&Value::Null));
+        problems.push(format!("its {name} column holds {value}, not {kind}"));
+    };
+    let text = |index: usize| match columns.get(index) {
+        Some(Value::Text(text)) => Some(text.clone()),
+        _ => None,
+    };
+    let integer = |index: usize| match columns.get(index) {
+        Some(Value::Integer(value)) => Some(*value),
+        _ => None,
+    };
+    let blob = |index: usize| match columns.get(index) {
+        Some(Value::Blob(bytes)) => Some(bytes.clone()),
+        _ => None,
+    };
+    let label = text(1).unwrap_or_else(|| {
+        wrong(1, "label", "text");
+        String::new()
+    });
+    let priority = integer(2).and_then(|value| i32::try_from(value).ok()).unwrap_or_else(|| {
+        wrong(2, "priority", "a 32-bit integer");
+        0
+    });
+    let settings = blob(3).unwrap_or_else(|| {
+        wrong(3, "settings", "bytes");
+        Vec::new()
+    });
+    let tile_size = integer(4).and_then(|value| u32::try_from(value).ok()).unwrap_or_else(|| {
+        wrong(4, "tile_size", "a tile size");
+        1
+    });
+    let format = integer(5).and_then(|value| i32::try_from(value).ok()).and_then(farm_proto::format::from_wire);
+    let format = format.unwrap_or_else(|| {
+        wrong(5, "format", "an output format");
+        farm_core::render::ImageFormat::Png8
+    });
+    let bundle = blob(6).and_then(|bytes| parse_hash(&bytes).ok()).unwrap_or_else(|| {
+        wrong(6, "bundle", "a 32-byte hash");
+        [0; 32]
+    });
+    let state = text(7).and_then(|name| parse_state(&name).ok()).unwrap_or_else(|| {
+        wrong(7, "state", "a job state");
+        JobState::Failed
+    });
+    let error = text(8);
+    let record =
+        JobRecord { id, label, priority, settings: Bytes::from(settings), tile_size, format, bundle, state, error };
+    if problems.is_empty() {
+        return Ok(record);
+    }
+    let reason = format!("its stored row is damaged: {}", problems.join("; "));
+    tracing::error!(job = id, %reason, "a stored job is marked failed");
+    Ok(JobRecord { state: JobState::Failed, error: Some(reason), ..record })
+}
+
+/// A stored value as an error message shows it: short, whatever it holds.
+fn describe(value: &Value) -> String {
+    match value {
+        Value::Null => "NULL".into(),
+        Value::Integer(value) => value.to_string(),
+        Value::Real(value) => value.to_string(),
+        Value::Text(text) if text.len() <= 32 => format!("{text:?}"),
+        Value::Text(text) => format!("a text of {} bytes", text.len()),
+        Value::Blob(bytes) => format!("{} bytes", bytes.len()),
+    }
+}
+
 /// Deletes a finished job's rows, and its bundle once no other job refers to it.
 fn delete_job(transaction: &rusqlite::Transaction<'_>, job: JobId) -> Result<(), StoreError> {
-    for table in ["DELETE FROM tiles WHERE job = ?1", "DELETE FROM results WHERE job = ?1"] {
+    let rows = [
+        "DELETE FROM tiles WHERE job = ?1",
+        "DELETE FROM results WHERE job = ?1",
+        "DELETE FROM result_hashes WHERE job = ?1",
+    ];
+    for table in rows {
         transaction.prepare_cached(table)?.execute([job as i64])?;
     }
     let bundle: Option<Vec<u8>> = transaction
