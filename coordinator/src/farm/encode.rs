@@ -15,16 +15,10 @@ impl Farm {
     /// Encodes job `id`'s image from its `samples` on a blocking thread, and marks the job done (or failed).
     pub(super) fn spawn_encode(self: &Arc<Self>, id: JobId, samples: Vec<u8>) {
         let farm = Arc::clone(self);
-        let Some((format, width, height)) = self
-            .lock()
-            .jobs
-            .get(id)
-            .map(|job| {
-                let request = job.request();
-                request.settings.map(|settings| (request.format, settings.width, settings.height))
-            })
-            .flatten()
-        else {
+        let Some((format, width, height)) = self.lock().jobs.get(id).and_then(|job| {
+            let request = job.request();
+            request.settings.map(|settings| (request.format, settings.width, settings.height))
+        }) else {
             return;
         };
         tokio::task::spawn_blocking(move || {
