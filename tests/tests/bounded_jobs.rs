@@ -310,3 +310,30 @@ fn a_tampered_bundle_fails_its_resumed_job() {
     farm.add_worker(2);
     render_quick_scene(&farm, "after-bundle", &[]);
 }
+
+/// A read-only data directory (a read-only mount: root ignores file modes) stops the coordinator before it
+/// listens, with one line naming the store, rather than after it told its clients it was ready.
+#[test]
+fn a_read_only_data_dir_stops_the_coordinator_before_it_listens() {
+    // SAFETY: geteuid has no preconditions and only reads the process's credentials.
+    if unsafe { libc::geteuid() } != 0 {
+        eprintln!("skipped: mounting a read-only file system needs root");
+        return;
+    }
+    let mount = farm_tests::temp::TempDir::new("bounded-read-only");
+    let data = mount.path().display().to_string();
+    let mounted =
+        std::process::Command::new("mount").args(["-t", "tmpfs", "-o", "ro,size=1m", "tmpfs", &data]).status();
+    assert!(mounted.is_ok_and(|status| status.success()), "mounting a read-only tmpfs on {data}");
+    let output = std::process::Command::new(farm_tests::bins::binary("farm-coordinator"))
+        .args(["--listen", "127.0.0.1:0", "--data-dir", &data])
+        .env_remove("FARM_TOKEN")
+        .output();
+    let _ = std::process::Command::new("umount").arg(&data).status();
+    let output = output.unwrap_or_else(|error| panic!("running farm-coordinator: {error}"));
+    let (stdout, stderr) = (String::from_utf8_lossy(&output.stdout), String::from_utf8_lossy(&output.stderr));
+    assert_eq!(output.status.code(), Some(1), "{stderr}");
+    assert!(!stdout.contains("listening on"), "it said it was listening: {stdout}");
+    let last = stderr.lines().last().unwrap_or_default();
+    assert!(last.starts_with("farm-coordinator: opening the job store ") && last.contains("farm.sqlite"), "{stderr}");
+}
