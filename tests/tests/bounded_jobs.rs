@@ -335,5 +335,7 @@ fn a_read_only_data_dir_stops_the_coordinator_before_it_listens() {
     assert_eq!(output.status.code(), Some(1), "{stderr}");
     assert!(!stdout.contains("listening on"), "it said it was listening: {stdout}");
     let last = stderr.lines().last().unwrap_or_default();
-    assert!(last.starts_with("farm-coordinator: opening the job store ") && last.contains("farm.sqlite"), "{stderr}");
+    assert!(last.starts_with("farm-coordinator: opening the job store") && last.contains("farm.sqlite"), "{stderr}");
+    assert_eq!(last.matches("farm.sqlite").count(), 1, "the path said once: {last}");
+    assert_eq!(last.to_lowercase().matches("unable to open").count(), 1, "the reason said once: {last}");
 }

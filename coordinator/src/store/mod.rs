@@ -32,12 +32,12 @@ pub use sqlite::SqliteStore;
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
     /// The database could not be opened or created.
-    #[error("opening the job store {path}: {source}")]
+    #[error("opening the job store{}", open_failure(path, reason))]
     Open {
         /// The database file.
         path: String,
-        /// SQLite's reason.
-        source: rusqlite::Error,
+        /// SQLite's reason. Not a `source`: its text is the whole reason (and SQLite's own cause repeats it).
+        reason: rusqlite::Error,
     },
     /// A read or write failed.
     #[error("the job store: {0}")]
@@ -51,6 +51,16 @@ pub enum StoreError {
     /// The writer thread has stopped (the coordinator is shutting down).
     #[error("the job store is closed")]
     Closed,
+}
+
+/// Why the store at `path` did not open, naming the path once (SQLite's reason may name it already).
+fn open_failure(path: &str, reason: &rusqlite::Error) -> String {
+    let reason = reason.to_string();
+    if reason.contains(path) {
+        format!(": {reason}")
+    } else {
+        format!(" {path}: {reason}")
+    }
 }
 
 /// What a job is, as stored: enough to lay its tiles out again and render the same image.

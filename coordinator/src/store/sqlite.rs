@@ -65,10 +65,10 @@ impl SqliteStore {
     /// Opens (creating if need be) `dir/farm.sqlite`.
     pub fn open(dir: &Path) -> Result<SqliteStore, StoreError> {
         let path = dir.join(DATABASE_FILE);
-        let open_error = |source| StoreError::Open { path: path.display().to_string(), source };
+        let open_error = |reason| StoreError::Open { path: path.display().to_string(), reason };
         std::fs::create_dir_all(dir).map_err(|error| StoreError::Open {
             path: path.display().to_string(),
-            source: rusqlite::Error::InvalidPath(format!("creating {}: {error}", dir.display()).into()),
+            reason: rusqlite::Error::InvalidPath(format!("creating {}: {error}", dir.display()).into()),
         })?;
         let writer = Connection::open(&path).map_err(open_error)?;
         // Another coordinator (or a leftover connection) writing at the same moment is waited for, not an error.
