@@ -8,7 +8,7 @@
 //! - `limits.rs`: every check a submission passes, and what one request may make the coordinator hold.
 //! - `scenes.rs`: each bundle loaded, prepared (octree and caustics) and serialized once, and cached.
 //! - `farm/`: the scheduling: admitting and queueing jobs, the job queue in priority order, leases, the joined
-//!   workers, taking results, encoding the finished image, resuming after a restart.
+//!   workers, taking results, encoding the finished image, resuming after a restart, forgetting finished jobs.
 //! - `jobs.rs`: a job and every change of its state; `film.rs`: its finished tiles as the image file's samples;
 //!   `tile_grid.rs`: its tiles, each computed from its index; `tile_order.rs`: centre-first tile order, as a
 //!   merge that stores nothing per tile.
