@@ -1,11 +1,11 @@
-//! The `farm` client's farm commands: `submit`, `jobs`, `watch`, `fetch` and `cancel`, each a thin layer over
+//! The `farm` client's farm commands: `submit`, `jobs`, `watch`, `fetch`, `cancel` and `delete`, each a thin layer over
 //! the coordinator's `Farm` service.
 //!
 //! - [`connect`]: dialling the coordinator, and a gRPC status as one line for the user.
 //! - [`submit`]: upload a scene bundle, follow the job, write the image.
 //! - [`progress`]: following a job with a progress bar (tiles done, workers active, time left).
 //! - [`fetch`]: downloading a finished job's image file.
-//! - [`jobs`]: listing and cancelling jobs.
+//! - [`jobs`]: listing (every page), cancelling and deleting jobs.
 //! - [`job_ref`]: how a client names a job (`ID@INSTANCE`), so a restarted coordinator cannot answer for another.
 
 pub mod connect;
