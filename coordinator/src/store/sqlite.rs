@@ -494,6 +494,47 @@ mod tests {
     }
 
     #[test]
+    fn a_deleted_job_takes_its_rows_and_its_last_bundle_and_frees_their_pages() {
+        let dir = temp_dir("delete");
+        let bytes: Vec<u8> = (0..4 << 20).map(|index: u32| (index.wrapping_mul(2_654_435_761) >> 24) as u8).collect();
+        let files = [("scene.toml".to_owned(), b"x = 1".to_vec()), ("big.obj".to_owned(), bytes)];
+        let bundle = Arc::new(SceneBundle::from_memory("scene.toml", files).unwrap_or_else(|error| panic!("{error}")));
+        let record = |id| JobRecord {
+            id,
+            label: format!("job {id}"),
+            priority: 0,
+            settings: Bytes::from_static(b"settings"),
+            tile_size: 16,
+            format: ImageFormat::Png8,
+            bundle: [3; 32],
+            state: JobState::Queued,
+            error: None,
+        };
+        let store = SqliteStore::open(&dir).unwrap_or_else(|error| panic!("{error}"));
+        let empty = store.data_bytes().unwrap_or_else(|error| panic!("{error}"));
+        let changes = [
+            Change::Bundle { hash: [3; 32], bundle },
+            Change::Job(record(1)),
+            Change::Job(record(2)),
+            Change::Result { job: 1, file: Bytes::from_static(b"PNG") },
+        ];
+        store.apply(&changes.iter().collect::<Vec<_>>()).unwrap_or_else(|error| panic!("{error}"));
+        let full = store.data_bytes().unwrap_or_else(|error| panic!("{error}"));
+        assert!(full > empty + (4 << 20), "{empty} bytes empty, {full} with the bundle");
+        let apply = |change: Change| store.apply(&[&change]).unwrap_or_else(|error| panic!("{error}"));
+        apply(Change::Delete { job: 1 });
+        assert!(store.result(1).ok().flatten().is_none(), "the image file is gone");
+        assert!(store.bundle(&[3; 32]).ok().flatten().is_some(), "job 2 still needs the bundle");
+        apply(Change::Delete { job: 2 });
+        assert!(store.bundle(&[3; 32]).ok().flatten().is_none(), "the last job took its bundle with it");
+        assert!(store.jobs().unwrap_or_default().is_empty());
+        let after = store.data_bytes().unwrap_or_else(|error| panic!("{error}"));
+        assert!(after < empty + (64 << 10), "{after} bytes used after the deletes, {empty} empty");
+        drop(store);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
     fn the_instance_id_is_kept_by_the_database_and_new_for_a_new_one() {
         let (dir, other) = (temp_dir("instance"), temp_dir("instance-other"));
         let first = SqliteStore::open(&dir).unwrap_or_else(|error| panic!("{error}")).instance();
