@@ -10,10 +10,10 @@
 //!   with no lock held, and cached.
 //! - `farm/`: the scheduling: admitting and queueing jobs, the job queue in priority order, leases, the joined
 //!   workers, taking results, encoding the finished image (and a cancelled job's partial one), resuming after a
-//!   restart.
+//!   restart, forgetting finished jobs.
 //! - `jobs.rs`: a job and every change of its state; `film.rs`: its finished tiles as the image file's samples
-//!   (kept after a cancel for `farm fetch --partial`);
-//!   `tile_order.rs`: centre-first tile order.
+//!   (kept after a cancel for `farm fetch --partial`); `tile_grid.rs`: its tiles, each computed from its index;
+//!   `tile_order.rs`: centre-first tile order, as a merge that stores nothing per tile.
 //! - `store/`: the job store behind `--data-dir` (SQLite) and its group commits.
 //! - `ids.rs`: the ids and states everything shares; `config.rs`: the tunables; `error.rs`: errors with
 //!   their gRPC codes; `stats.rs`: counters; `metrics.rs`: the Prometheus endpoint (`--metrics`).
@@ -33,6 +33,7 @@ mod rpc;
 mod scenes;
 mod stats;
 mod store;
+mod tile_grid;
 mod tile_order;
 
 pub use config::CoordinatorConfig;

@@ -43,6 +43,15 @@ struct Cli {
     #[arg(long, default_value_t = CoordinatorConfig::default().keep_results as u64)]
     #[arg(value_parser = clap::value_parser!(u64).range(1..))]
     keep_results: u64,
+    /// Finished jobs kept (in memory, and in --data-dir with their image files); the oldest beyond it are
+    /// forgotten as new jobs come in, as `farm delete` forgets one.
+    #[arg(long, default_value_t = CoordinatorConfig::DEFAULT_KEEP_JOBS as u64)]
+    #[arg(value_parser = clap::value_parser!(u64).range(1..=1 << 24))]
+    keep_jobs: u64,
+    /// Bytes the job store's data may take in --data-dir before new submissions are refused.
+    #[arg(long, default_value_t = CoordinatorConfig::DEFAULT_MAX_DATA_BYTES)]
+    #[arg(value_parser = clap::value_parser!(u64).range(1..))]
+    max_data_bytes: u64,
     #[command(flatten)]
     security: SecurityArgs,
     /// Serve Prometheus metrics at http://ADDR/metrics (port 0 picks one; the address is printed).
@@ -134,6 +143,10 @@ struct LimitFlags {
     #[arg(long, default_value_t = Limits::DEFAULT_MAX_PREPARATIONS as u64)]
     #[arg(value_parser = clap::value_parser!(u64).range(1..=64))]
     max_preparations: u64,
+    /// The longest job label, in bytes.
+    #[arg(long, default_value_t = Limits::DEFAULT_MAX_LABEL_BYTES as u64)]
+    #[arg(value_parser = clap::value_parser!(u64).range(1..=1 << 16))]
+    max_label_bytes: u64,
 }
 
 impl LimitFlags {
@@ -154,6 +167,7 @@ impl LimitFlags {
             max_scene_blob_bytes: self.max_scene_blob_bytes,
             max_prepare: Duration::from_secs(self.max_prepare_seconds),
             max_preparations: size(self.max_preparations),
+            max_label_bytes: size(self.max_label_bytes),
         }
     }
 }
@@ -176,6 +190,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         default_tile_size: cli.tile_size,
         data_dir: cli.data_dir.clone(),
         keep_results: cli.keep_results as usize,
+        keep_jobs: cli.keep_jobs as usize,
+        max_data_bytes: cli.max_data_bytes,
         limits: cli.limits.limits(),
         ..CoordinatorConfig::with_lease_timeout(Duration::from_millis(cli.lease_timeout_ms))
     };

@@ -1,4 +1,4 @@
-//! The `farm` client's farm commands: `submit`, `jobs`, `watch`, `fetch` and `cancel`, each a thin layer over
+//! The `farm` client's farm commands: `submit`, `jobs`, `watch`, `fetch`, `cancel` and `delete`, each a thin layer over
 //! the coordinator's `Farm` service.
 //!
 //! - [`connect`]: dialling the coordinator, and a gRPC status as one line for the user.
@@ -7,7 +7,7 @@
 //! - [`progress`]: following a job with a progress bar (tiles done, workers active, time left), or a line every
 //!   5 s when stderr is not a terminal.
 //! - [`fetch`]: downloading a finished job's image file, or with `--partial` a cancelled job's finished tiles.
-//! - [`jobs`]: listing and cancelling jobs.
+//! - [`jobs`]: listing (every page), cancelling and deleting jobs.
 //! - [`job_ref`]: how a client names a job (`ID@INSTANCE`), so a restarted coordinator cannot answer for another.
 
 pub mod connect;

@@ -60,17 +60,32 @@ impl JobQueue {
         self.last_id
     }
 
-    /// Later ids follow `id` (a stored job that could not be read back keeps its id).
-    pub fn skip_id(&mut self, id: JobId) {
-        self.last_id = self.last_id.max(id);
-    }
-
     /// Adds a job (a new one, or one read back from the store, whose id later ids follow).
     pub fn add(&mut self, job: Job) {
         let id = job.id();
         self.last_id = self.last_id.max(id);
         self.jobs.insert(id, job);
         self.refile(id);
+    }
+
+    /// Takes job `id` out (a finished job being forgotten); its id is never given again.
+    pub fn remove(&mut self, id: JobId) -> Option<Job> {
+        let job = self.jobs.remove(&id)?;
+        self.runnable.remove(&(Reverse(job.request().priority), id));
+        Some(job)
+    }
+
+    /// The ids of the finished jobs, oldest first.
+    pub fn finished_ids(&self) -> Vec<JobId> {
+        self.jobs.values().filter(|job| job.state().is_finished()).map(Job::id).collect()
+    }
+
+    /// Up to `max` jobs with ids after `after`, by id, and whether more follow.
+    pub fn page(&self, after: JobId, max: usize) -> (Vec<&Job>, bool) {
+        let mut jobs = self.jobs.range(after.saturating_add(1)..).map(|(_, job)| job);
+        let page: Vec<&Job> = jobs.by_ref().take(max).collect();
+        let more = jobs.next().is_some();
+        (page, more)
     }
 
     /// Changes job `id` by `change` (one of the job's own transitions), and files it again in the order.

@@ -20,7 +20,7 @@ use super::{end_job, Farm};
 use crate::config::CoordinatorConfig;
 use crate::ids::{BundleHash, JobId, JobState};
 use crate::jobs::{Job, JobRequest, Restart};
-use crate::scenes::Slot;
+use crate::scenes::{hash_bundle, Slot};
 use crate::store::{Change, JobStore, NullStore, SqliteStore, StoreError, StoredJob};
 
 impl Farm {
@@ -34,6 +34,7 @@ impl Farm {
         let stored = store.jobs()?;
         let farm = Farm::with_store(config, store);
         farm.restore(stored);
+        farm.forget_beyond_cap();
         Ok(farm)
     }
 
@@ -48,29 +49,30 @@ impl Farm {
             let other_renderer = !record.state.is_finished() && record.renderer != RENDERER_VERSION;
             let started_by =
                 if record.renderer.is_empty() { "an earlier renderer".to_owned() } else { record.renderer.clone() };
+            let (mut end, mut error) = (record.state, record.error);
             let settings = match decode_settings(&record.settings) {
-                Ok(settings) => settings,
-                Err(error) if other_renderer => {
-                    let reason = format!(
-                        "it was started by renderer {started_by} and cannot be resumed by renderer \
-                         {RENDERER_VERSION}: its stored settings are in the other renderer's format ({error}); \
-                         submit it again"
-                    );
-                    tracing::error!(job = id, %reason, "a stored job of another renderer is marked failed");
-                    failed.push((id, reason));
-                    // Its id is still taken.
-                    state.jobs.skip_id(id);
-                    continue;
-                }
-                Err(error) => {
-                    tracing::error!(job = id, %error, "a stored job's settings do not decode; it is marked failed");
-                    failed.push((id, format!("its stored settings do not decode: {error}")));
-                    // Its id is still taken.
-                    state.jobs.skip_id(id);
-                    continue;
+                Ok(settings) => Some(settings),
+                // A finished job needs its settings no more: it stays as it was (a done one can be fetched).
+                Err(_) if end.is_finished() => None,
+                Err(decode) => {
+                    let reason = if other_renderer {
+                        format!(
+                            "it was started by renderer {started_by} and cannot be resumed by renderer \
+                             {RENDERER_VERSION}: its stored settings are in the other renderer's format ({decode}); \
+                             submit it again"
+                        )
+                    } else {
+                        format!("its stored settings do not decode: {decode}")
+                    };
+                    tracing::error!(job = id, %reason, "a stored job's settings do not decode; it is marked failed");
+                    failed.push((id, reason.clone()));
+                    (end, error) = (JobState::Failed, Some(reason));
+                    None
                 }
             };
-            if other_renderer {
+            // Started over only if it still runs: one whose settings no longer decode has just failed.
+            let restart = other_renderer && !end.is_finished();
+            if restart {
                 tracing::warn!(
                     job = id,
                     discarded_tiles = tiles.len(),
@@ -89,8 +91,8 @@ impl Farm {
                 format: record.format,
                 bundle: record.bundle,
             };
-            let (job, ignored) = Job::restore(id, request, record.state, record.error, &tiles);
-            if other_renderer {
+            let (job, ignored) = Job::restore(id, request, end, error, &tiles);
+            if restart {
                 restarted.push(job.record());
             }
             if ignored > 0 {
@@ -156,8 +158,13 @@ impl Farm {
             .map_err(|error| format!("reading the scene bundle: {error}"))?
             .map_err(|error| error.to_string())?;
         let Some(files) = loaded else { return Err("its scene bundle is not in the store".into()) };
+        let files = Arc::new(files);
+        // A bundle changed in the store would render another image under the job's name.
+        if hash_bundle(&files).await.map_err(|error| error.to_string())? != bundle {
+            return Err("its stored scene bundle no longer matches its hash (the store was changed)".into());
+        }
         let (scene, _) =
-            self.prepared_scene(bundle, Arc::new(files), Slot::WaitForOne).await.map_err(|error| error.to_string())?;
+            self.prepared_scene(bundle, files, Slot::WaitForOne).await.map_err(|error| error.to_string())?;
         let mut state = self.lock();
         if state.jobs.update(id, |job| job.attach_scene(scene)) != Some(true) {
             return Ok(());

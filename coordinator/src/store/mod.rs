@@ -11,7 +11,7 @@
 //! - [`committer`]: the writer thread and its group commits.
 //!
 //! The trait is small on purpose: a server database (several coordinators sharing one store) implements the
-//! same six methods.
+//! same seven methods.
 
 pub mod committer;
 pub mod sqlite;
@@ -32,12 +32,12 @@ pub use sqlite::SqliteStore;
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
     /// The database could not be opened or created.
-    #[error("opening the job store {path}: {source}")]
+    #[error("opening the job store{}", open_failure(path, reason))]
     Open {
         /// The database file.
         path: String,
-        /// SQLite's reason.
-        source: rusqlite::Error,
+        /// SQLite's reason. Not a `source`: its text is the whole reason (and SQLite's own cause repeats it).
+        reason: rusqlite::Error,
     },
     /// A read or write failed.
     #[error("the job store: {0}")]
@@ -45,12 +45,22 @@ pub enum StoreError {
     /// The database holds something this coordinator cannot use.
     #[error("the job store holds {0}")]
     Corrupt(String),
-    /// A group commit failed; every call in the group gets its message.
-    #[error("committing to the job store: {0}")]
+    /// A group commit failed; every call in the group gets its message (which names the store already).
+    #[error("{0}")]
     Commit(String),
     /// The writer thread has stopped (the coordinator is shutting down).
     #[error("the job store is closed")]
     Closed,
+}
+
+/// Why the store at `path` did not open, naming the path once (SQLite's reason may name it already).
+fn open_failure(path: &str, reason: &rusqlite::Error) -> String {
+    let reason = reason.to_string();
+    if reason.contains(path) {
+        format!(": {reason}")
+    } else {
+        format!(" {path}: {reason}")
+    }
 }
 
 /// What a job is, as stored: enough to lay its tiles out again and render the same image.
@@ -137,6 +147,12 @@ pub enum Change {
         /// The encoded file.
         file: Bytes,
     },
+    /// A finished job forgotten (`farm delete`, `--keep-jobs`): its row, tiles and image file, and its bundle
+    /// once no other job was submitted with it.
+    Delete {
+        /// The job.
+        job: JobId,
+    },
 }
 
 /// Where the coordinator's state survives it.
@@ -157,6 +173,8 @@ pub trait JobStore: Send + Sync + Debug {
     fn result(&self, job: JobId) -> Result<Option<Vec<u8>>, StoreError>;
     /// A finished tile's samples, while its job has no image file yet.
     fn tile(&self, job: JobId, tile: u32) -> Result<Option<Vec<u8>>, StoreError>;
+    /// The bytes the store's data takes on disk, against `--max-data-bytes`.
+    fn data_bytes(&self) -> Result<u64, StoreError>;
 }
 
 /// A new instance id, from the standard library's per-process random hash keys (seeded by the operating system)
@@ -217,5 +235,9 @@ impl JobStore for NullStore {
 
     fn tile(&self, _job: JobId, _tile: u32) -> Result<Option<Vec<u8>>, StoreError> {
         Ok(None)
+    }
+
+    fn data_bytes(&self) -> Result<u64, StoreError> {
+        Ok(0)
     }
 }
