@@ -190,14 +190,18 @@ async fn simulate(
         blob_format: farm_proto::blob::BLOB_FORMAT,
         name: format!("sim-{index}"),
         threads: 1,
+        ..JoinRequest::default()
     };
     // The stream must stay open: closing it is leaving.
     let mut events = client.join(join).await?.into_inner();
-    let worker_id = match events.message().await? {
-        Some(farm_proto::pb::WorkerEvent { event: Some(worker_event::Event::Welcome(welcome)) }) => welcome.worker_id,
+    let (worker_id, session) = match events.message().await? {
+        Some(farm_proto::pb::WorkerEvent { event: Some(worker_event::Event::Welcome(welcome)) }) => {
+            (welcome.worker_id, welcome.session)
+        }
         _ => bail!("no welcome"),
     };
-    let mut leases = client.lease(LeaseRequest { worker_id, want: prefetch }).await?.into_inner().leases;
+    let lease = LeaseRequest { worker_id, want: prefetch, session: session.clone() };
+    let mut leases = client.lease(lease.clone()).await?.into_inner().leases;
     while !stop.load(Ordering::Relaxed) {
         let results: Vec<TileResult> = leases
             .iter()
@@ -211,7 +215,13 @@ async fn simulate(
             .collect();
         let count = results.len() as u64;
         let response = client
-            .complete(CompleteRequest { worker_id, results, want: prefetch, released: Vec::new() })
+            .complete(CompleteRequest {
+                worker_id,
+                results,
+                want: prefetch,
+                released: Vec::new(),
+                session: session.clone(),
+            })
             .await?
             .into_inner();
         done.fetch_add(count, Ordering::Relaxed);
@@ -220,7 +230,7 @@ async fn simulate(
         if leases.is_empty() {
             starved.store(true, Ordering::Relaxed);
             tokio::time::sleep(Duration::from_millis(10)).await;
-            leases = client.lease(LeaseRequest { worker_id, want: prefetch }).await?.into_inner().leases;
+            leases = client.lease(lease.clone()).await?.into_inner().leases;
         }
     }
     drop(events);

@@ -14,6 +14,9 @@ pub struct CoordinatorConfig {
     /// How often workers are asked to send a heartbeat; a quarter of the lease timeout, so three heartbeats
     /// can be lost before a lease expires.
     pub heartbeat_interval: Duration,
+    /// The longest a lease lives however often its worker heartbeats: heartbeats say the worker is alive, not
+    /// that it makes progress, so a worker whose render thread hangs would otherwise hold its tiles for ever.
+    pub max_lease_age: Duration,
     /// The tile side a job gets when it does not name one (BENCHMARKS.md, the farm section, has the measurement).
     pub default_tile_size: u32,
     /// How many prepared scenes are kept for later jobs once no job uses them.
@@ -31,6 +34,10 @@ pub struct CoordinatorConfig {
 impl CoordinatorConfig {
     /// The default lease timeout.
     pub const DEFAULT_LEASE_TIMEOUT: Duration = Duration::from_secs(10);
+    /// The default maximum lease age, 1 hour: several times the longest a legitimate tile takes, the largest
+    /// tile (512 x 512) at the largest `--max-spp` (1024) on one thread (README, "Limits and bad input", has the
+    /// measurement); a lease this old is a hung worker, whose tile another worker then renders.
+    pub const DEFAULT_MAX_LEASE_AGE: Duration = Duration::from_secs(3600);
     /// The default tile side: per-tile overhead is below 1% from 32 up, and smaller tiles balance the end of a
     /// job better (BENCHMARKS.md, the farm section).
     pub const DEFAULT_TILE_SIZE: u32 = 32;
@@ -50,6 +57,7 @@ impl Default for CoordinatorConfig {
         CoordinatorConfig {
             lease_timeout: Self::DEFAULT_LEASE_TIMEOUT,
             heartbeat_interval: Self::DEFAULT_LEASE_TIMEOUT / 4,
+            max_lease_age: Self::DEFAULT_MAX_LEASE_AGE,
             default_tile_size: Self::DEFAULT_TILE_SIZE,
             scene_cache_entries: 8,
             data_dir: None,

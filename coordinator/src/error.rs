@@ -30,6 +30,15 @@ pub enum FarmError {
     /// A limit of the coordinator's (`--max-...`) is crossed; the message names the flag and its value.
     #[error("{0}")]
     Limit(String),
+    /// A peer went silent for longer than the limit the message names.
+    #[error("{0}")]
+    Idle(String),
+    /// A worker call named a worker id without that worker's session: another connection speaking in its name.
+    #[error(
+        "this call names worker {0} but does not carry worker {0}'s session (Welcome.session): only the \
+         connection that joined as worker {0} may take its leases and return its results"
+    )]
+    WrongSession(WorkerId),
     /// No job has this id.
     #[error("no job {0}")]
     NoJob(JobId),
@@ -84,6 +93,8 @@ impl From<FarmError> for Status {
                 Status::not_found(message)
             }
             FarmError::Stopping => Status::unavailable(message),
+            FarmError::Idle(_) => Status::deadline_exceeded(message),
+            FarmError::WrongSession(_) => Status::permission_denied(message),
             FarmError::WrongState(_) | FarmError::Refused(_) => Status::failed_precondition(message),
             FarmError::Blob(_) | FarmError::Store(_) | FarmError::Internal(_) => Status::internal(message),
         }

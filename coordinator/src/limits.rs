@@ -12,6 +12,7 @@
 //! Nothing here knows the farm: the callers pass in what is checked.
 
 use std::collections::BTreeSet;
+use std::time::Duration;
 
 use farm_core::render::{RenderError, RenderOverrides};
 use farm_core::scene::{RenderSettings, SceneBundle, SceneError};
@@ -38,6 +39,12 @@ pub struct Limits {
     /// The largest gRPC message the coordinator decodes or encodes: bulk data moves in chunks of
     /// [`farm_proto::CHUNK_BYTES`] and the largest tile result is 3 MiB, so nothing legitimate comes near it.
     pub max_message_bytes: usize,
+    /// The most bytes all uploads in progress together may declare: `--max-upload-bytes` bounds one upload,
+    /// this bounds them all, however many clients upload at once.
+    pub upload_budget_bytes: u64,
+    /// How long an upload may send nothing before it is dropped and its bytes freed: a stalled client must not
+    /// hold its share of the budget (and its place in the queue) for ever.
+    pub upload_idle_timeout: Duration,
 }
 
 impl Limits {
@@ -55,6 +62,12 @@ impl Limits {
     pub const DEFAULT_MAX_QUEUED_JOBS: usize = 64;
     /// 4 MiB, tonic's own default: four 1 MiB chunks, and more than the 3 MiB of a 512 x 512 float tile.
     pub const DEFAULT_MAX_MESSAGE_BYTES: usize = 4 << 20;
+    /// 1 GiB: four uploads of the largest size `--max-upload-bytes` admits by default at once, or dozens of the
+    /// project's scenes; the coordinator's memory for uploads never goes past it.
+    pub const DEFAULT_UPLOAD_BUDGET_BYTES: u64 = 1 << 30;
+    /// 30 s: a chunk is at most 1 MiB, so only a link slower than 35 KB/s sends nothing for that long while it
+    /// works; a stalled client's bytes are freed half a minute after it stops.
+    pub const DEFAULT_UPLOAD_IDLE_TIMEOUT: Duration = Duration::from_secs(30);
     /// The smallest `--max-message-bytes` that still carries a 512 x 512 float tile (3 MiB) and its framing.
     pub const MIN_MESSAGE_BYTES: usize = (3 << 20) + (64 << 10);
     /// The largest tile side: a 512 x 512 tile of floats (3 MiB) still fits in one gRPC message.
@@ -114,6 +127,25 @@ impl Limits {
         let empty = spec.files.iter().map(|entry| (entry.name.clone(), Vec::new()));
         SceneBundle::from_memory(spec.scene_name.clone(), empty)?;
         Ok(())
+    }
+
+    /// The refusal of an upload that does not fit in what the uploads in progress leave of the budget.
+    pub fn budget_exhausted(&self, declared: u64, held: u64) -> FarmError {
+        FarmError::Limit(format!(
+            "the uploads in progress hold {held} of --upload-budget-bytes ({}), and this one declares {declared} \
+             bytes; try again once they finish (an upload that stalls is dropped after --upload-idle-timeout-ms, \
+             {} ms)",
+            self.upload_budget_bytes,
+            self.upload_idle_timeout.as_millis()
+        ))
+    }
+
+    /// The refusal of an upload that sent nothing for `--upload-idle-timeout-ms`.
+    pub fn upload_idle(&self, received: u64) -> FarmError {
+        FarmError::Idle(format!(
+            "the upload sent nothing for {} ms (--upload-idle-timeout-ms) after {received} bytes; it was dropped",
+            self.upload_idle_timeout.as_millis()
+        ))
     }
 
     /// Refuses an upload whose declared files add up to more than the limit, before any of it is read.
@@ -224,6 +256,8 @@ impl Default for Limits {
             max_depth: Self::DEFAULT_MAX_DEPTH,
             max_queued_jobs: Self::DEFAULT_MAX_QUEUED_JOBS,
             max_message_bytes: Self::DEFAULT_MAX_MESSAGE_BYTES,
+            upload_budget_bytes: Self::DEFAULT_UPLOAD_BUDGET_BYTES,
+            upload_idle_timeout: Self::DEFAULT_UPLOAD_IDLE_TIMEOUT,
         }
     }
 }

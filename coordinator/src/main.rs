@@ -29,6 +29,11 @@ struct Cli {
     #[arg(long, default_value_t = CoordinatorConfig::DEFAULT_LEASE_TIMEOUT.as_millis() as u64)]
     #[arg(value_parser = clap::value_parser!(u64).range(50..))]
     lease_timeout_ms: u64,
+    /// Milliseconds after which a lease goes back to the queue even though its worker heartbeats (a hung
+    /// render thread); far above the longest legitimate tile.
+    #[arg(long, default_value_t = CoordinatorConfig::DEFAULT_MAX_LEASE_AGE.as_millis() as u64)]
+    #[arg(value_parser = clap::value_parser!(u64).range(100..))]
+    max_lease_age_ms: u64,
     /// The tile side of jobs that do not choose one.
     #[arg(long, default_value_t = CoordinatorConfig::DEFAULT_TILE_SIZE)]
     #[arg(value_parser = clap::value_parser!(u32).range(1..=i64::from(Limits::MAX_TILE_SIZE)))]
@@ -110,13 +115,29 @@ struct LimitFlags {
     #[arg(long, default_value_t = Limits::DEFAULT_MAX_MESSAGE_BYTES as u64)]
     #[arg(value_parser = clap::value_parser!(u64).range(Limits::MIN_MESSAGE_BYTES as u64..=1 << 30))]
     max_message_bytes: u64,
+    /// The most bytes all uploads in progress may declare together (at least --max-upload-bytes).
+    #[arg(long, default_value_t = Limits::DEFAULT_UPLOAD_BUDGET_BYTES)]
+    #[arg(value_parser = clap::value_parser!(u64).range(1..))]
+    upload_budget_bytes: u64,
+    /// Milliseconds an upload may send nothing before it is dropped and its bytes freed.
+    #[arg(long, default_value_t = Limits::DEFAULT_UPLOAD_IDLE_TIMEOUT.as_millis() as u64)]
+    #[arg(value_parser = clap::value_parser!(u64).range(100..))]
+    upload_idle_timeout_ms: u64,
 }
 
 impl LimitFlags {
     /// The limits the flags set (every range is checked by clap, and fits a `usize` on 64-bit targets).
-    fn limits(&self) -> Limits {
+    fn limits(&self) -> anyhow::Result<Limits> {
+        if self.upload_budget_bytes < self.max_upload_bytes {
+            bail!(
+                "--upload-budget-bytes ({}) is less than --max-upload-bytes ({}): an upload of the largest size \
+                 allowed could never start",
+                self.upload_budget_bytes,
+                self.max_upload_bytes
+            );
+        }
         let size = |value: u64| usize::try_from(value).unwrap_or(usize::MAX);
-        Limits {
+        Ok(Limits {
             max_upload_bytes: self.max_upload_bytes,
             max_triangles: size(self.max_triangles),
             max_pixels: self.max_pixels,
@@ -124,7 +145,9 @@ impl LimitFlags {
             max_depth: self.max_depth,
             max_queued_jobs: size(self.max_queued_jobs),
             max_message_bytes: size(self.max_message_bytes),
-        }
+            upload_budget_bytes: self.upload_budget_bytes,
+            upload_idle_timeout: Duration::from_millis(self.upload_idle_timeout_ms),
+        })
     }
 }
 
@@ -146,7 +169,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         default_tile_size: cli.tile_size,
         data_dir: cli.data_dir.clone(),
         keep_results: cli.keep_results as usize,
-        limits: cli.limits.limits(),
+        limits: cli.limits.limits()?,
+        max_lease_age: Duration::from_millis(cli.max_lease_age_ms),
         ..CoordinatorConfig::with_lease_timeout(Duration::from_millis(cli.lease_timeout_ms))
     };
     let security = &cli.security;

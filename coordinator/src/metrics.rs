@@ -209,6 +209,27 @@ fn render(farm: &Farm, rate: &RayRate) -> String {
             "Calls refused for a missing or wrong token.",
             &counters.calls_unauthenticated,
         ),
+        (
+            "tilefarm_uploads_refused_budget_total",
+            "Uploads refused because the uploads in progress held --upload-budget-bytes.",
+            &counters.uploads_refused_budget,
+        ),
+        (
+            "tilefarm_uploads_idle_dropped_total",
+            "Uploads dropped after sending nothing for --upload-idle-timeout-ms.",
+            &counters.uploads_idle_dropped,
+        ),
+        (
+            "tilefarm_leases_aged_out_total",
+            "Leases taken back at --max-lease-age-ms from a worker that kept heartbeating.",
+            &counters.leases_aged_out,
+        ),
+        (
+            "tilefarm_calls_wrong_session_total",
+            "Worker calls refused for naming a worker id without its session.",
+            &counters.calls_wrong_session,
+        ),
+        ("tilefarm_bad_scenes_total", "Jobs failed because a worker found their scene bad.", &counters.bad_scenes),
     ];
     for (name, help, counter) in totals {
         metric(name, "counter", help, &[("", read(counter))]);

@@ -35,6 +35,16 @@ pub struct FarmCounters {
     pub rays: AtomicU64,
     /// Calls refused for a missing or wrong token: a misconfigured worker, or someone probing.
     pub calls_unauthenticated: AtomicU64,
+    /// Uploads refused because the uploads in progress held the budget (`--upload-budget-bytes`).
+    pub uploads_refused_budget: AtomicU64,
+    /// Uploads dropped because they sent nothing for `--upload-idle-timeout-ms`: stalled clients.
+    pub uploads_idle_dropped: AtomicU64,
+    /// Leases taken back at `--max-lease-age-ms` from a worker that kept heartbeating: a hung render thread.
+    pub leases_aged_out: AtomicU64,
+    /// Worker calls refused for naming a worker id without its session: another connection in its name.
+    pub calls_wrong_session: AtomicU64,
+    /// Jobs failed because a worker found their prepared scene, as served, bad.
+    pub bad_scenes: AtomicU64,
 }
 
 impl FarmCounters {

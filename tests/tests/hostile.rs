@@ -291,14 +291,19 @@ fn hostile_worker_calls(url: &str) {
         assert_status(client.fetch_scene(short_hash).await.map(|_| ()), Code::InvalidArgument, &["32 bytes"]);
         let unknown = FetchSceneRequest { worker_id: 1, scene_hash: vec![7; 32].into(), offset: 0 };
         assert_status(client.fetch_scene(unknown).await.map(|_| ()), Code::NotFound, &["no scene 070707070707"]);
-        assert_status(client.lease(LeaseRequest { worker_id: 4242, want: 8 }).await, Code::NotFound, &["4242"]);
-        let complete = CompleteRequest { worker_id: 4242, results: vec![], want: 1, released: Vec::new() };
+        assert_status(
+            client.lease(LeaseRequest { worker_id: 4242, want: 8, ..LeaseRequest::default() }).await,
+            Code::NotFound,
+            &["4242"],
+        );
+        let complete = CompleteRequest { worker_id: 4242, results: vec![], want: 1, ..CompleteRequest::default() };
         assert_status(client.complete(complete).await, Code::NotFound, &["unknown worker 4242"]);
         let join = JoinRequest {
             renderer_version: "someone else's renderer".into(),
             blob_format: farm_proto::blob::BLOB_FORMAT,
             name: "impostor".into(),
             threads: 1,
+            ..JoinRequest::default()
         };
         assert_status(client.join(join).await.map(|_| ()), Code::FailedPrecondition, &["renderer version"]);
         // A joined worker sending one result of 5 MiB: tonic refuses it from its length prefix.
@@ -307,6 +312,7 @@ fn hostile_worker_calls(url: &str) {
             blob_format: farm_proto::blob::BLOB_FORMAT,
             name: "oversized".into(),
             threads: 1,
+            ..JoinRequest::default()
         };
         let mut events = client.join(join).await.unwrap_or_else(|status| panic!("join: {status}")).into_inner();
         let worker_id = match events.message().await {
@@ -318,7 +324,7 @@ fn hostile_worker_calls(url: &str) {
         };
         let result =
             TileResult { job_id: 1, tile: 0, attempt: 1, samples: vec![0; 5 << 20].into(), ..TileResult::default() };
-        let oversized = CompleteRequest { worker_id, results: vec![result], want: 0, released: Vec::new() };
+        let oversized = CompleteRequest { worker_id, results: vec![result], want: 0, ..CompleteRequest::default() };
         assert_status(client.complete(oversized).await, Code::OutOfRange, &["too large"]);
     });
 }

@@ -108,6 +108,7 @@ fn a_worker_of_another_renderer_version_is_refused_with_the_reason() {
             blob_format: farm_proto::blob::BLOB_FORMAT,
             name: "stranger".to_owned(),
             threads: 1,
+            ..JoinRequest::default()
         };
         match client.join(join).await {
             Ok(_) => panic!("a worker of another version was accepted"),

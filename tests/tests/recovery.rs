@@ -187,15 +187,15 @@ fn results_the_worker_does_not_hold_are_refused_and_the_good_ones_kept() {
             ..Default::default()
         };
         let mut events = client.join(join).await.unwrap_or_else(|status| panic!("join: {status}")).into_inner();
-        let worker_id = match events.message().await {
+        let (worker_id, session) = match events.message().await {
             Ok(Some(event)) => match event.event {
-                Some(worker_event::Event::Welcome(welcome)) => welcome.worker_id,
+                Some(worker_event::Event::Welcome(welcome)) => (welcome.worker_id, welcome.session),
                 other => panic!("the first event: {other:?}"),
             },
             other => panic!("no welcome: {other:?}"),
         };
         let grant = client
-            .lease(LeaseRequest { worker_id, want: 1 })
+            .lease(LeaseRequest { worker_id, want: 1, session: session.clone() })
             .await
             .unwrap_or_else(|status| panic!("lease: {status}"))
             .into_inner();
@@ -209,7 +209,13 @@ fn results_the_worker_does_not_hold_are_refused_and_the_good_ones_kept() {
             ..Default::default()
         };
         let forged = TileResult { tile: lease.tile + 1, ..good.clone() };
-        let request = CompleteRequest { worker_id, results: vec![good, forged], want: 1, released: Vec::new() };
+        let request = CompleteRequest {
+            worker_id,
+            results: vec![good, forged],
+            want: 1,
+            released: Vec::new(),
+            session: session.clone(),
+        };
         let status = match client.complete(request).await {
             Ok(response) => panic!("a forged result was accepted: {response:?}"),
             Err(status) => status,
@@ -217,7 +223,13 @@ fn results_the_worker_does_not_hold_are_refused_and_the_good_ones_kept() {
         assert_eq!(status.code(), Code::FailedPrecondition, "{status:?}");
         assert!(status.message().contains("1 of 2 tile results refused"), "{}", status.message());
         let wrong_job = TileResult { job_id: 77, tile: 0, attempt: 1, samples: samples.into(), ..Default::default() };
-        let request = CompleteRequest { worker_id, results: vec![wrong_job], want: 1, released: Vec::new() };
+        let request = CompleteRequest {
+            worker_id,
+            results: vec![wrong_job],
+            want: 1,
+            released: Vec::new(),
+            session: session.clone(),
+        };
         let status = client.complete(request).await.err().unwrap_or_else(|| panic!("job 77 accepted"));
         assert_eq!(status.code(), Code::FailedPrecondition, "{status:?}");
     });

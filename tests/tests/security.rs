@@ -88,7 +88,8 @@ fn calls_without_or_with_a_wrong_token_are_unauthenticated_on_both_services() {
             let mut worker = WorkerClient::new(channel);
             let join = JoinRequest { name: "intruder".into(), ..JoinRequest::default() };
             let worker_join = worker.join(join).await.map(|_| ());
-            let worker_lease = worker.lease(LeaseRequest { worker_id: 1, want: 1 }).await.map(|_| ());
+            let worker_lease =
+                worker.lease(LeaseRequest { worker_id: 1, want: 1, ..LeaseRequest::default() }).await.map(|_| ());
             (farm_call, worker_join, worker_lease)
         });
         for (call, outcome) in

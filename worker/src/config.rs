@@ -25,6 +25,10 @@ impl WorkerConfig {
     /// The default prefetch: finished tiles go back two at a time (half the prefetch), with two more queued
     /// to cover the round trip (BENCHMARKS.md measures 2, 4 and 8).
     pub const DEFAULT_PREFETCH: usize = 4;
+    /// The largest `--prefetch`: 64 times the default, far past where BENCHMARKS.md measured any gain, and
+    /// well within the coordinator's 1024 leases per worker. More would only hoard tiles that other workers
+    /// could render, and that a frozen worker holds until its leases expire.
+    pub const MAX_PREFETCH: usize = 256;
     /// The default scene cache size.
     pub const DEFAULT_SCENE_CACHE: usize = 4;
     /// How long a stopping worker (SIGTERM) waits for the tiles its threads are rendering: under the 10 s a

@@ -25,9 +25,10 @@ struct Cli {
     /// Rendering threads (default: all cores).
     #[arg(long, value_parser = clap::value_parser!(u32).range(1..))]
     threads: Option<u32>,
-    /// Leased tiles kept waiting beyond one per thread.
-    #[arg(long, default_value_t = WorkerConfig::DEFAULT_PREFETCH)]
-    prefetch: usize,
+    /// Leased tiles kept waiting beyond one per thread (at most 256).
+    #[arg(long, default_value_t = WorkerConfig::DEFAULT_PREFETCH as u64)]
+    #[arg(value_parser = clap::value_parser!(u64).range(0..=WorkerConfig::MAX_PREFETCH as u64))]
+    prefetch: u64,
     /// Prepared scenes kept in memory for later jobs.
     #[arg(long, default_value_t = WorkerConfig::DEFAULT_SCENE_CACHE)]
     scene_cache: usize,
@@ -61,7 +62,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     let coordinator = cli.coordinator.dial()?;
     // A malformed URL or CA is the user's to fix: say so before anything starts.
     coordinator.endpoint()?;
-    let config = WorkerConfig { coordinator, threads, prefetch: cli.prefetch, scene_cache: cli.scene_cache, name };
+    let prefetch = usize::try_from(cli.prefetch).unwrap_or(WorkerConfig::MAX_PREFETCH);
+    let config = WorkerConfig { coordinator, threads, prefetch, scene_cache: cli.scene_cache, name };
     // One thread for the network is plenty: it only waits; the rendering happens on the render threads.
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
     runtime.block_on(async {

@@ -1,5 +1,10 @@
 //! [`SceneCache`]: prepared scenes by hash, downloaded from the coordinator the first time a lease needs one,
 //! kept for later jobs (least recently used out first), never rebuilt.
+//!
+//! A download whose chunks disagree with the job's declared scene size (a total size other than declared, an
+//! offset out of order, bytes past the end), or whose bytes do not decode, is a [`BadScene`]: every worker gets
+//! the same bytes, so the worker reports the job's scene as bad (and the coordinator fails the job) instead of
+//! reconnecting to download it again for ever.
 
 use std::collections::VecDeque;
 use std::sync::Arc;
@@ -15,6 +20,17 @@ use crate::error::WorkerError;
 
 /// How many times a broken download is resumed before the connection is given up.
 const DOWNLOAD_TRIES: usize = 3;
+
+/// Why a downloaded scene cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum BadScene {
+    /// The chunks disagree with the job's declared size, or with each other.
+    #[error("the scene as served is bad: {0}")]
+    Download(String),
+    /// The bytes arrived as declared but are not the scene (hash, format, length, payload).
+    #[error("the downloaded scene does not decode: {0}")]
+    Decode(#[from] BlobError),
+}
 
 /// Recently used prepared scenes.
 #[derive(Debug)]
@@ -33,14 +49,14 @@ impl SceneCache {
     }
 
     /// The scene with this hash, from the cache or downloaded. The outer error is the connection's; the inner
-    /// one says the download arrived but does not decode, which the caller reports as the job's failure.
+    /// one says the scene as served is bad, which the caller reports as the job's failure.
     pub async fn get(
         &mut self,
         client: &mut WorkerClient<AuthChannel>,
         worker_id: u64,
         hash: &SceneHash,
         size: u64,
-    ) -> Result<Result<Arc<PreparedScene>, BlobError>, WorkerError> {
+    ) -> Result<Result<Arc<PreparedScene>, BadScene>, WorkerError> {
         if let Some(position) = self.entries.iter().position(|(cached, _)| cached == hash) {
             if let Some(entry) = self.entries.remove(position) {
                 let scene = Arc::clone(&entry.1);
@@ -49,7 +65,13 @@ impl SceneCache {
             }
         }
         let started = Instant::now();
-        let bytes = download(client, worker_id, hash, size).await?;
+        let bytes = match download(client, worker_id, hash, size).await? {
+            Ok(bytes) => bytes,
+            Err(reason) => {
+                tracing::error!(scene = %short_hex(hash), %reason, "the scene download disagrees with the job");
+                return Ok(Err(BadScene::Download(reason)));
+            }
+        };
         let downloaded = started.elapsed();
         let expected = *hash;
         let decoding = bytes.len();
@@ -60,7 +82,7 @@ impl SceneCache {
             Ok(scene) => Arc::new(scene),
             Err(error) => {
                 tracing::error!(scene = %short_hex(hash), %error, "the downloaded scene does not decode");
-                return Ok(Err(error));
+                return Ok(Err(error.into()));
             }
         };
         let ready = started.elapsed();
@@ -83,13 +105,14 @@ impl SceneCache {
     }
 }
 
-/// Downloads a blob in chunks, resuming where a broken stream stopped.
+/// Downloads a blob in chunks, resuming where a broken stream stopped. The inner error says how the chunks
+/// disagree with the declared `size`.
 async fn download(
     client: &mut WorkerClient<AuthChannel>,
     worker_id: u64,
     hash: &SceneHash,
     size: u64,
-) -> Result<Vec<u8>, WorkerError> {
+) -> Result<Result<Vec<u8>, String>, WorkerError> {
     // The job's declared size bounds the download: no chunk may go past it, so a coordinator that keeps
     // sending cannot fill the worker's memory. Only part of it is reserved up front.
     let mut bytes = Vec::with_capacity(usize::try_from(size.min(1 << 26)).unwrap_or(0));
@@ -118,11 +141,11 @@ async fn download(
         }
         .await;
         match outcome {
-            Ok(Ok(total)) if total.is_none_or(|total| total == bytes.len() as u64) => return Ok(bytes),
+            Ok(Ok(total)) if total.is_none_or(|total| total == bytes.len() as u64) => return Ok(Ok(bytes)),
             Ok(Ok(total)) => {
                 tracing::warn!(received = bytes.len(), total, "scene download ended early; resuming");
             }
-            Ok(Err(message)) => return Err(WorkerError::Protocol(message)),
+            Ok(Err(message)) => return Ok(Err(message)),
             Err(status) if tries < DOWNLOAD_TRIES && status.code() != tonic::Code::NotFound => {
                 tracing::warn!(received = bytes.len(), status = %status.message(), "scene download broke; resuming");
             }

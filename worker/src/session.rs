@@ -10,12 +10,16 @@
 //! `threads + prefetch` leases, sends finished tiles back in batches (each batch asking for as many new leases
 //! as it frees), reads the event stream (job revoked, work available), and downloads scenes. A separate task
 //! sends heartbeats, so a long scene download or a slow tile never lets the leases expire.
+//!
+//! Every call carries the session the coordinator's welcome gave (its secret), and a reconnect presents it
+//! again, so the worker keeps its id across a network cut and the tiles it rendered meanwhile are still its own.
 
 use std::collections::HashMap;
 use std::future::Future;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use bytes::Bytes;
 use farm_proto::blob::{parse_hash, BLOB_FORMAT};
 use farm_proto::dial::AuthChannel;
 use farm_proto::pb::worker_client::WorkerClient;
@@ -68,9 +72,17 @@ pub async fn run(
     drop(results);
     let mut scenes = SceneCache::new(config.scene_cache);
     let mut backoff = Duration::from_millis(100);
+    let mut credentials = None;
     let outcome = loop {
-        let mut session =
-            Session { config: &config, queue: &queue, scenes: &mut scenes, jobs: HashMap::new(), instance: 0 };
+        let mut session = Session {
+            config: &config,
+            queue: &queue,
+            scenes: &mut scenes,
+            jobs: HashMap::new(),
+            instance: 0,
+            credentials: &mut credentials,
+            session: Bytes::new(),
+        };
         let mut stop_signal = stopped.clone();
         let outcome = session.run(&mut finished, &mut stop_signal, &mut backoff, &joined).await;
         joined.send_replace(false);
@@ -110,6 +122,10 @@ struct Session<'a> {
     /// The coordinator instance this session joined (its welcome says): results of leases from another instance
     /// are dropped, not sent.
     instance: u64,
+    /// The worker id and session the last welcome gave, kept across connections to resume them on a reconnect.
+    credentials: &'a mut Option<(u64, Bytes)>,
+    /// This connection's session, carried by every call.
+    session: Bytes,
 }
 
 /// Aborts the heartbeat task when the session ends, however it ends.
@@ -135,11 +151,14 @@ impl Session<'_> {
     ) -> Result<(), WorkerError> {
         let url = &self.config.coordinator.url;
         let mut client = WorkerClient::new(self.config.coordinator.connect().await?);
+        let (resume_worker_id, resume_session) = self.credentials.clone().unwrap_or_default();
         let join = JoinRequest {
             renderer_version: RENDERER_VERSION.to_owned(),
             blob_format: BLOB_FORMAT,
             name: self.config.name.clone(),
             threads: self.config.threads as u32,
+            resume_worker_id,
+            resume_session,
         };
         let mut events = client.join(join).await.map_err(|status| match status.code() {
             Code::FailedPrecondition => WorkerError::Refused(status.message().to_owned()),
@@ -153,14 +172,23 @@ impl Session<'_> {
         *backoff = Duration::from_millis(100);
         joined.send_replace(true);
         let worker_id = welcome.worker_id;
+        if resume_worker_id != 0 && resume_worker_id != worker_id {
+            tracing::info!(
+                previous = resume_worker_id,
+                worker_id,
+                "the coordinator did not resume the session (it restarted?); joined afresh"
+            );
+        }
+        self.session = welcome.session.clone();
+        *self.credentials = Some((worker_id, welcome.session));
         self.instance = welcome.coordinator_instance;
         if self.queue.serve_instance(self.instance) && self.instance != 0 {
             tracing::debug!(instance = %format!("{:016x}", self.instance), "serving a new coordinator instance");
         }
         tracing::info!(worker_id, coordinator = %url, threads = self.config.threads, lease_timeout_ms = welcome.lease_timeout_ms, "joined");
         let interval = Duration::from_millis(u64::from(welcome.heartbeat_interval_ms.max(10)));
-        let _heartbeat =
-            AbortOnDrop(tokio::spawn(heartbeat(client.clone(), worker_id, Arc::clone(self.queue), interval)));
+        let beat = heartbeat(client.clone(), worker_id, self.session.clone(), Arc::clone(self.queue), interval);
+        let _heartbeat = AbortOnDrop(tokio::spawn(beat));
         self.work(&mut client, worker_id, events, finished, stop).await
     }
 
@@ -199,7 +227,8 @@ impl Session<'_> {
                 || oldest.elapsed() >= MAX_RESULT_DELAY;
             if !pending.is_empty() && due {
                 let results = take_batch(&mut pending);
-                let request = CompleteRequest { worker_id, results, want: want as u32, released: Vec::new() };
+                let session = self.session.clone();
+                let request = CompleteRequest { worker_id, results, want: want as u32, released: Vec::new(), session };
                 let response = match client.complete(request).await {
                     Ok(response) => response.into_inner(),
                     // Some results were refused (e.g. leases from before the coordinator restarted); the others
@@ -218,7 +247,7 @@ impl Session<'_> {
             }
             if pending.is_empty() && want > 0 && !idle {
                 let grant = client
-                    .lease(LeaseRequest { worker_id, want: want as u32 })
+                    .lease(LeaseRequest { worker_id, want: want as u32, session: self.session.clone() })
                     .await
                     .map_err(WorkerError::call("leasing tiles"))?
                     .into_inner();
@@ -278,7 +307,7 @@ impl Session<'_> {
                 let results = take_batch(&mut pending);
                 let released = first.take().unwrap_or_default();
                 client
-                    .complete(CompleteRequest { worker_id, results, want: 0, released })
+                    .complete(CompleteRequest { worker_id, results, want: 0, released, session: self.session.clone() })
                     .await
                     .map_err(WorkerError::call("returning tiles while stopping"))?;
             }
@@ -310,7 +339,7 @@ impl Session<'_> {
         if grant.leases.is_empty() {
             return Ok(());
         }
-        let mut failed: HashMap<u64, String> = HashMap::new();
+        let mut failed: HashMap<u64, Unrenderable> = HashMap::new();
         for info in &grant.jobs {
             if self.jobs.contains_key(&info.job_id) {
                 continue;
@@ -327,12 +356,13 @@ impl Session<'_> {
         let mut assignments = Vec::with_capacity(grant.leases.len());
         let mut failures = Vec::new();
         for lease in grant.leases {
-            if let Some(reason) = failed.get(&lease.job_id) {
+            if let Some(unrenderable) = failed.get(&lease.job_id) {
                 failures.push(TileResult {
                     job_id: lease.job_id,
                     tile: lease.tile,
                     attempt: lease.attempt,
-                    error: reason.clone(),
+                    error: unrenderable.reason.clone(),
+                    bad_scene: unrenderable.bad_scene,
                     ..TileResult::default()
                 });
             } else if let Some(job) = self.jobs.get(&lease.job_id) {
@@ -342,8 +372,9 @@ impl Session<'_> {
         self.queue.push(assignments);
         if !failures.is_empty() {
             // The job cannot be rendered here; saying so fails it with the reason, for the user to see.
+            let session = self.session.clone();
             client
-                .complete(CompleteRequest { worker_id, results: failures, want: 0, released: Vec::new() })
+                .complete(CompleteRequest { worker_id, results: failures, want: 0, released: Vec::new(), session })
                 .await
                 .map_err(WorkerError::call("reporting a scene failure"))?;
         }
@@ -352,27 +383,30 @@ impl Session<'_> {
         Ok(())
     }
 
-    /// What the tiles of a job need: its settings decoded and its scene at hand. The inner error is a reason
-    /// the job cannot be rendered by this worker.
+    /// What the tiles of a job need: its settings decoded and its scene at hand. The inner error says why the
+    /// job cannot be rendered by this worker.
     async fn context(
         &mut self,
         client: &mut WorkerClient<AuthChannel>,
         worker_id: u64,
         info: &JobInfo,
-    ) -> Result<Result<JobContext, String>, WorkerError> {
+    ) -> Result<Result<JobContext, Unrenderable>, WorkerError> {
         let Some(hash) = parse_hash(&info.scene_hash) else {
-            return Ok(Err("the job names a scene hash of the wrong length".into()));
+            return Ok(Err(Unrenderable::job("the job names a scene hash of the wrong length".into())));
         };
         let settings = match decode_settings(&info.settings) {
             Ok(settings) => settings,
-            Err(error) => return Ok(Err(format!("the worker cannot read the job's settings: {error}"))),
+            Err(error) => {
+                return Ok(Err(Unrenderable::job(format!("the worker cannot read the job's settings: {error}"))))
+            }
         };
         let Some(format) = farm_proto::format::from_wire(info.format) else {
-            return Ok(Err(format!("the job asks for sample format {}, unknown to this worker", info.format)));
+            let reason = format!("the job asks for sample format {}, unknown to this worker", info.format);
+            return Ok(Err(Unrenderable::job(reason)));
         };
         let scene = match self.scenes.get(client, worker_id, &hash, info.scene_size).await? {
             Ok(scene) => scene,
-            Err(error) => return Ok(Err(format!("the worker cannot decode the scene: {error}"))),
+            Err(bad) => return Ok(Err(Unrenderable { reason: bad.to_string(), bad_scene: true })),
         };
         Ok(Ok(JobContext { id: info.job_id, instance: self.instance, scene, scene_hash: hash, settings, format }))
     }
@@ -393,6 +427,22 @@ impl Session<'_> {
     }
 }
 
+/// Why this worker cannot render a job's tiles, reported as their results' error.
+struct Unrenderable {
+    /// The reason, for the job's error.
+    reason: String,
+    /// Whether the scene as served is bad (the same for every worker, so the job fails at once), rather than
+    /// something this worker cannot do.
+    bad_scene: bool,
+}
+
+impl Unrenderable {
+    /// A reason about the job's own fields.
+    fn job(reason: String) -> Unrenderable {
+        Unrenderable { reason, bad_scene: false }
+    }
+}
+
 /// The oldest pending results, up to [`BATCH_BYTES`] of samples (at least one).
 fn take_batch(pending: &mut Vec<TileResult>) -> Vec<TileResult> {
     let mut bytes = 0;
@@ -407,13 +457,19 @@ fn take_batch(pending: &mut Vec<TileResult>) -> Vec<TileResult> {
 }
 
 /// Renews the leases every `interval`, and drops the ones the coordinator says this worker lost.
-async fn heartbeat(mut client: WorkerClient<AuthChannel>, worker_id: u64, queue: Arc<WorkQueue>, interval: Duration) {
+async fn heartbeat(
+    mut client: WorkerClient<AuthChannel>,
+    worker_id: u64,
+    session: Bytes,
+    queue: Arc<WorkQueue>,
+    interval: Duration,
+) {
     let mut ticks = tokio::time::interval(interval);
     ticks.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
         ticks.tick().await;
         let held = queue.held();
-        match client.heartbeat(HeartbeatRequest { worker_id, held }).await {
+        match client.heartbeat(HeartbeatRequest { worker_id, held, session: session.clone() }).await {
             Ok(response) => {
                 let dropped = queue.drop_lost(&response.into_inner().lost);
                 if dropped > 0 {

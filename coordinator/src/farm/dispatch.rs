@@ -14,6 +14,15 @@
 //!   the store while its image is encoded. A result for a finished job that cannot be compared any more, or
 //!   for a cancelled or failed one, is acknowledged and counted (`late_results`); none of them changes
 //!   anything.
+//! - A result whose worker reports the job's scene bad (its chunks disagree with the declared size, or it does
+//!   not decode) fails the job at once with the worker's reason: every worker downloads the same bytes, so
+//!   retrying elsewhere cannot help.
+//!
+//! # Sessions and bounds
+//! Every call names its worker id and carries the session the worker got at Welcome ([`Farm::check_session`]),
+//! so no other connection can return results or take leases in its name; a reconnecting worker presents its
+//! session and keeps its id ([`Farm::rejoin`]). A worker holds at most [`MAX_LEASES_PER_WORKER`] leases, however
+//! many it asks for, and a lease ends at `--max-lease-age-ms` however often it is renewed.
 
 use std::sync::Arc;
 use std::time::Instant;
@@ -35,6 +44,11 @@ use crate::store::{Change, TileRecord};
 /// The most refused results a FAILED_PRECONDITION message names one by one.
 const NAMED_REFUSALS: usize = 4;
 
+/// The most leases one worker holds at once, however many it asks for: a worker asks for its threads plus
+/// its prefetch (`farm-worker --prefetch` is at most 256), so 1024 serves a 768-thread machine, while a `want`
+/// of 2^32 - 1 costs the lock a few microseconds instead of seconds and its answer stays a few tens of KB.
+pub const MAX_LEASES_PER_WORKER: usize = 1024;
+
 /// A worker's result for one lease.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct TileReport {
@@ -42,8 +56,10 @@ pub struct TileReport {
     pub lease: LeaseId,
     /// Rays traced for it.
     pub rays: u64,
-    /// The tile's samples, in the job's image format; or why the worker could not render it.
+    /// The tile's samples, in the job's image format; or why the worker could not render the tile.
     pub samples: Result<Bytes, String>,
+    /// With a failure: the worker found the job's prepared scene, as served, bad.
+    pub bad_scene: bool,
 }
 
 /// New leases for a worker, with what it needs to know about their jobs.
@@ -112,19 +128,64 @@ impl Farm {
         id
     }
 
+    /// Registers a reconnecting worker under the id of the session it presents, if this process issued that
+    /// session; `None` otherwise (the caller joins it afresh). A previous connection of the same session still
+    /// counted as joined is replaced, and its leases go back (the worker dropped its queue when it lost the
+    /// connection); its results stay the worker's, since its id is the same.
+    pub fn rejoin(
+        &self,
+        id: WorkerId,
+        presented: &[u8],
+        name: String,
+        threads: u32,
+        events: EventSender,
+    ) -> Option<WorkerId> {
+        let mut state = self.lock();
+        if !state.workers.is_session(id, presented) {
+            return None;
+        }
+        let released = release_worker(&mut state, id);
+        let _ = state.workers.rejoin(id, name.clone(), threads, events);
+        tracing::info!(worker = id, %name, threads, released, workers = state.workers.len(), "worker rejoined its session");
+        Some(id)
+    }
+
+    /// The session worker `id` must present with every call.
+    pub fn session(&self, id: WorkerId) -> Bytes {
+        Bytes::copy_from_slice(self.lock().workers.session(id).as_bytes())
+    }
+
+    /// Refuses a call naming worker `id` that does not carry its session: NOT_FOUND for a worker not joined,
+    /// PERMISSION_DENIED for another connection speaking in its name.
+    pub fn check_session(&self, id: WorkerId, presented: &[u8]) -> Result<(), FarmError> {
+        let mut state = self.lock();
+        if state.workers.get_mut(id).is_none() {
+            return Err(FarmError::NoWorker(id));
+        }
+        if !state.workers.is_session(id, presented) {
+            FarmCounters::bump(&self.counters.calls_wrong_session);
+            tracing::warn!(worker = %state.workers.name(id), "worker call refused: it does not carry the worker's session");
+            return Err(FarmError::WrongSession(id));
+        }
+        Ok(())
+    }
+
+    /// The connection whose events go to `events` closed: if it is still the worker's current one (not replaced
+    /// by a reconnect), the worker is gone.
+    pub fn disconnected(&self, worker: WorkerId, events: &EventSender) {
+        let current = self.lock().workers.is_connection(worker, events);
+        if current {
+            self.leave(worker);
+        }
+    }
+
     /// A worker's event stream closed: it is gone, and its tiles go to the others at once.
     pub fn leave(&self, worker: WorkerId) {
         let mut state = self.lock();
         let name = state.workers.name(worker);
-        let released = state.leases.take_worker(worker);
-        for (key, _) in &released {
-            state.jobs.update(key.job, |job| job.give_back(key.tile));
-        }
+        let released = release_worker(&mut state, worker);
         state.workers.remove(worker);
-        if !released.is_empty() {
-            state.workers.announce_work();
-        }
-        tracing::info!(worker = %name, released = released.len(), workers = state.workers.len(), "worker left");
+        tracing::info!(worker = %name, released, workers = state.workers.len(), "worker left");
     }
 
     /// Up to `want` new leases for `worker`.
@@ -228,7 +289,7 @@ impl Farm {
         Ok(())
     }
 
-    /// Takes back every lease whose deadline has passed.
+    /// Takes back every lease whose deadline has passed, or which reached its age limit.
     pub fn expire(&self, now: Instant) {
         let mut state = self.lock();
         let expired = state.leases.take_expired(now);
@@ -240,14 +301,15 @@ impl Farm {
                 .workers
                 .get_mut(lease.worker)
                 .map_or(0.0, |entry| now.saturating_duration_since(entry.last_seen).as_secs_f64());
-            tracing::warn!(
-                job = key.job,
-                tile = key.tile,
-                attempt = lease.attempt,
-                worker = %state.workers.name(lease.worker),
-                silent_s,
-                "lease expired; handing the tile out again"
-            );
+            let worker = state.workers.name(lease.worker);
+            let (job, tile, attempt) = (key.job, key.tile, lease.attempt);
+            if lease.aged_out() {
+                let max_age_ms = self.config.max_lease_age.as_millis() as u64;
+                tracing::warn!(job, tile, attempt, %worker, max_age_ms, "lease reached --max-lease-age-ms although its worker heartbeats (a hung render thread?); handing the tile out again");
+                FarmCounters::bump(&self.counters.leases_aged_out);
+            } else {
+                tracing::warn!(job, tile, attempt, %worker, silent_s, "lease expired; handing the tile out again");
+            }
             state.jobs.update(key.job, |job| job.lease_expired(key.tile, lease.attempt, lease.worker));
             FarmCounters::bump(&self.counters.leases_expired);
         }
@@ -263,14 +325,17 @@ impl Farm {
         Ok(())
     }
 
-    /// Hands `worker` up to `want` tiles, from the runnable jobs in order.
+    /// Hands `worker` up to `want` tiles, from the runnable jobs in order, never more than
+    /// [`MAX_LEASES_PER_WORKER`] held at once.
     fn grant(&self, state: &mut FarmState, worker: WorkerId, want: u32) -> Grant {
-        let deadline = Instant::now() + self.config.lease_timeout;
+        let now = Instant::now();
+        let expires_by = now + self.config.max_lease_age;
+        let deadline = (now + self.config.lease_timeout).min(expires_by);
         let mut grant = Grant::default();
         if self.is_stopping() {
             return grant;
         }
-        let want = want as usize;
+        let want = (want as usize).min(MAX_LEASES_PER_WORKER.saturating_sub(state.leases.count_of(worker)));
         let FarmState { jobs, leases, .. } = state;
         for id in jobs.runnable() {
             if grant.leases.len() >= want {
@@ -280,7 +345,7 @@ impl Farm {
             let ticket = jobs.update(id, |job| {
                 while grant.leases.len() < want {
                     let Some((tile, attempt, rect)) = job.take_tile(worker) else { break };
-                    leases.grant(TileKey { job: id, tile }, Lease { attempt, worker, deadline });
+                    leases.grant(TileKey { job: id, tile }, Lease { attempt, worker, deadline, expires_by });
                     FarmCounters::bump(&self.counters.tiles_leased);
                     grant.leases.push(GrantedLease { job: id, tile, attempt, rect });
                 }
@@ -311,7 +376,7 @@ impl Farm {
         report: TileReport,
         outcome: &mut Outcome,
     ) -> Result<(), String> {
-        let TileReport { lease, rays, samples } = report;
+        let TileReport { lease, rays, samples, bad_scene } = report;
         let key = lease.key();
         let name = state.workers.name(worker);
         let lease_held = state.leases.holds(worker, &key, lease.attempt);
@@ -337,7 +402,17 @@ impl Farm {
                 if failed.worker_shut_out {
                     tracing::warn!(job = key.job, worker = %name, "the worker failed {MAX_WORKER_FAILURES} tiles of the job; it gets no more of them");
                 }
-                match failed.job_failed {
+                let job_failed = match (failed.job_failed, bad_scene) {
+                    (Some(message), _) => Some(message),
+                    (None, true) => {
+                        FarmCounters::bump(&self.counters.bad_scenes);
+                        let message = format!("the prepared scene is bad: worker {name}: {reason}");
+                        state.jobs.update(key.job, |job| job.stop(JobState::Failed, Some(message.clone())));
+                        Some(message)
+                    }
+                    (None, false) => None,
+                };
+                match job_failed {
                     None => state.workers.announce_work(),
                     Some(message) => {
                         tracing::error!(job = key.job, %message, "job failed");
@@ -405,4 +480,17 @@ impl Farm {
         );
         FarmCounters::bump(&self.counters.duplicate_mismatches);
     }
+}
+
+/// Ends every lease of `worker` and puts their tiles back in their jobs' queues (announced to the others);
+/// returns how many. The worker's results for them still count, should it come back with its session.
+fn release_worker(state: &mut FarmState, worker: WorkerId) -> usize {
+    let released = state.leases.take_worker(worker);
+    for (key, lease) in &released {
+        state.jobs.update(key.job, |job| job.lease_expired(key.tile, lease.attempt, worker));
+    }
+    if !released.is_empty() {
+        state.workers.announce_work();
+    }
+    released.len()
 }

@@ -3,7 +3,9 @@
 //! A lease is one attempt at one tile, named by `(job, tile, attempt)`. At most one lease per tile is active:
 //! a tile goes back to its job's queue only when its lease ends (expired, its worker disconnected, or its job
 //! cancelled), and the next lease of it gets the next attempt number. Every heartbeat of a worker moves the
-//! deadline of all its leases; a lease whose deadline passes is taken back by the coordinator's sweep.
+//! deadline of all its leases, but never past the lease's age limit (its grant plus `--max-lease-age-ms`): a
+//! heartbeat says the worker is alive, not that the tile progresses. A lease whose deadline passes is taken back
+//! by the coordinator's sweep.
 //!
 //! ```text
 //!   pending ──lease──> leased(attempt n, worker w, deadline) ──result──> done
@@ -54,6 +56,15 @@ pub struct Lease {
     pub worker: WorkerId,
     /// When it expires unless a heartbeat renews it.
     pub deadline: Instant,
+    /// The latest it may live, however often it is renewed: a hung render thread does not hold a tile for ever.
+    pub expires_by: Instant,
+}
+
+impl Lease {
+    /// Whether it ends for its age rather than for a missed heartbeat.
+    pub fn aged_out(&self) -> bool {
+        self.deadline >= self.expires_by
+    }
 }
 
 /// Every active lease, by tile and by worker.
@@ -97,11 +108,11 @@ impl LeaseTable {
         }
     }
 
-    /// Moves the deadline of every lease `worker` holds to `deadline`.
+    /// Moves the deadline of every lease `worker` holds to `deadline`, or to its age limit if that is sooner.
     pub fn renew(&mut self, worker: WorkerId, deadline: Instant) {
         for key in self.by_worker.get(&worker).into_iter().flatten() {
             if let Some(lease) = self.active.get_mut(key) {
-                lease.deadline = deadline;
+                lease.deadline = deadline.min(lease.expires_by);
             }
         }
     }
@@ -160,8 +171,12 @@ mod tests {
         let now = Instant::now();
         let mut table = LeaseTable::default();
         let key = |tile| TileKey { job: 1, tile };
-        table.grant(key(0), Lease { attempt: 1, worker: 7, deadline: now + Duration::from_secs(1) });
-        table.grant(key(1), Lease { attempt: 1, worker: 8, deadline: now + Duration::from_secs(1) });
+        let lease = |worker| {
+            let deadline = now + Duration::from_secs(1);
+            Lease { attempt: 1, worker, deadline, expires_by: now + Duration::from_secs(60) }
+        };
+        table.grant(key(0), lease(7));
+        table.grant(key(1), lease(8));
         assert!(table.holds(7, &key(0), 1));
         assert!(!table.holds(7, &key(0), 2));
         table.renew(7, now + Duration::from_secs(5));
@@ -172,5 +187,20 @@ mod tests {
         assert_eq!(table.workers_per_job().get(&1), Some(&1));
         assert_eq!(table.take_worker(7).len(), 1);
         assert!(table.get(&key(0)).is_none());
+    }
+
+    #[test]
+    fn heartbeats_never_renew_a_lease_past_its_age_limit() {
+        let now = Instant::now();
+        let mut table = LeaseTable::default();
+        let key = TileKey { job: 1, tile: 0 };
+        let expires_by = now + Duration::from_secs(3);
+        table.grant(key, Lease { attempt: 1, worker: 7, deadline: now + Duration::from_secs(1), expires_by });
+        table.renew(7, now + Duration::from_secs(2));
+        assert!(table.take_expired(now + Duration::from_millis(1500)).is_empty(), "renewed within its age");
+        table.renew(7, now + Duration::from_secs(10));
+        let expired = table.take_expired(now + Duration::from_millis(3001));
+        assert_eq!(expired.len(), 1, "the heartbeat could not carry it past its age limit");
+        assert!(expired[0].1.aged_out());
     }
 }

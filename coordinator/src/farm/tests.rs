@@ -87,7 +87,7 @@ async fn farm(lease_timeout: Duration) -> (Arc<Farm>, [WorkerId; 2], Vec<Events>
 }
 
 fn result_of(job: JobId, tile: u32, attempt: u32, fill: u8) -> TileReport {
-    TileReport { lease: LeaseId { job, tile, attempt }, rays: 16, samples: Ok(vec![fill; 48].into()) }
+    TileReport { lease: LeaseId { job, tile, attempt }, rays: 16, samples: Ok(vec![fill; 48].into()), bad_scene: false }
 }
 
 fn result(tile: u32, attempt: u32, fill: u8) -> TileReport {
@@ -95,7 +95,7 @@ fn result(tile: u32, attempt: u32, fill: u8) -> TileReport {
 }
 
 fn failure(tile: u32, attempt: u32, reason: &str) -> TileReport {
-    TileReport { lease: LeaseId { job: 1, tile, attempt }, rays: 0, samples: Err(reason.to_owned()) }
+    TileReport { lease: LeaseId { job: 1, tile, attempt }, rays: 0, samples: Err(reason.to_owned()), bad_scene: false }
 }
 
 async fn complete(farm: &Arc<Farm>, worker: WorkerId, results: Vec<TileReport>) {

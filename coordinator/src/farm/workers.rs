@@ -1,4 +1,10 @@
-//! [`WorkerRegistry`]: the workers joined now, and the stream of [`Notice`]s to each.
+//! [`WorkerRegistry`]: the workers joined now, the stream of [`Notice`]s to each, and their sessions.
+//!
+//! A worker id is a small number anyone could guess, so each comes with a session: a secret the coordinator
+//! gives the worker at Welcome and that every later call must carry. The secret of id `n` is a keyed BLAKE3
+//! hash of `n` under a key this process drew at start, so nothing per session is stored and a session survives
+//! its connection: a worker that reconnects after a network cut presents it and keeps its id (and with it the
+//! results of the leases it was given), while a restarted coordinator, with another key, issues new ones.
 
 use std::collections::HashMap;
 use std::time::Instant;
@@ -56,13 +62,42 @@ pub struct WorkerEntry {
 }
 
 /// Every joined worker.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 pub struct WorkerRegistry {
     /// By id.
     workers: HashMap<WorkerId, WorkerEntry>,
     /// The next id to give; ids are never reused, so a late call from a departed worker cannot be taken for
     /// a new one's.
     next_id: WorkerId,
+    /// The key sessions are derived from: random, this process's alone.
+    session_key: [u8; 32],
+}
+
+impl Default for WorkerRegistry {
+    fn default() -> WorkerRegistry {
+        WorkerRegistry { workers: HashMap::new(), next_id: 0, session_key: session_key() }
+    }
+}
+
+/// A new random key: 32 bytes of the operating system's randomness, hashed with the time and process id so a
+/// system without `/dev/urandom` still gets a key nobody else can predict from outside.
+fn session_key() -> [u8; 32] {
+    use std::hash::{BuildHasher, Hasher};
+    use std::io::Read;
+    let mut hasher = blake3::Hasher::new();
+    let mut random = [0_u8; 32];
+    if let Err(error) = std::fs::File::open("/dev/urandom").and_then(|mut file| file.read_exact(&mut random)) {
+        tracing::warn!(%error, "cannot read /dev/urandom; worker sessions are keyed from the hasher's seed");
+    }
+    hasher.update(&random);
+    for _ in 0..4 {
+        let mut seeded = std::collections::hash_map::RandomState::new().build_hasher();
+        seeded.write_u32(std::process::id());
+        hasher.update(&seeded.finish().to_le_bytes());
+    }
+    let since_epoch = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap_or_default();
+    hasher.update(&since_epoch.as_nanos().to_le_bytes());
+    *hasher.finalize().as_bytes()
 }
 
 impl WorkerRegistry {
@@ -73,6 +108,30 @@ impl WorkerRegistry {
         self.workers
             .insert(id, WorkerEntry { name, threads, events, last_seen: Instant::now(), tiles_done: 0, starved: true });
         id
+    }
+
+    /// The session of worker `id`: what its calls must carry.
+    pub fn session(&self, id: WorkerId) -> blake3::Hash {
+        blake3::keyed_hash(&self.session_key, &id.to_le_bytes())
+    }
+
+    /// Whether `presented` is the session of worker `id` (compared in constant time).
+    pub fn is_session(&self, id: WorkerId, presented: &[u8]) -> bool {
+        let Ok(bytes) = <[u8; 32]>::try_from(presented) else { return false };
+        id != 0 && id <= self.next_id && blake3::Hash::from_bytes(bytes) == self.session(id)
+    }
+
+    /// Registers a worker under the id of a session it presented (already checked), replacing the entry of its
+    /// previous connection if the coordinator has not noticed that one break yet; returns that entry.
+    pub fn rejoin(&mut self, id: WorkerId, name: String, threads: u32, events: EventSender) -> Option<WorkerEntry> {
+        let tiles_done = self.workers.get(&id).map_or(0, |previous| previous.tiles_done);
+        let entry = WorkerEntry { name, threads, events, last_seen: Instant::now(), tiles_done, starved: true };
+        self.workers.insert(id, entry)
+    }
+
+    /// Whether the worker's current connection is the one whose events go to `events`.
+    pub fn is_connection(&self, id: WorkerId, events: &EventSender) -> bool {
+        self.workers.get(&id).is_some_and(|worker| worker.events.same_channel(events))
     }
 
     /// Forgets a worker.

@@ -13,7 +13,7 @@ use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
 
-use super::upload::receive;
+use super::upload::{receive, UploadBudget};
 use super::wire::{job_status, listing, submit_response, wire_state};
 use crate::farm::Farm;
 
@@ -25,12 +25,15 @@ const WATCH_INTERVAL: Duration = Duration::from_millis(250);
 pub struct ClientService {
     /// The coordinator's state.
     farm: Arc<Farm>,
+    /// What the uploads in progress hold, shared by every `Submit` call.
+    uploads: Arc<UploadBudget>,
 }
 
 impl ClientService {
     /// The service for `farm`.
     pub fn new(farm: Arc<Farm>) -> ClientService {
-        ClientService { farm }
+        let uploads = UploadBudget::new(farm.config.limits.upload_budget_bytes);
+        ClientService { farm, uploads }
     }
 }
 
@@ -42,7 +45,8 @@ impl FarmApi for ClientService {
     async fn submit(&self, request: Request<Streaming<SubmitRequest>>) -> Result<Response<SubmitResponse>, Status> {
         // A full queue refuses the upload before it is read; the place taken is the job's once it is queued.
         let admission = self.farm.admit()?;
-        let (order, bundle) = match receive(request.into_inner(), &self.farm.config.limits).await {
+        let upload = receive(request.into_inner(), &self.farm.config.limits, &self.uploads, &self.farm.counters);
+        let (order, bundle) = match upload.await {
             Ok(upload) => upload,
             Err(error) => {
                 tracing::info!(%error, "upload refused");

@@ -16,7 +16,7 @@ use tonic::service::interceptor::InterceptedService;
 use tonic::transport::server::TcpIncoming;
 use tonic::transport::{Identity, Server, ServerTlsConfig};
 
-use super::auth::Authenticator;
+use super::auth::{Authenticator, RefusalLog};
 use super::client_service::ClientService;
 use super::worker_service::WorkerService;
 use crate::config::CoordinatorConfig;
@@ -157,8 +157,9 @@ async fn serve(
         }
     };
     let token = options.token.as_ref();
-    let clients = Authenticator::new(token, "Farm", Arc::clone(&farm));
-    let workers = Authenticator::new(token, "Worker", Arc::clone(&farm));
+    let refusals = Arc::new(RefusalLog::default());
+    let clients = Authenticator::new(token, "Farm", Arc::clone(&farm), Arc::clone(&refusals));
+    let workers = Authenticator::new(token, "Worker", Arc::clone(&farm), refusals);
     let serving = builder
         .add_service(health_service)
         .add_service(reflection_v1)

@@ -1,6 +1,13 @@
 //! Receiving a `Submit` stream: the job spec, then the bundle's files in chunks, checked against the declared
 //! sizes as they arrive, so a hostile or broken client cannot make the coordinator hold more than the limits
 //! allow; and the spec as the farm's [`JobOrder`].
+//!
+//! Two bounds hold across uploads: an upload's declared bytes are reserved from the [`UploadBudget`] before
+//! any chunk is read (and given back when the upload ends, however it ends), so all uploads in progress
+//! together hold at most `--upload-budget-bytes`; and an upload that sends nothing for
+//! `--upload-idle-timeout-ms` is dropped, which frees its bytes and its reservation.
+
+use std::sync::{Arc, Mutex, PoisonError};
 
 use farm_core::render::RenderOverrides;
 use farm_core::scene::SceneBundle;
@@ -11,24 +18,82 @@ use tonic::{Code, Status};
 use crate::error::FarmError;
 use crate::farm::submit::JobOrder;
 use crate::limits::Limits;
+use crate::stats::FarmCounters;
+
+/// The bytes all uploads in progress have declared, against `--upload-budget-bytes`.
+#[derive(Debug)]
+pub struct UploadBudget {
+    /// The budget.
+    limit: u64,
+    /// Declared by the uploads in progress, each counted from its spec until it ends.
+    held: Mutex<u64>,
+}
+
+/// One upload's share of the [`UploadBudget`], given back when dropped.
+#[derive(Debug)]
+pub struct Reservation {
+    /// The budget it came from.
+    budget: Arc<UploadBudget>,
+    /// The bytes reserved.
+    bytes: u64,
+}
+
+impl UploadBudget {
+    /// A budget of `limit` bytes, none held.
+    pub fn new(limit: u64) -> Arc<UploadBudget> {
+        Arc::new(UploadBudget { limit, held: Mutex::new(0) })
+    }
+
+    /// Reserves `bytes`; or, when the uploads in progress leave less than that, the bytes they hold.
+    fn reserve(self: &Arc<Self>, bytes: u64) -> Result<Reservation, u64> {
+        let mut held = self.held.lock().unwrap_or_else(PoisonError::into_inner);
+        if held.saturating_add(bytes) > self.limit {
+            return Err(*held);
+        }
+        *held += bytes;
+        Ok(Reservation { budget: Arc::clone(self), bytes })
+    }
+}
+
+impl Drop for Reservation {
+    fn drop(&mut self) {
+        let mut held = self.budget.held.lock().unwrap_or_else(PoisonError::into_inner);
+        *held = held.saturating_sub(self.bytes);
+    }
+}
 
 /// Reads the whole upload: the order and the bundle it describes, validated. Everything the spec alone can be
-/// refused for ([`Limits::check_spec`], and an unknown format) is refused before a chunk is read.
+/// refused for ([`Limits::check_spec`], an unknown format, no room in the budget) is refused before a chunk is
+/// read. The budget is held until this returns.
 pub async fn receive(
     mut stream: impl Stream<Item = Result<SubmitRequest, Status>> + Unpin,
     limits: &Limits,
+    budget: &Arc<UploadBudget>,
+    counters: &FarmCounters,
 ) -> Result<(JobOrder, SceneBundle), FarmError> {
-    let spec = match next_part(&mut stream, limits).await? {
+    let idle = |error: FarmError| {
+        if matches!(error, FarmError::Idle(_)) {
+            FarmCounters::bump(&counters.uploads_idle_dropped);
+        }
+        error
+    };
+    let spec = match next_part(&mut stream, limits, 0).await.map_err(idle)? {
         Some(Part::Spec(spec)) => spec,
         Some(Part::Chunk(_)) => return Err(FarmError::Upload("the first message must be the job spec".into())),
         None => return Err(FarmError::Upload("the stream ended before the job spec".into())),
     };
     limits.check_spec(&spec)?;
     let order = order(&spec)?;
+    let declared = spec.files.iter().fold(0_u64, |total, entry| total.saturating_add(entry.size));
+    let _reservation = budget.reserve(declared).map_err(|held| {
+        FarmCounters::bump(&counters.uploads_refused_budget);
+        limits.budget_exhausted(declared, held)
+    })?;
     let mut files: Vec<Vec<u8>> = vec![Vec::new(); spec.files.len()];
     // The file being filled: chunks come file after file, in the order declared.
     let mut current = 0;
-    while let Some(part) = next_part(&mut stream, limits).await? {
+    let mut received = 0_u64;
+    while let Some(part) = next_part(&mut stream, limits, received).await.map_err(idle)? {
         let chunk = match part {
             Part::Chunk(chunk) => chunk,
             Part::Spec(_) => return Err(FarmError::Upload("a second job spec in one upload".into())),
@@ -57,7 +122,12 @@ pub async fn receive(
         if size > entry.size {
             return Err(FarmError::Upload(format!("{}: more bytes than the {} declared", entry.name, entry.size)));
         }
+        if bytes.capacity() == 0 {
+            // Exactly the declared size, which the budget holds: growing by doubling could take twice that.
+            bytes.reserve_exact(usize::try_from(entry.size).unwrap_or(0));
+        }
         bytes.extend_from_slice(&chunk.data);
+        received += chunk.data.len() as u64;
     }
     for (entry, bytes) in spec.files.iter().zip(&files) {
         if bytes.len() as u64 != entry.size {
@@ -74,12 +144,16 @@ pub async fn receive(
     Ok((order, bundle))
 }
 
-/// The next message's content, or `None` at the end of the stream.
+/// The next message's content, or `None` at the end of the stream; an error if none comes within
+/// `--upload-idle-timeout-ms` (`received` bytes so far, for the message).
 async fn next_part(
     stream: &mut (impl Stream<Item = Result<SubmitRequest, Status>> + Unpin),
     limits: &Limits,
+    received: u64,
 ) -> Result<Option<Part>, FarmError> {
-    match stream.next().await {
+    let next = tokio::time::timeout(limits.upload_idle_timeout, stream.next()).await;
+    let Ok(next) = next else { return Err(limits.upload_idle(received)) };
+    match next {
         None => Ok(None),
         // tonic refuses an oversized message from its length prefix, before reading it, as OUT_OF_RANGE.
         Some(Err(status)) if status.code() == Code::OutOfRange && status.message().contains("too large") => {

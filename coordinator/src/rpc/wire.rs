@@ -102,6 +102,11 @@ fn farm_stats(counters: &FarmCounters, workers: usize) -> FarmStats {
         results_rejected: read(&counters.results_rejected),
         late_results: read(&counters.late_results),
         tile_failures: read(&counters.tile_failures),
+        uploads_refused_budget: read(&counters.uploads_refused_budget),
+        uploads_idle_dropped: read(&counters.uploads_idle_dropped),
+        leases_aged_out: read(&counters.leases_aged_out),
+        calls_wrong_session: read(&counters.calls_wrong_session),
+        bad_scenes: read(&counters.bad_scenes),
     }
 }
 
@@ -139,7 +144,7 @@ pub fn lease_response(grant: Grant) -> LeaseResponse {
 pub fn tile_report(result: TileResult) -> TileReport {
     let lease = LeaseId { job: result.job_id, tile: result.tile, attempt: result.attempt };
     let samples = if result.error.is_empty() { Ok(result.samples) } else { Err(result.error) };
-    TileReport { lease, rays: result.rays, samples }
+    TileReport { lease, rays: result.rays, samples, bad_scene: result.bad_scene }
 }
 
 /// A lease as a worker names it.

@@ -50,10 +50,17 @@ impl Worker for WorkerService {
             return Err(FarmError::Refused(reason).into());
         }
         let (events, receiver) = mpsc::channel(EVENT_BUFFER);
-        let id = self.farm.join(join.name, join.threads, events.clone());
+        let resumed = (join.resume_worker_id != 0)
+            .then(|| {
+                let (name, threads) = (join.name.clone(), join.threads);
+                self.farm.rejoin(join.resume_worker_id, &join.resume_session, name, threads, events.clone())
+            })
+            .flatten();
+        let id = resumed.unwrap_or_else(|| self.farm.join(join.name, join.threads, events.clone()));
         let config = &self.farm.config;
         let welcome = Welcome {
             worker_id: id,
+            session: self.farm.session(id),
             lease_timeout_ms: config.lease_timeout.as_millis().try_into().unwrap_or(u32::MAX),
             heartbeat_interval_ms: config.heartbeat_interval.as_millis().try_into().unwrap_or(u32::MAX),
             coordinator_version: RENDERER_VERSION.to_owned(),
@@ -64,7 +71,7 @@ impl Worker for WorkerService {
         let farm = Arc::clone(&self.farm);
         tokio::spawn(async move {
             events.closed().await;
-            farm.leave(id);
+            farm.disconnected(id, &events);
         });
         let notices = ReceiverStream::new(receiver).map(notice_event);
         Ok(Response::new(Box::pin(tokio_stream::once(Ok(welcome)).chain(notices))))
@@ -109,11 +116,13 @@ impl Worker for WorkerService {
 
     async fn lease(&self, request: Request<LeaseRequest>) -> Result<Response<LeaseResponse>, Status> {
         let request = request.into_inner();
+        self.farm.check_session(request.worker_id, &request.session)?;
         Ok(Response::new(lease_response(self.farm.lease(request.worker_id, request.want)?)))
     }
 
     async fn complete(&self, request: Request<CompleteRequest>) -> Result<Response<CompleteResponse>, Status> {
         let request = request.into_inner();
+        self.farm.check_session(request.worker_id, &request.session)?;
         if !request.released.is_empty() {
             self.farm.release(request.worker_id, request.released.into_iter().map(lease_id).collect())?;
         }
@@ -124,6 +133,7 @@ impl Worker for WorkerService {
 
     async fn heartbeat(&self, request: Request<HeartbeatRequest>) -> Result<Response<HeartbeatResponse>, Status> {
         let request = request.into_inner();
+        self.farm.check_session(request.worker_id, &request.session)?;
         let held = request.held.into_iter().map(lease_id).collect();
         let lost = self.farm.heartbeat(request.worker_id, held)?;
         Ok(Response::new(HeartbeatResponse { lost: lost.into_iter().map(lease_ref).collect() }))
