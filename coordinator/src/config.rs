@@ -34,10 +34,11 @@ pub struct CoordinatorConfig {
 impl CoordinatorConfig {
     /// The default lease timeout.
     pub const DEFAULT_LEASE_TIMEOUT: Duration = Duration::from_secs(10);
-    /// The default maximum lease age, 1 hour: several times the longest a legitimate tile takes, the largest
-    /// tile (512 x 512) at the largest `--max-spp` (1024) on one thread (README, "Limits and bad input", has the
-    /// measurement); a lease this old is a hung worker, whose tile another worker then renders.
-    pub const DEFAULT_MAX_LEASE_AGE: Duration = Duration::from_secs(3600);
+    /// The default maximum lease age, 6 hours: above the longest a legitimate tile was measured to take, the
+    /// largest tile (512 x 512) at the largest `--max-spp` (1024) of a glass scene with caustics on one thread,
+    /// 18 CPU-minutes, even on a worker as overloaded as the one it was measured on (13 times slower, 3.9 h;
+    /// README, "Limits and bad input"). A lease this old is a hung worker, whose tile another worker renders.
+    pub const DEFAULT_MAX_LEASE_AGE: Duration = Duration::from_secs(6 * 3600);
     /// The default tile side: per-tile overhead is below 1% from 32 up, and smaller tiles balance the end of a
     /// job better (BENCHMARKS.md, the farm section).
     pub const DEFAULT_TILE_SIZE: u32 = 32;

@@ -126,7 +126,8 @@ struct LimitFlags {
 }
 
 impl LimitFlags {
-    /// The limits the flags set (every range is checked by clap, and fits a `usize` on 64-bit targets).
+    /// The limits the flags set (every range is checked by clap, and fits a `usize` on 64-bit targets); refused
+    /// when the upload budget could not hold one upload of the largest size allowed.
     fn limits(&self) -> anyhow::Result<Limits> {
         if self.upload_budget_bytes < self.max_upload_bytes {
             bail!(

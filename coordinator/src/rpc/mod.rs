@@ -5,7 +5,7 @@
 //!   reflection, the lease sweep, TLS, keepalive, the metrics endpoint).
 //! - [`auth`]: the shared token's check on the `Farm` and `Worker` services.
 //! - [`client_service`]: the `Farm` service for clients: submit, watch, fetch, list, cancel; [`upload`]:
-//!   receiving a scene bundle and its job spec.
+//!   receiving a scene bundle and its job spec, within the budget of all uploads and the idle timeout.
 //! - [`worker_service`]: the `Worker` service: join, leases, results, heartbeats, scene downloads.
 //! - [`wire`]: the farm's types as the wire's messages, and back.
 
