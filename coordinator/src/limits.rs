@@ -57,6 +57,12 @@ pub struct Limits {
     pub max_preparations: usize,
     /// The longest job label: every listing carries every label, so its page size and memory grow with them.
     pub max_label_bytes: usize,
+    /// The most bytes all uploads in progress together may declare: `--max-upload-bytes` bounds one upload,
+    /// this bounds them all, however many clients upload at once.
+    pub upload_budget_bytes: u64,
+    /// How long an upload may send nothing before it is dropped and its bytes freed: a stalled client must not
+    /// hold its share of the budget (and its place in the queue) for ever.
+    pub upload_idle_timeout: Duration,
 }
 
 impl Limits {
@@ -92,6 +98,12 @@ impl Limits {
     /// 2 at once: a long preparation leaves room for another scene's, so a small submission does not wait
     /// behind a big one, and the memory of preparations stays at twice one's.
     pub const DEFAULT_MAX_PREPARATIONS: usize = 2;
+    /// 1 GiB: four uploads of the largest size `--max-upload-bytes` admits by default at once, or dozens of the
+    /// project's scenes; the coordinator's memory for uploads never goes past it.
+    pub const DEFAULT_UPLOAD_BUDGET_BYTES: u64 = 1 << 30;
+    /// 30 s: a chunk is at most 1 MiB, so only a link slower than 35 KB/s sends nothing for that long while it
+    /// works; a stalled client's bytes are freed half a minute after it stops.
+    pub const DEFAULT_UPLOAD_IDLE_TIMEOUT: Duration = Duration::from_secs(30);
     /// The smallest `--max-message-bytes` that still carries a 512 x 512 float tile (3 MiB) and its framing.
     pub const MIN_MESSAGE_BYTES: usize = (3 << 20) + (64 << 10);
     /// The largest tile side: a 512 x 512 tile of floats (3 MiB) still fits in one gRPC message.
@@ -163,6 +175,25 @@ impl Limits {
         let empty = spec.files.iter().map(|entry| (entry.name.clone(), Vec::new()));
         SceneBundle::from_memory(spec.scene_name.clone(), empty)?;
         Ok(())
+    }
+
+    /// The refusal of an upload that does not fit in what the uploads in progress leave of the budget.
+    pub fn budget_exhausted(&self, declared: u64, held: u64) -> FarmError {
+        FarmError::Limit(format!(
+            "the uploads in progress hold {held} of --upload-budget-bytes ({}), and this one declares {declared} \
+             bytes; try again once they finish (an upload that stalls is dropped after --upload-idle-timeout-ms, \
+             {} ms)",
+            self.upload_budget_bytes,
+            self.upload_idle_timeout.as_millis()
+        ))
+    }
+
+    /// The refusal of an upload that sent nothing for `--upload-idle-timeout-ms`.
+    pub fn upload_idle(&self, received: u64) -> FarmError {
+        FarmError::Idle(format!(
+            "the upload sent nothing for {} ms (--upload-idle-timeout-ms) after {received} bytes; it was dropped",
+            self.upload_idle_timeout.as_millis()
+        ))
     }
 
     /// Refuses an upload whose declared files add up to more than the limit, before any of it is read.
@@ -371,6 +402,8 @@ impl Default for Limits {
             max_prepare: Self::DEFAULT_MAX_PREPARE,
             max_preparations: Self::DEFAULT_MAX_PREPARATIONS,
             max_label_bytes: Self::DEFAULT_MAX_LABEL_BYTES,
+            upload_budget_bytes: Self::DEFAULT_UPLOAD_BUDGET_BYTES,
+            upload_idle_timeout: Self::DEFAULT_UPLOAD_IDLE_TIMEOUT,
         }
     }
 }

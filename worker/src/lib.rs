@@ -15,7 +15,7 @@
 //!   reconnects until shutdown.
 //! - [`scene_cache`]: prepared scenes by hash, downloaded on first use, bounded.
 //! - [`queue`]: the local queue of leased tiles that the render threads take from; a finished tile is tagged
-//!   with the session that leased it, and a later session drops it.
+//!   with the worker session that leased it, and a later session (one the coordinator did not resume) drops it.
 //! - [`render`]: the render threads.
 //! - [`error`](mod@error): [`WorkerError`].
 

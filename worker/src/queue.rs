@@ -4,7 +4,7 @@
 //! removes its waiting tiles at once and marks it, so a thread rendering one of its tiles throws the result
 //! away; the heartbeat's list of lost leases removes single tiles the same way.
 //!
-//! Leases belong to one connection (session) to one coordinator instance (its job ids are unique only within
+//! Leases belong to one worker session (resumed across reconnects) with one coordinator instance (its job ids are unique only within
 //! it): a rendered tile travels as [`Finished`], tagged with the session and the instance that leased it, and a
 //! worker that joins another instance ([`WorkQueue::serve_instance`]) forgets the revoked jobs and lost leases
 //! it knew by id.
@@ -24,7 +24,8 @@ pub struct JobContext {
     pub id: u64,
     /// The coordinator instance that leased the job's tiles: the job id means this job only there.
     pub instance: u64,
-    /// The session (connection) that leased them: when it broke, the coordinator took the leases back.
+    /// The worker session that leased them (the worker's count of them): one the coordinator did not resume
+    /// (it restarted) no longer knows their leases.
     pub session: u64,
     /// Its prepared scene.
     pub scene: Arc<PreparedScene>,
@@ -37,8 +38,8 @@ pub struct JobContext {
 }
 
 /// A rendered tile on its way back, with the session and the coordinator instance whose lease it answers: a
-/// later session drops it, since the coordinator took that lease back when the connection broke (and, on
-/// another instance, the same (job, tile, attempt) may name another job's tile).
+/// later session drops it, since the coordinator that did not resume the session does not know that lease
+/// (and, on another instance, the same (job, tile, attempt) may name another job's tile).
 #[derive(Debug)]
 pub struct Finished {
     /// The instance that leased the tile.
