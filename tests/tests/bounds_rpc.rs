@@ -412,7 +412,8 @@ fn refused_calls_are_counted_and_logged_at_most_once_per_interval() {
         block_on(async {
             let mut client = FarmClient::new(channel(&url).await);
             for _ in 0..count {
-                let status = client.list_jobs(ListJobsRequest {}).await.err().unwrap_or_else(|| panic!("let in"));
+                let status =
+                    client.list_jobs(ListJobsRequest::default()).await.err().unwrap_or_else(|| panic!("let in"));
                 assert_eq!(status.code(), Code::Unauthenticated);
             }
         });

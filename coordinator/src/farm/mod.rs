@@ -330,8 +330,9 @@ impl Farm {
             let state = self.lock();
             let job = state.jobs.get(id).ok_or(FarmError::NoJob(id))?;
             let request = job.request();
-            let shape = (request.format, request.settings.width, request.settings.height);
-            (job.state() == JobState::Cancelled).then(|| (job.partial_samples(), shape))
+            // A job restored without settings (they no longer decode) has no image shape, so nothing partial.
+            let shape = request.settings.as_ref().map(|settings| (request.format, settings.width, settings.height));
+            shape.filter(|_| job.state() == JobState::Cancelled).map(|shape| (job.partial_samples(), shape))
         };
         let Some((samples, (format, width, height))) = partial else { return self.result(id) };
         let Some(samples) = samples else {
