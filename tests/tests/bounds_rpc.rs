@@ -490,7 +490,7 @@ impl Worker for LyingCoordinator {
         if std::mem::replace(&mut *leased, true) {
             return Ok(Response::new(LeaseResponse::default()));
         }
-        Ok(Response::new(LeaseResponse { leases: vec![self.lease.clone()], jobs: vec![self.job.clone()] }))
+        Ok(Response::new(LeaseResponse { leases: vec![self.lease], jobs: vec![self.job.clone()] }))
     }
 
     async fn complete(&self, request: Request<CompleteRequest>) -> Result<Response<CompleteResponse>, Status> {
