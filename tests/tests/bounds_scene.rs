@@ -158,22 +158,31 @@ fn warnings_are_counted_once_and_capped_so_the_reply_and_the_blob_stay_small() {
     assert!(peak < 400 << 20, "the coordinator peaked at {} MB", peak >> 20);
 }
 
+/// A reply too large to deliver would leave a job its client never heard of (on main at 1354c87, 8 MiB of
+/// warnings did). The bounds now make every reply small: at most 64 warnings of 512 bytes and a label of at
+/// most `--max-label-bytes` (64 KiB at most), far below the smallest `--max-message-bytes` (3.06 MiB); the
+/// coordinator still measures each reply before it queues the job. The largest reply they allow is delivered,
+/// and its job is the one listed.
 #[test]
-fn a_submission_whose_reply_cannot_be_delivered_queues_no_job() {
-    let farm = TestFarm::start("bounds-reply", 10_000);
-    // 64 distinct warnings of about 450 bytes, and a label that leaves them no room in a 4 MiB reply.
+fn the_largest_reply_the_bounds_allow_is_delivered_and_its_job_is_the_one_listed() {
+    let farm = TestFarm::start_with_args("bounds-reply", 10_000, &["--max-label-bytes", "65536"]);
+    // 64 distinct warnings of about 450 bytes (and more, not shown), and the longest label allowed.
     let mut obj = format!("{VERTICES}f 1 2 3\n").into_bytes();
-    for index in 0..64 {
+    for index in 0..80 {
         obj.extend_from_slice(format!("mtllib missing-{index}-{}.mtl\n", "x".repeat(400)).as_bytes());
     }
-    let label = "l".repeat((4 << 20) - (16 << 10));
+    let label = "l".repeat(65536);
     let files = [("scene.toml", scene_toml("").into_bytes()), ("tri.obj", obj)];
-    let result = submit(&farm.url, upload("scene.toml", &files, &label));
-    assert_status(result, Code::ResourceExhausted, &["--max-message-bytes (4194304)", "nothing was queued"]);
-    assert!(list(&farm.url).jobs.is_empty(), "a job was queued that its client never heard of");
-    let response = still_serves(&farm.url);
-    assert_eq!(list(&farm.url).jobs.len(), 1);
-    assert_eq!(list(&farm.url).jobs[0].job_id, response.job_id);
+    let response = submit(&farm.url, upload("scene.toml", &files, &label))
+        .unwrap_or_else(|status| panic!("the largest reply the bounds allow was not delivered: {status:?}"));
+    let last = response.warnings.last().map(String::as_str).unwrap_or_default();
+    assert!(response.warnings.len() <= 65 && last.contains("more warnings not shown"), "{:?}", response.warnings);
+    let jobs = list(&farm.url).jobs;
+    assert_eq!(jobs.iter().map(|job| job.job_id).collect::<Vec<_>>(), [response.job_id]);
+    let longer = submit(&farm.url, upload("scene.toml", &files, &"l".repeat(65537)));
+    assert_status(longer, Code::ResourceExhausted, &["--max-label-bytes (65536)"]);
+    assert_eq!(list(&farm.url).jobs.len(), 1, "the refused submission queued nothing");
+    still_serves(&farm.url);
 }
 
 #[test]

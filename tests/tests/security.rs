@@ -108,7 +108,9 @@ fn calls_without_or_with_a_wrong_token_are_unauthenticated_on_both_services() {
     assert_eq!(metric(&samples, "tilefarm_calls_unauthenticated_total"), 6.0, "six calls refused");
     let log = farm.coordinator_log();
     assert!(log.contains("call refused: unauthenticated"), "the refusals are logged: {log}");
-    assert!(log.contains("wrong token") && log.contains("no token"), "with their reasons: {log}");
+    // Six refusals within the rate limit's interval make one line, with the first one's reason.
+    assert_eq!(log.matches("call refused: unauthenticated").count(), 1, "one line for six refusals: {log}");
+    assert!(log.contains("no token"), "with its reason: {log}");
     assert!(!log.contains(WRONG_TOKEN), "the wrong token is in the log: {log}");
     assert!(!log.contains(TOKEN), "the token is in the log: {log}");
 }

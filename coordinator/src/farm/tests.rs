@@ -400,7 +400,8 @@ async fn a_job_another_renderer_began_starts_over_and_one_whose_settings_it_cann
         let state = farm.lock();
         let first = state.jobs.get(1).unwrap_or_else(|| panic!("job 1 is restored"));
         assert_eq!(first.tiles_done(), 0, "the other renderer's two tiles are not used");
-        assert!(state.jobs.get(2).is_none(), "job 2 cannot be laid out again");
+        let second = state.jobs.get(2).unwrap_or_else(|| panic!("job 2 is restored, to be seen and deleted"));
+        assert_eq!(second.state(), JobState::Failed, "job 2 cannot be laid out again");
     }
     // The failure is committed in the background.
     let reread = crate::store::SqliteStore::open(&dir).unwrap_or_else(|error| panic!("{error}"));
