@@ -33,6 +33,13 @@ pub struct CoordinatorConfig {
     /// The most bytes the store's data may take before new submissions are refused (`--max-data-bytes`); the
     /// jobs already queued still finish, so it is a budget with headroom, not a hard cap.
     pub max_data_bytes: u64,
+    /// The most bytes of image buffers all jobs together hold in memory (`--max-film-bytes`): a job whose film
+    /// does not fit in what is left keeps its finished tiles on disk, and encodes wait for room
+    /// ([`crate::film_budget`]).
+    pub max_film_bytes: u64,
+    /// Where films beyond `max_film_bytes` spill (`--film-spill-dir`); `None`: `films/` in the data directory,
+    /// or the system's temporary directory without one.
+    pub film_spill_dir: Option<PathBuf>,
     /// How much one request may make the coordinator hold or do.
     pub limits: Limits,
 }
@@ -57,6 +64,21 @@ impl CoordinatorConfig {
     /// sets it to what the data directory's disk can spare.
     pub const DEFAULT_MAX_DATA_BYTES: u64 = 64 << 30;
 
+    /// The default `--max-film-bytes`, 4 GiB: the largest film `--max-pixels` allows (16384 x 16384 as EXR
+    /// floats, 3 GiB) stays in memory, so a lone job never touches the disk, with room for smaller jobs beside
+    /// it; a coordinator with less memory to spare sets it lower.
+    pub const DEFAULT_MAX_FILM_BYTES: u64 = 4 << 30;
+
+    /// Where films beyond the budget spill: `--film-spill-dir`, else `films/` in the data directory, else the
+    /// system's temporary directory.
+    pub fn spill_dir(&self) -> PathBuf {
+        match (&self.film_spill_dir, &self.data_dir) {
+            (Some(dir), _) => dir.clone(),
+            (None, Some(data)) => data.join("films"),
+            (None, None) => std::env::temp_dir(),
+        }
+    }
+
     /// The configuration for a lease timeout, everything else default.
     pub fn with_lease_timeout(lease_timeout: Duration) -> CoordinatorConfig {
         CoordinatorConfig {
@@ -79,6 +101,8 @@ impl Default for CoordinatorConfig {
             keep_results: 16,
             keep_jobs: Self::DEFAULT_KEEP_JOBS,
             max_data_bytes: Self::DEFAULT_MAX_DATA_BYTES,
+            max_film_bytes: Self::DEFAULT_MAX_FILM_BYTES,
+            film_spill_dir: None,
             limits: Limits::default(),
         }
     }

@@ -24,7 +24,9 @@ use bytes::Bytes;
 use farm_core::render::{ImageFormat, Tile};
 use farm_core::scene::RenderSettings;
 
-use crate::film::{Comparison, Film};
+use crate::film::{Comparison, Film, FilmSamples};
+use crate::film_budget::FilmBudget;
+use crate::film_spill::FilmError;
 use crate::ids::{BundleHash, JobId, JobState, WorkerId};
 use crate::scenes::PreparedEntry;
 use crate::store::{JobRecord, TileRecord};
@@ -130,6 +132,8 @@ pub enum Delivery {
     AfterEnd(Bytes),
     /// The tile was done already: how this copy compares with the first.
     Duplicate(Comparison),
+    /// The film could not keep the samples (its spill file failed), which failed the job with this message.
+    FilmFailed(String),
     /// The samples were taken: the job's last tile when `last` (the job is encoding now).
     Taken {
         /// Whether every tile is in now.
@@ -152,7 +156,7 @@ pub enum Restart {
     /// Nothing: it is finished, or has its scene.
     Nothing,
     /// Every tile is in: encode these samples.
-    Encode(Vec<u8>),
+    Encode(FilmSamples),
     /// Its scene, prepared again from this stored bundle.
     Prepare(BundleHash),
 }
@@ -206,9 +210,9 @@ pub struct Job {
 }
 
 impl Job {
-    /// A queued job with every tile pending, rendering `scene`.
-    pub fn new(id: JobId, request: JobRequest, scene: Arc<PreparedEntry>) -> Job {
-        let mut job = Job::laid_out(id, request);
+    /// A queued job with every tile pending, rendering `scene`, its film held within `budget`.
+    pub fn new(id: JobId, request: JobRequest, scene: Arc<PreparedEntry>, budget: Arc<FilmBudget>) -> Job {
+        let mut job = Job::laid_out(id, request, budget);
         job.scene = Some(scene);
         job
     }
@@ -222,8 +226,9 @@ impl Job {
         state: JobState,
         error: Option<String>,
         tiles: &[TileRecord],
+        budget: Arc<FilmBudget>,
     ) -> (Job, usize) {
-        let mut job = Job::laid_out(id, request);
+        let mut job = Job::laid_out(id, request, budget);
         if state.is_finished() {
             job.error = error;
             job.done = if state == JobState::Done { job.tile_count() } else { 0 };
@@ -241,10 +246,10 @@ impl Job {
     }
 
     /// A queued job with its tiles laid out and every one pending, without a scene.
-    fn laid_out(id: JobId, request: JobRequest) -> Job {
+    fn laid_out(id: JobId, request: JobRequest, budget: Arc<FilmBudget>) -> Job {
         let (width, height) = request.settings.map_or((0, 0), |settings| (settings.width, settings.height));
         let grid = TileGrid::new(width, height, request.tile_size);
-        let film = Film::new(width, height, request.format);
+        let film = Film::new(width, height, request.format, budget);
         Job {
             id,
             request,
@@ -479,9 +484,14 @@ impl Job {
             return Ok(Delivery::AfterEnd(samples));
         }
         if slot.state == TileState::Done {
-            return Ok(Delivery::Duplicate(self.film.compare(&tile, &samples)));
+            return Ok(match self.film.compare(&tile, &samples) {
+                Ok(comparison) => Delivery::Duplicate(comparison),
+                Err(error) => self.film_failed(error),
+            });
         }
-        self.film.insert(&tile, &samples);
+        if let Err(error) = self.film.insert(&tile, &samples) {
+            return Ok(self.film_failed(error));
+        }
         if let Some(slot) = self.slots.get_mut(&index) {
             slot.state = TileState::Done;
         }
@@ -493,6 +503,13 @@ impl Job {
             self.rendered = Some(Instant::now());
         }
         Ok(Delivery::Taken { last })
+    }
+
+    /// The film's spill file failed: the job fails with why (its other tiles cannot be kept either).
+    fn film_failed(&mut self, error: FilmError) -> Delivery {
+        let message = error.to_string();
+        self.stop(JobState::Failed, Some(message.clone()));
+        Delivery::FilmFailed(message)
     }
 
     /// Whether `worker` was given attempt `attempt` at tile `index`: its result for it is legitimate, however
@@ -540,7 +557,7 @@ impl Job {
     }
 
     /// The samples of a job whose last tile is in, for the encoder; the film is empty afterwards.
-    pub fn take_samples(&mut self) -> Vec<u8> {
+    pub fn take_samples(&mut self) -> FilmSamples {
         self.film.take()
     }
 
@@ -596,7 +613,7 @@ impl Job {
 
     /// A cancelled job's image as far as it got: the samples of its finished tiles, the others black; `None`
     /// once they are no longer kept.
-    pub fn partial_samples(&self) -> Option<Vec<u8>> {
+    pub fn partial_samples(&self) -> Option<Result<FilmSamples, FilmError>> {
         if self.state != JobState::Cancelled {
             return None;
         }
@@ -610,7 +627,10 @@ impl Job {
         if self.tile_state(index) == TileState::Done || record.samples.len() != self.film.tile_bytes(&tile) {
             return false;
         }
-        self.film.insert(&tile, &record.samples);
+        if let Err(error) = self.film.insert(&tile, &record.samples) {
+            tracing::warn!(job = self.id, tile = index, %error, "a stored tile cannot be put back; it is rendered again");
+            return false;
+        }
         self.slots.insert(index, TileSlot { state: TileState::Done, attempts: 0, holder: 0 });
         self.done += 1;
         self.rays += record.rays;

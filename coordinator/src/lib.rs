@@ -12,7 +12,8 @@
 //!   workers, taking results, encoding the finished image (and a cancelled job's partial one), resuming after a
 //!   restart, forgetting finished jobs.
 //! - `jobs.rs`: a job and every change of its state; `film.rs`: its finished tiles as the image file's samples
-//!   (kept after a cancel for `farm fetch --partial`); `tile_grid.rs`: its tiles, each computed from its index;
+//!   (kept after a cancel for `farm fetch --partial`), in memory within `film_budget.rs` (`--max-film-bytes`,
+//!   which also bounds encodes) or on disk in `film_spill.rs`'s spill file; `tile_grid.rs`: its tiles, each computed from its index;
 //!   `tile_order.rs`: centre-first tile order, as a merge that stores nothing per tile.
 //! - `store/`: the job store behind `--data-dir` (SQLite) and its group commits.
 //! - `ids.rs`: the ids and states everything shares; `config.rs`: the tunables; `error.rs`: errors with
@@ -25,6 +26,8 @@ mod config;
 mod error;
 mod farm;
 mod film;
+mod film_budget;
+mod film_spill;
 mod ids;
 mod jobs;
 mod limits;

@@ -57,6 +57,13 @@ struct Cli {
     #[arg(long, default_value_t = CoordinatorConfig::DEFAULT_MAX_DATA_BYTES)]
     #[arg(value_parser = clap::value_parser!(u64).range(1..))]
     max_data_bytes: u64,
+    /// Bytes of image buffers all jobs together hold in memory (0: every film on disk); a job whose film does
+    /// not fit in what is left keeps its finished tiles in a spill file, and an encode waits for room.
+    #[arg(long, default_value_t = CoordinatorConfig::DEFAULT_MAX_FILM_BYTES)]
+    max_film_bytes: u64,
+    /// Where films beyond --max-film-bytes spill [default: DATA_DIR/films, or the system's temporary directory].
+    #[arg(long, value_name = "DIR")]
+    film_spill_dir: Option<std::path::PathBuf>,
     #[command(flatten)]
     security: SecurityArgs,
     /// Serve Prometheus metrics at http://ADDR/metrics (port 0 picks one; the address is printed).
@@ -216,6 +223,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         keep_results: cli.keep_results as usize,
         keep_jobs: cli.keep_jobs as usize,
         max_data_bytes: cli.max_data_bytes,
+        max_film_bytes: cli.max_film_bytes,
+        film_spill_dir: cli.film_spill_dir.clone(),
         limits: cli.limits.limits()?,
         max_lease_age: Duration::from_millis(cli.max_lease_age_ms),
         ..CoordinatorConfig::with_lease_timeout(Duration::from_millis(cli.lease_timeout_ms))

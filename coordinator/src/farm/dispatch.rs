@@ -35,7 +35,7 @@ use super::leases::{Lease, LeaseId, TileKey};
 use super::workers::EventSender;
 use super::{let_go, Farm, FarmState};
 use crate::error::FarmError;
-use crate::film::Comparison;
+use crate::film::{Comparison, FilmSamples};
 use crate::ids::{JobId, JobState, WorkerId};
 use crate::jobs::{Delivery, MAX_WORKER_FAILURES};
 use crate::stats::FarmCounters;
@@ -117,7 +117,7 @@ struct Outcome {
 }
 
 /// The samples of the jobs whose last tile came in, by job, for the encoder.
-type FinishedSamples = Vec<(JobId, Vec<u8>)>;
+type FinishedSamples = Vec<(JobId, FilmSamples)>;
 
 impl Farm {
     /// Registers a worker whose renderer matched; returns its id.
@@ -434,6 +434,12 @@ impl Farm {
                 }
             }
             Delivery::AfterEnd(samples) => outcome.late.push((key, samples)),
+            Delivery::FilmFailed(message) => {
+                tracing::error!(job = key.job, %message, "job failed");
+                let_go(state, key.job);
+                outcome.failed.push((key.job, message));
+                outcome.changed = true;
+            }
             Delivery::Duplicate(Comparison::Same) => FarmCounters::bump(&self.counters.duplicate_results),
             Delivery::Duplicate(Comparison::Differs(at)) => {
                 self.mismatch(key, lease.attempt, &name, &format!("first differing byte {at}"));

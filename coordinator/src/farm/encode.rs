@@ -3,18 +3,23 @@
 //! the last `keep_results` done jobs are kept (with the finished tiles of cancelled jobs, for their partial
 //! image); older ones are read back from the store with `--data-dir`, and are reported expired without it.
 //! A cancelled job's partial image is encoded the same way, when it is asked for.
+//!
+//! The encoder takes the whole image: a film in memory hands over its buffer (and its share of
+//! `--max-film-bytes` with it, until the file is made); a spilled film is read back once the budget has room
+//! ([`FilmSamples::load`]), so encodes too stay within the budget, but for one image larger than all of it.
 
 use std::sync::Arc;
 
 use bytes::Bytes;
 
 use super::{retain, Farm};
+use crate::film::FilmSamples;
 use crate::ids::{JobId, JobState};
 use crate::store::Change;
 
 impl Farm {
     /// Encodes job `id`'s image from its `samples` on a blocking thread, and marks the job done (or failed).
-    pub(super) fn spawn_encode(self: &Arc<Self>, id: JobId, samples: Vec<u8>) {
+    pub(super) fn spawn_encode(self: &Arc<Self>, id: JobId, samples: FilmSamples) {
         let farm = Arc::clone(self);
         let Some((format, width, height)) = self.lock().jobs.get(id).and_then(|job| {
             let request = job.request();
@@ -23,8 +28,11 @@ impl Farm {
             return;
         };
         tokio::task::spawn_blocking(move || {
-            let outcome: Result<Bytes, String> =
-                format.encode_samples(width, height, samples).map(Bytes::from).map_err(|error| error.to_string());
+            let outcome: Result<Bytes, String> = samples.load().map_err(|error| error.to_string()).and_then(|loaded| {
+                let file = format.encode_samples(width, height, loaded.samples);
+                drop(loaded.held);
+                file.map(Bytes::from).map_err(|error| error.to_string())
+            });
             let mut state = farm.lock();
             let Some(true) = state.jobs.update(id, |job| job.encoded(outcome.clone())) else { return };
             match outcome {

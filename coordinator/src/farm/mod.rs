@@ -40,6 +40,7 @@ use tokio::sync::Notify;
 
 use crate::config::CoordinatorConfig;
 use crate::error::FarmError;
+use crate::film_budget::FilmBudget;
 use crate::ids::{BundleHash, InstanceId, JobId, JobState};
 use crate::jobs::JobSummary;
 use crate::scenes::{PreparedEntry, Scenes, Slot};
@@ -77,6 +78,8 @@ pub struct Farm {
     changed: Notify,
     /// The prepared scenes, each bundle prepared once.
     scenes: Arc<Scenes>,
+    /// The memory every job's film and every encode is held within (`--max-film-bytes`).
+    film_budget: Arc<FilmBudget>,
     /// Where jobs, scenes, tiles and results are kept across restarts, for reads.
     store: Arc<dyn JobStore>,
     /// The store's writer, with group commits; `None` when the store keeps nothing.
@@ -122,12 +125,14 @@ impl Farm {
     fn with_store(config: CoordinatorConfig, store: Arc<dyn JobStore>) -> Arc<Farm> {
         let committer = store.durable().then(|| Committer::start(Arc::clone(&store)));
         let scenes = Arc::new(Scenes::new(config.scene_cache_entries, config.limits));
+        let film_budget = FilmBudget::new(config.max_film_bytes, config.spill_dir());
         Arc::new(Farm {
             state: Mutex::new(FarmState::default()),
             config,
             counters: FarmCounters::default(),
             changed: Notify::new(),
             scenes,
+            film_budget,
             store,
             committer,
             stopping: AtomicBool::new(false),
@@ -342,11 +347,18 @@ impl Farm {
                 self.config.keep_results
             )));
         };
-        let encoded = tokio::task::spawn_blocking(move || format.encode_samples(width, height, samples))
-            .await
-            .map_err(|error| error.to_string())
-            .and_then(|encoded| encoded.map_err(|error| error.to_string()));
         let failed = |error| FarmError::WrongState(format!("encoding job {id}'s partial image: {error}"));
+        let samples = samples.map_err(|error| failed(error.to_string()))?;
+        // A spilled film is read back, within the budget, on the blocking thread.
+        let encoded = tokio::task::spawn_blocking(move || {
+            let loaded = samples.load().map_err(|error| error.to_string())?;
+            let file = format.encode_samples(width, height, loaded.samples).map_err(|error| error.to_string());
+            drop(loaded.held);
+            file
+        })
+        .await
+        .map_err(|error| error.to_string())
+        .and_then(|encoded| encoded);
         encoded.map(|file| (Bytes::from(file), format)).map_err(failed)
     }
 

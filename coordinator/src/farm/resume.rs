@@ -91,7 +91,7 @@ impl Farm {
                 format: record.format,
                 bundle: record.bundle,
             };
-            let (job, ignored) = Job::restore(id, request, end, error, &tiles);
+            let (job, ignored) = Job::restore(id, request, end, error, &tiles, Arc::clone(&self.film_budget));
             if restart {
                 restarted.push(job.record());
             }

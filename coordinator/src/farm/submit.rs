@@ -112,7 +112,7 @@ impl Farm {
         };
         let warnings = scene.warnings.clone();
         let id = self.lock().jobs.next_id();
-        let job = Job::new(id, request, Arc::clone(&scene));
+        let job = Job::new(id, request, Arc::clone(&scene), Arc::clone(&self.film_budget));
         let submitted = Submitted { id, summary: job.summary(0), warnings, scene_cached, instance: self.instance() };
         let reply = reply(&submitted)?;
         // The job is on disk before the client hears of it, so a restart resumes what the client is watching.

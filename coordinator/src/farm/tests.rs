@@ -146,7 +146,7 @@ async fn duplicates_are_compared_and_never_overwrite() {
     assert_eq!(counters.duplicate_mismatches.load(Ordering::Relaxed), 1);
     job(&farm, 1, |job| {
         let tile = job.tile(first).unwrap_or_else(|| panic!("no tile {first}"));
-        assert_eq!(job.film().compare(&tile, &[7; 48]), Comparison::Same, "the first result stays");
+        assert_eq!(job.film().compare(&tile, &[7; 48]).ok(), Some(Comparison::Same), "the first result stays");
         assert_eq!(job.tiles_done(), 1);
     });
 }
@@ -182,7 +182,7 @@ async fn a_refused_result_loses_none_of_the_good_ones_in_its_batch() {
     job(&farm, 1, |job| {
         assert_eq!(job.tiles_done(), 1);
         let tile = job.tile(good).unwrap_or_else(|| panic!("no tile {good}"));
-        assert_eq!(job.film().compare(&tile, &[3; 48]), Comparison::Same);
+        assert_eq!(job.film().compare(&tile, &[3; 48]).ok(), Some(Comparison::Same));
     });
     assert!(farm.lock().leases.holds(b, &TileKey { job: 1, tile: other }, 1), "b keeps its lease");
     assert_eq!(farm.counters.results_rejected.load(Ordering::Relaxed), 1);
@@ -424,4 +424,41 @@ async fn a_job_another_renderer_began_starts_over_and_one_whose_settings_it_cann
     farm.close();
     assert_eq!(stored()[0].record.renderer, farm_proto::version::RENDERER_VERSION, "restarted by this renderer");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[tokio::test]
+async fn a_spilled_film_that_cannot_be_written_fails_its_job_once_and_the_farm_goes_on() {
+    let config = CoordinatorConfig {
+        max_film_bytes: 0,
+        film_spill_dir: Some("/dev/null/films".into()),
+        ..CoordinatorConfig::with_lease_timeout(Duration::from_secs(10))
+    };
+    let (farm, [a], _events) = farm_with::<1>(config).await;
+    let grant = lease(&farm, a, 4);
+    complete(&farm, a, vec![result(grant.leases[0].tile, 1, 7)]).await;
+    let (state, error) = job(&farm, 1, |job| (job.state(), job.error().map(str::to_owned)));
+    assert_eq!(state, JobState::Failed);
+    let error = error.unwrap_or_default();
+    assert!(error.contains("--max-film-bytes") && error.contains("/dev/null/films"), "{error}");
+    // The other leases' results are late now, and the farm takes the next job.
+    complete(&farm, a, vec![result(grant.leases[1].tile, 1, 7)]).await;
+    let second = submit(&farm).await;
+    assert_eq!(job(&farm, second.id, Job::state), JobState::Queued);
+}
+
+#[tokio::test]
+async fn a_job_whose_film_spills_makes_the_same_file_as_one_in_memory() {
+    let mut files = Vec::new();
+    for max_film_bytes in [u64::MAX, 0] {
+        let config =
+            CoordinatorConfig { max_film_bytes, ..CoordinatorConfig::with_lease_timeout(Duration::from_secs(10)) };
+        let (farm, [a], _events) = farm_with::<1>(config).await;
+        let grant = lease(&farm, a, 4);
+        let results = grant.leases.iter().map(|lease| result(lease.tile, 1, lease.tile as u8 * 40)).collect();
+        complete(&farm, a, results).await;
+        finished(&farm, 1).await;
+        assert_eq!(job(&farm, 1, Job::state), JobState::Done);
+        files.push(farm.result(1).map(|(file, _)| file).unwrap_or_else(|error| panic!("{error}")));
+    }
+    assert!(files[0] == files[1], "the spilled job's PNG differs from the one in memory");
 }
