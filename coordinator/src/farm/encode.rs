@@ -6,7 +6,7 @@
 //!
 //! The encoder takes the whole image: a film in memory hands over its buffer (and its share of
 //! `--max-film-bytes` with it, until the file is made); a spilled film is read back once the budget has room
-//! ([`FilmSamples::load`]), so encodes too stay within the budget, but for one image larger than all of it.
+//! ([`FilmSamples::load`]), so encodes too stay within the budget, but for one image at a time beyond it.
 
 use std::sync::Arc;
 
