@@ -9,11 +9,14 @@
 //! - [`sqlite`]: [`SqliteStore`], an embedded SQLite database (WAL mode) in `--data-dir`.
 //! - [`NullStore`]: keeps nothing, for a coordinator without `--data-dir`.
 //! - [`committer`]: the writer thread and its group commits.
+//! - [`outage`]: whether the store can be written (a full disk, a read-only file system), and what the farm
+//!   holds back while it cannot.
 //!
 //! The trait is small on purpose: a server database (several coordinators sharing one store) implements the
 //! same seven methods.
 
 pub mod committer;
+pub mod outage;
 pub mod sqlite;
 
 use std::fmt::Debug;
@@ -26,6 +29,7 @@ use farm_core::scene::SceneBundle;
 use crate::ids::{BundleHash, InstanceId, JobId, JobState};
 
 pub use committer::Committer;
+pub use outage::Unwritable;
 pub use sqlite::SqliteStore;
 
 /// Why the store failed.
@@ -45,6 +49,10 @@ pub enum StoreError {
     /// The database holds something this coordinator cannot use.
     #[error("the job store holds {0}")]
     Corrupt(String),
+    /// The data directory cannot take a write now (its disk is full, its file system read-only or failing):
+    /// the farm holds new work back until a retry commits (see [`outage`]).
+    #[error("{0}")]
+    Unwritable(#[from] Unwritable),
     /// A group commit failed; every call in the group gets its message (which names the store already).
     #[error("{0}")]
     Commit(String),

@@ -16,6 +16,7 @@ use farm_core::scene::SceneBundle;
 use rusqlite::types::Value;
 use rusqlite::{params, Connection, OptionalExtension};
 
+use super::outage::unwritable;
 use super::{new_instance_id, Change, JobRecord, JobStore, StoreError, StoredJob, TileRecord};
 use crate::ids::{BundleHash, InstanceId, JobId, JobState};
 
@@ -62,6 +63,8 @@ pub struct SqliteStore {
     reader: Mutex<Connection>,
     /// The instance id kept in the `meta` table: the same for every coordinator that opens this database.
     instance: InstanceId,
+    /// The data directory, which a write that finds the disk full names for the operator.
+    dir: String,
 }
 
 impl SqliteStore {
@@ -122,40 +125,12 @@ impl SqliteStore {
         }
         let reader = Connection::open(&path).map_err(open_error)?;
         reader.busy_timeout(BUSY_TIMEOUT).map_err(open_error)?;
-        Ok(SqliteStore { writer: Mutex::new(writer), reader: Mutex::new(reader), instance })
+        let dir = dir.display().to_string();
+        Ok(SqliteStore { writer: Mutex::new(writer), reader: Mutex::new(reader), instance, dir })
     }
 
-    /// A connection, taken over if a panic poisoned its lock (SQLite rolls back what the panic left open).
-    fn locked(connection: &Mutex<Connection>) -> MutexGuard<'_, Connection> {
-        connection.lock().unwrap_or_else(PoisonError::into_inner)
-    }
-}
-
-/// A job state's name in the database.
-fn state_name(state: JobState) -> &'static str {
-    state.name()
-}
-
-/// A job state from its name in the database.
-fn parse_state(name: &str) -> Result<JobState, StoreError> {
-    JobState::from_name(name).ok_or_else(|| StoreError::Corrupt(format!("a job in the unknown state {name:?}")))
-}
-
-/// A bundle hash from its column.
-fn parse_hash(bytes: &[u8]) -> Result<BundleHash, StoreError> {
-    bytes.try_into().map_err(|_| StoreError::Corrupt(format!("a bundle hash of {} bytes", bytes.len())))
-}
-
-impl JobStore for SqliteStore {
-    fn durable(&self) -> bool {
-        true
-    }
-
-    fn instance(&self) -> InstanceId {
-        self.instance
-    }
-
-    fn apply(&self, changes: &[&Change]) -> Result<(), StoreError> {
+    /// Applies `changes` in one transaction, failing with SQLite's error as it is.
+    fn write(&self, changes: &[&Change]) -> Result<(), StoreError> {
         let mut connection = Self::locked(&self.writer);
         let transaction = connection.transaction()?;
         for change in changes {
@@ -237,6 +212,45 @@ impl JobStore for SqliteStore {
             connection.execute_batch("PRAGMA incremental_vacuum")?;
         }
         Ok(())
+    }
+
+    /// A connection, taken over if a panic poisoned its lock (SQLite rolls back what the panic left open).
+    fn locked(connection: &Mutex<Connection>) -> MutexGuard<'_, Connection> {
+        connection.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+}
+
+/// A job state's name in the database.
+fn state_name(state: JobState) -> &'static str {
+    state.name()
+}
+
+/// A job state from its name in the database.
+fn parse_state(name: &str) -> Result<JobState, StoreError> {
+    JobState::from_name(name).ok_or_else(|| StoreError::Corrupt(format!("a job in the unknown state {name:?}")))
+}
+
+/// A bundle hash from its column.
+fn parse_hash(bytes: &[u8]) -> Result<BundleHash, StoreError> {
+    bytes.try_into().map_err(|_| StoreError::Corrupt(format!("a bundle hash of {} bytes", bytes.len())))
+}
+
+impl JobStore for SqliteStore {
+    fn durable(&self) -> bool {
+        true
+    }
+
+    fn instance(&self) -> InstanceId {
+        self.instance
+    }
+
+    fn apply(&self, changes: &[&Change]) -> Result<(), StoreError> {
+        // Only the writes that a full disk or a read-only file system fail are the outage's; the others stay
+        // as they are.
+        self.write(changes).map_err(|error| match &error {
+            StoreError::Sqlite(sqlite) => unwritable(&self.dir, sqlite).map_or(error, StoreError::Unwritable),
+            _ => error,
+        })
     }
 
     fn jobs(&self) -> Result<Vec<StoredJob>, StoreError> {
