@@ -3,6 +3,7 @@
 //! Every message is one line a user can act on; the client prints it after `farm: `. The status code tells
 //! programs what kind of failure it is: the user's input (INVALID_ARGUMENT), a limit (RESOURCE_EXHAUSTED), an
 //! unknown id (NOT_FOUND), the wrong moment (FAILED_PRECONDITION), or the coordinator's own fault (INTERNAL).
+//! A job store that cannot be written (its disk full) is a limit too (RESOURCE_EXHAUSTED).
 
 use std::sync::Arc;
 
@@ -93,7 +94,9 @@ impl FarmError {
     fn code(&self) -> Code {
         match self {
             FarmError::Scene(_) | FarmError::Settings(_) | FarmError::Upload(_) => Code::InvalidArgument,
-            FarmError::TooLarge(_) | FarmError::Limit(_) => Code::ResourceExhausted,
+            FarmError::TooLarge(_) | FarmError::Limit(_) | FarmError::Store(StoreError::Unwritable(_)) => {
+                Code::ResourceExhausted
+            }
             FarmError::NoJob(_) | FarmError::OtherInstance { .. } | FarmError::NoWorker(_) | FarmError::Expired(_) => {
                 Code::NotFound
             }

@@ -495,6 +495,19 @@ impl Job {
         Ok(Delivery::Taken { last })
     }
 
+    /// Whether [`Job::deliver`] would take `worker`'s samples, `bytes` long, for attempt `attempt` at tile
+    /// `index`, changing nothing: the farm commits those to the store first, so no tile is done here that the
+    /// store does not have.
+    pub fn would_take(&self, index: u32, attempt: u32, worker: WorkerId, bytes: usize) -> bool {
+        let Some(tile) = self.grid.tile(index) else { return false };
+        let open = self.slots.get(&index).is_some_and(|slot| attempt <= slot.attempts && slot.state != TileState::Done);
+        self.state.is_active()
+            && attempt != 0
+            && open
+            && self.was_given(index, attempt, worker)
+            && bytes == self.film.tile_bytes(&tile)
+    }
+
     /// Whether `worker` was given attempt `attempt` at tile `index`: its result for it is legitimate, however
     /// late.
     fn was_given(&self, index: u32, attempt: u32, worker: WorkerId) -> bool {

@@ -14,7 +14,8 @@
 //! - `jobs.rs`: a job and every change of its state; `film.rs`: its finished tiles as the image file's samples
 //!   (kept after a cancel for `farm fetch --partial`); `tile_grid.rs`: its tiles, each computed from its index;
 //!   `tile_order.rs`: centre-first tile order, as a merge that stores nothing per tile.
-//! - `store/`: the job store behind `--data-dir` (SQLite) and its group commits.
+//! - `store/`: the job store behind `--data-dir` (SQLite), its group commits, and its outages (a full disk:
+//!   new work is held back, nothing uncommitted is marked done, and it resumes by itself).
 //! - `ids.rs`: the ids and states everything shares; `config.rs`: the tunables; `error.rs`: errors with
 //!   their gRPC codes; `stats.rs`: counters; `metrics.rs`: the Prometheus endpoint (`--metrics`).
 //!

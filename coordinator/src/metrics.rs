@@ -230,10 +230,19 @@ fn render(farm: &Farm, rate: &RayRate) -> String {
             &counters.calls_wrong_session,
         ),
         ("tilefarm_bad_scenes_total", "Jobs failed because a worker found their scene bad.", &counters.bad_scenes),
+        (
+            "tilefarm_results_held_total",
+            "Tile results workers were told to keep and send again because the job store could not be written.",
+            &counters.results_held,
+        ),
     ];
     for (name, help, counter) in totals {
         metric(name, "counter", help, &[("", read(counter))]);
     }
+    let help = "Times the job store became unwritable (disk full, read-only or failing file system).";
+    metric("tilefarm_store_outages_total", "counter", help, &[("", farm.store_outages() as f64)]);
+    let help = "1 while the job store can be written, 0 during an outage (submissions refused, tiles held back).";
+    metric("tilefarm_store_writable", "gauge", help, &[("", if farm.store_outage().is_some() { 0.0 } else { 1.0 })]);
     metric("tilefarm_leases_active", "gauge", "Leases held by workers now.", &[("", gauges.leases as f64)]);
     metric("tilefarm_workers_connected", "gauge", "Workers joined now.", &[("", gauges.workers as f64)]);
     let help = "Rays traced per second over the last 10 s.";

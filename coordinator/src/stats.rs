@@ -45,6 +45,8 @@ pub struct FarmCounters {
     pub calls_wrong_session: AtomicU64,
     /// Jobs failed because a worker found their prepared scene, as served, bad.
     pub bad_scenes: AtomicU64,
+    /// Tile results a worker was told to keep and send again because the job store could not be written.
+    pub results_held: AtomicU64,
 }
 
 impl FarmCounters {

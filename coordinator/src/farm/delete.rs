@@ -12,8 +12,12 @@ use crate::store::Change;
 
 impl Farm {
     /// Forgets finished job `id`: its memory, its stored rows and its image file. Refused while it is
-    /// unfinished. Returns the state it had finished in, once the store has forgotten it too.
+    /// unfinished, and while the store cannot be written. Returns the state it had finished in, once the store has forgotten it too.
     pub async fn delete(&self, id: JobId) -> Result<JobState, FarmError> {
+        // While the store cannot be written the job stays, rather than leaving memory but not the store.
+        if let Some(unwritable) = self.store_refusal() {
+            return Err(FarmError::Store(unwritable.into()));
+        }
         let finished = self.forget_finished(id)?;
         self.commit(vec![Change::Delete { job: id }]).committed().await?;
         tracing::info!(job = id, state = finished.name(), "job deleted");

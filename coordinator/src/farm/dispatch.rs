@@ -3,8 +3,12 @@
 //!
 //! # Results
 //! A `Complete` call carries a batch of results, each judged on its own:
-//! - A result for a lease the worker holds (or held: an expired lease's late result counts too) is taken, and
-//!   committed to the store before the call answers: an acknowledged tile survives a crash.
+//! - A result for a lease the worker holds (or held: an expired lease's late result counts too) is taken. It
+//!   is committed to the store first, and only then marked done, so a tile done in memory is on disk and an
+//!   acknowledged tile survives a crash.
+//! - When the store cannot be written (its disk is full: see [`outage`](crate::store::outage)), none of the
+//!   batch is taken and no lease is granted: the answer tells the worker to keep its results and send them
+//!   again later, on the same connection ([`Completed::Held`]).
 //! - One that names a job, tile or attempt this worker was never given, or has the wrong size, is refused and
 //!   counted (`results_rejected`). The call then fails with FAILED_PRECONDITION naming the refused results,
 //!   after the others in the batch were taken and committed, so nothing good is lost; it grants no new leases
@@ -39,7 +43,7 @@ use crate::film::Comparison;
 use crate::ids::{JobId, JobState, WorkerId};
 use crate::jobs::{Delivery, MAX_WORKER_FAILURES};
 use crate::stats::FarmCounters;
-use crate::store::{Change, TileRecord};
+use crate::store::{Change, StoreError, TileRecord, Unwritable};
 
 /// The most refused results a FAILED_PRECONDITION message names one by one.
 const NAMED_REFUSALS: usize = 4;
@@ -99,11 +103,20 @@ pub struct JobTicket {
     pub format: ImageFormat,
 }
 
+/// What a `Complete` call did with its results.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Completed {
+    /// The results were judged (the good ones committed, then taken): the worker's new leases.
+    Taken(Grant),
+    /// The store cannot be written: none of the results were taken and no lease was granted. The worker keeps
+    /// them and sends them again after
+    /// [`RETRY_INTERVAL`](crate::store::outage::RETRY_INTERVAL); its leases stay its own while it heartbeats.
+    Held(Unwritable),
+}
+
 /// What one call's results did, gathered under the lock and acted on once it is released.
 #[derive(Debug, Default)]
 struct Outcome {
-    /// Accepted tiles, for the store.
-    changes: Vec<Change>,
     /// Jobs whose last tile came in, to encode.
     finished: Vec<JobId>,
     /// Jobs that failed, with the reason, for the store.
@@ -197,19 +210,29 @@ impl Farm {
         Ok(self.grant(&mut state, worker, want))
     }
 
-    /// Takes a worker's results (committing them before answering) and hands it up to `want` new leases. See
-    /// the module documentation for how a batch with refused results is answered.
+    /// Takes a worker's results (committing them before they count as done) and hands it up to `want` new
+    /// leases. See the module documentation for how a batch with refused results is answered, and one that
+    /// the store cannot take.
     pub async fn complete(
         self: &Arc<Self>,
         worker: WorkerId,
         reports: Vec<TileReport>,
         want: u32,
-    ) -> Result<Grant, FarmError> {
+    ) -> Result<Completed, FarmError> {
         let count = reports.len();
+        let tiles = self.tiles_to_commit(worker, &reports)?;
+        let committed: Vec<bool> = tiles.iter().map(Option::is_some).collect();
+        // Committed before the encoders start too, so the tiles are on disk before any image file of theirs.
+        match self.commit(tiles.into_iter().flatten().collect()).committed().await {
+            Ok(()) => {}
+            Err(StoreError::Unwritable(unwritable)) => {
+                FarmCounters::add(&self.counters.results_held, count as u64);
+                return Ok(Completed::Held(unwritable));
+            }
+            Err(error) => return Err(error.into()),
+        }
         let mut outcome = Outcome::default();
-        let (next, encode) = self.take_results(worker, reports, want, &mut outcome)?;
-        // Queued before the encoders start, so the tiles are committed before any image file of theirs.
-        let committed = self.commit(std::mem::take(&mut outcome.changes));
+        let (next, encode) = self.take_results(worker, reports, &committed, want, &mut outcome)?;
         for (id, reason) in outcome.failed.drain(..) {
             self.record(vec![Change::State { job: id, state: JobState::Failed, error: Some(reason) }]);
         }
@@ -219,10 +242,9 @@ impl Farm {
         if outcome.changed {
             self.notify_changed();
         }
-        committed.committed().await?;
         self.compare_late(std::mem::take(&mut outcome.late));
         if outcome.refused.is_empty() {
-            return Ok(next);
+            return Ok(Completed::Taken(next));
         }
         let refused = outcome.refused.len();
         let mut named: Vec<String> = outcome.refused.into_iter().take(NAMED_REFUSALS).collect();
@@ -236,20 +258,42 @@ impl Farm {
         )))
     }
 
-    /// The locked part of [`Farm::complete`]: judges every result, takes the samples of jobs whose last tile
-    /// came in (to encode), and grants new leases unless a result was refused.
+    /// The first locked part of [`Farm::complete`]: the store's rows for the results that will be taken, by
+    /// report (`None` for the others, and for every report without a durable store). Nothing changes: the
+    /// tiles are marked done once these rows are committed.
+    fn tiles_to_commit(&self, worker: WorkerId, reports: &[TileReport]) -> Result<Vec<Option<Change>>, FarmError> {
+        let mut state = self.lock();
+        self.heard_from(&mut state, worker)?;
+        if !self.durable() {
+            return Ok(vec![None; reports.len()]);
+        }
+        let row = |report: &TileReport| {
+            let LeaseId { job, tile, attempt } = report.lease;
+            let samples = report.samples.as_ref().ok()?;
+            let taken = state.jobs.get(job)?.would_take(tile, attempt, worker, samples.len());
+            // The store keeps the worker's bytes as they came (a second reference to them, not a copy).
+            let record = TileRecord { tile, rays: report.rays, samples: samples.clone() };
+            taken.then_some(Change::Tile { job, tile: record })
+        };
+        Ok(reports.iter().map(row).collect())
+    }
+
+    /// The second locked part of [`Farm::complete`]: judges every result (`committed` says, by report, whether
+    /// its tile is in the store now), takes the samples of jobs whose last tile came in (to encode), and grants
+    /// new leases unless a result was refused.
     fn take_results(
         &self,
         worker: WorkerId,
         reports: Vec<TileReport>,
+        committed: &[bool],
         want: u32,
         outcome: &mut Outcome,
     ) -> Result<(Grant, FinishedSamples), FarmError> {
         let mut state = self.lock();
         self.heard_from(&mut state, worker)?;
-        for report in reports {
+        for (report, &committed) in reports.into_iter().zip(committed) {
             let LeaseId { job, tile, attempt } = report.lease;
-            if let Err(reason) = self.accept(&mut state, worker, report, outcome) {
+            if let Err(reason) = self.accept(&mut state, worker, report, committed, outcome) {
                 tracing::warn!(job, tile, attempt, worker = %state.workers.name(worker), %reason, "tile result refused");
                 FarmCounters::bump(&self.counters.results_rejected);
                 outcome.refused.push(format!("job {job} tile {tile} attempt {attempt}: {reason}"));
@@ -378,20 +422,31 @@ impl Farm {
         grant
     }
 
-    /// Takes one result into `outcome`, or says why it is refused.
+    /// Takes one result into `outcome`, or says why it is refused. `committed` says whether its tile is in the
+    /// store: with a durable store, no other is taken.
     fn accept(
         &self,
         state: &mut FarmState,
         worker: WorkerId,
         report: TileReport,
+        committed: bool,
         outcome: &mut Outcome,
     ) -> Result<(), String> {
         let TileReport { lease, rays, samples, bad_scene } = report;
         let key = lease.key();
         let name = state.workers.name(worker);
         let lease_held = state.leases.holds(worker, &key, lease.attempt);
-        // The store keeps the worker's bytes as they came (a second reference to them, not a copy).
-        let for_store = samples.as_ref().ok().filter(|_| self.durable()).cloned();
+        if self.durable() && !committed {
+            let job = state.jobs.get(key.job);
+            let takes =
+                |samples: &Bytes| job.is_some_and(|job| job.would_take(key.tile, lease.attempt, worker, samples.len()));
+            if samples.as_ref().is_ok_and(takes) {
+                // Only a worker sending a result for an attempt it was being given at that moment gets here.
+                return Err(
+                    "this worker was not given that attempt when its call began, so its tile is not stored".into()
+                );
+            }
+        }
         let (samples, failure) = match samples {
             Ok(samples) => (Ok((samples, rays)), None),
             // The job's reasons name the worker.
@@ -444,10 +499,6 @@ impl Farm {
                 FarmCounters::add(&self.counters.rays, rays);
                 if let Some(entry) = state.workers.get_mut(worker) {
                     entry.tiles_done += 1;
-                }
-                if let Some(samples) = for_store {
-                    let tile = TileRecord { tile: key.tile, rays, samples };
-                    outcome.changes.push(Change::Tile { job: key.job, tile });
                 }
                 if last {
                     outcome.finished.push(key.job);

@@ -45,7 +45,7 @@ use crate::jobs::JobSummary;
 use crate::scenes::{PreparedEntry, Scenes, Slot};
 use crate::stats::FarmCounters;
 use crate::store::committer::Pending;
-use crate::store::{Change, Committer, JobStore};
+use crate::store::{Change, Committer, JobStore, Unwritable};
 use leases::LeaseTable;
 use queue::JobQueue;
 use workers::{WorkerRegistry, WorkerSummary};
@@ -98,6 +98,10 @@ pub struct Listing {
     pub instance: InstanceId,
     /// Whether the jobs survive a restart (the store keeps them).
     pub durable: bool,
+    /// Outages of the store since the coordinator started.
+    pub store_outages: u64,
+    /// Why the store cannot be written now, during an outage: the operator's cue to free space.
+    pub store_unwritable: Option<Unwritable>,
 }
 
 /// What the metrics show of the farm's state now.
@@ -159,6 +163,22 @@ impl Farm {
             Some(committer) => committer.commit(changes),
             None => Pending::nothing(),
         }
+    }
+
+    /// Why the store cannot be written now, during an outage (see [`outage`](crate::store::outage)).
+    pub fn store_outage(&self) -> Option<Unwritable> {
+        self.committer.as_ref().and_then(|committer| committer.health.outage())
+    }
+
+    /// Outages of the store since the coordinator started.
+    pub fn store_outages(&self) -> u64 {
+        self.committer.as_ref().map_or(0, |committer| committer.health.outages.load(Ordering::Relaxed))
+    }
+
+    /// During an outage, why new work is refused now (`None` when the store can be written, or it is time to
+    /// try it again).
+    fn store_refusal(&self) -> Option<Unwritable> {
+        self.committer.as_ref().and_then(|committer| committer.health.refusal())
     }
 
     /// Queues changes for the store without waiting for them.
@@ -266,7 +286,16 @@ impl Farm {
             })
             .collect();
         workers.sort_by_key(|worker| worker.id);
-        Listing { jobs, more, workers, instance: self.instance(), durable: self.durable() }
+        drop(state);
+        Listing {
+            jobs,
+            more,
+            workers,
+            instance: self.instance(),
+            durable: self.durable(),
+            store_outages: self.store_outages(),
+            store_unwritable: self.store_outage(),
+        }
     }
 
     /// The jobs by state, the leases and the workers, for the metrics.

@@ -66,9 +66,12 @@ impl Drop for Admission {
 
 impl Farm {
     /// Takes a place in the queue for a submission, refused when `--max-queued-jobs` jobs are unfinished (or
-    /// admitted), or the store holds more than `--max-data-bytes`: checked before the upload is read, so a
-    /// full queue costs nothing.
+    /// admitted), the store holds more than `--max-data-bytes`, or the store cannot be written (its disk is
+    /// full): checked before the upload is read, so a full queue costs nothing.
     pub fn admit(self: &Arc<Self>) -> Result<Admission, FarmError> {
+        if let Some(unwritable) = self.store_refusal() {
+            return Err(FarmError::Store(unwritable.into()));
+        }
         let stored = self.store.data_bytes()?;
         if stored > self.config.max_data_bytes {
             return Err(FarmError::Limit(format!(

@@ -3,13 +3,13 @@
 
 use farm_proto::format::to_wire;
 use farm_proto::pb::{
-    worker_event, FarmStats, JobInfo, JobRevoked, JobState as WireState, JobStatus, LeaseRef, LeaseResponse,
-    ListJobsResponse, SubmitResponse, TileLease, TileResult, WorkAvailable, WorkerEvent, WorkerStatus,
+    worker_event, CompleteResponse, FarmStats, JobInfo, JobRevoked, JobState as WireState, JobStatus, LeaseRef,
+    LeaseResponse, ListJobsResponse, SubmitResponse, TileLease, TileResult, WorkAvailable, WorkerEvent, WorkerStatus,
 };
 use prost::Message;
 use tonic::Status;
 
-use crate::farm::dispatch::{Grant, TileReport};
+use crate::farm::dispatch::{Completed, Grant, TileReport};
 use crate::farm::leases::LeaseId;
 use crate::farm::submit::Submitted;
 use crate::farm::workers::Notice;
@@ -17,6 +17,7 @@ use crate::farm::Listing;
 use crate::ids::JobState;
 use crate::jobs::JobSummary;
 use crate::stats::FarmCounters;
+use crate::store::outage::RETRY_INTERVAL;
 
 /// The wire's name for a job state.
 pub fn wire_state(state: JobState) -> WireState {
@@ -96,7 +97,11 @@ pub fn listing(listing: Listing, counters: &FarmCounters, job_bytes: usize) -> L
         .collect();
     ListJobsResponse {
         jobs,
-        stats: Some(farm_stats(counters, workers.len())),
+        stats: Some(FarmStats {
+            store_outages: listing.store_outages,
+            store_unwritable: listing.store_unwritable.map(|unwritable| unwritable.to_string()).unwrap_or_default(),
+            ..farm_stats(counters, workers.len())
+        }),
         workers,
         coordinator_instance: listing.instance,
         jobs_survive_restart: listing.durable,
@@ -125,6 +130,25 @@ fn farm_stats(counters: &FarmCounters, workers: usize) -> FarmStats {
         leases_aged_out: read(&counters.leases_aged_out),
         calls_wrong_session: read(&counters.calls_wrong_session),
         bad_scenes: read(&counters.bad_scenes),
+        results_held: read(&counters.results_held),
+        // The store's state is the listing's, not a counter's.
+        store_outages: 0,
+        store_unwritable: String::new(),
+    }
+}
+
+/// The answer to a `Complete` call: the new leases, or the results held back while the store cannot be
+/// written.
+pub fn complete_response(completed: Completed) -> CompleteResponse {
+    match completed {
+        Completed::Taken(grant) => {
+            CompleteResponse { next: Some(lease_response(grant)), held_reason: String::new(), retry_after_ms: 0 }
+        }
+        Completed::Held(unwritable) => CompleteResponse {
+            next: Some(LeaseResponse::default()),
+            held_reason: unwritable.to_string(),
+            retry_after_ms: RETRY_INTERVAL.as_millis() as u32,
+        },
     }
 }
 

@@ -16,7 +16,7 @@ use tokio_stream::wrappers::ReceiverStream;
 use tokio_stream::{Stream, StreamExt};
 use tonic::{Request, Response, Status};
 
-use super::wire::{lease_id, lease_ref, lease_response, notice_event, tile_report};
+use super::wire::{complete_response, lease_id, lease_ref, lease_response, notice_event, tile_report};
 use crate::error::FarmError;
 use crate::farm::Farm;
 use crate::stats::FarmCounters;
@@ -127,8 +127,8 @@ impl Worker for WorkerService {
             self.farm.release(request.worker_id, request.released.into_iter().map(lease_id).collect())?;
         }
         let results = request.results.into_iter().map(tile_report).collect();
-        let next = self.farm.complete(request.worker_id, results, request.want).await?;
-        Ok(Response::new(CompleteResponse { next: Some(lease_response(next)) }))
+        let completed = self.farm.complete(request.worker_id, results, request.want).await?;
+        Ok(Response::new(complete_response(completed)))
     }
 
     async fn heartbeat(&self, request: Request<HeartbeatRequest>) -> Result<Response<HeartbeatResponse>, Status> {
