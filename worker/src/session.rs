@@ -11,6 +11,11 @@
 //! as it frees), reads the event stream (job revoked, work available), and downloads scenes. A separate task
 //! sends heartbeats, so a long scene download or a slow tile never lets the leases expire.
 //!
+//! A coordinator whose job store cannot be written (its disk is full) answers `Complete` by holding the results
+//! back (`CompleteResponse.held_reason`): the worker keeps them and sends them again after the pause it asks
+//! for, on the same connection, heartbeating meanwhile so its leases stay its own. Nothing rendered is lost,
+//! and nothing reconnects.
+//!
 //! Every call carries the session the coordinator's welcome gave (its secret), and a reconnect presents it
 //! again, so the worker keeps its id across a network cut and the tiles it rendered meanwhile still count as
 //! its own. A welcome that does not resume the session (the coordinator restarted) starts a new one, and the
@@ -53,6 +58,9 @@ const MAX_RESULT_DELAY: Duration = Duration::from_millis(50);
 const IDLE_POLL: Duration = Duration::from_secs(2);
 /// The longest pause between connection attempts.
 const MAX_BACKOFF: Duration = Duration::from_secs(5);
+/// The shortest and longest wait before results the coordinator held back (its job store could not be
+/// written) are sent again, whatever it asks: never a busy loop, never a long stall once it can take them.
+const HOLD_RETRY: std::ops::RangeInclusive<Duration> = Duration::from_millis(100)..=Duration::from_secs(10);
 
 /// Works for the coordinator until `shutdown` completes. Returns an error only for what retrying cannot fix
 /// (a refusal, a malformed URL, a wrong token); a coordinator that is away is waited for. `joined` is kept
@@ -226,6 +234,8 @@ impl Session<'_> {
         let mut idle = false;
         let mut pending: Vec<TileResult> = Vec::new();
         let mut oldest = Instant::now();
+        // While the coordinator holds results back: when to send them again.
+        let mut held_until: Option<Instant> = None;
         loop {
             if *stop.borrow() {
                 return self.stop(client, worker_id, finished, pending).await;
@@ -242,9 +252,12 @@ impl Session<'_> {
                 || self.queue.waiting() == 0
                 || bytes >= BATCH_BYTES
                 || oldest.elapsed() >= MAX_RESULT_DELAY;
+            let due = due && held_until.is_none_or(|until| Instant::now() >= until);
             if !pending.is_empty() && due {
                 let results = take_batch(&mut pending);
                 let session = self.session.clone();
+                // A copy (of references to the samples) to keep, should the coordinator hold them back.
+                let sent = results.clone();
                 let request = CompleteRequest { worker_id, results, want: want as u32, released: Vec::new(), session };
                 let response = match client.complete(request).await {
                     Ok(response) => response.into_inner(),
@@ -257,6 +270,23 @@ impl Session<'_> {
                     }
                     Err(status) => return Err(WorkerError::call("returning tiles")(status)),
                 };
+                if !response.held_reason.is_empty() {
+                    let retry = hold_retry(response.retry_after_ms);
+                    if held_until.is_none() {
+                        tracing::warn!(
+                            reason = %response.held_reason,
+                            results = sent.len() + pending.len(),
+                            retry_in_ms = retry.as_millis() as u64,
+                            "the coordinator cannot store results now; keeping them and sending them again"
+                        );
+                    }
+                    held_until = Some(Instant::now() + retry);
+                    pending.splice(0..0, sent);
+                    continue;
+                }
+                if held_until.take().is_some() {
+                    tracing::info!(results = sent.len(), "the coordinator takes results again");
+                }
                 let grant = response.next.unwrap_or_default();
                 idle = grant.leases.len() < want;
                 self.accept(client, worker_id, grant).await?;
@@ -291,7 +321,7 @@ impl Session<'_> {
                     }
                     pending.extend(self.ours(result));
                 }
-                _ = tokio::time::sleep_until((oldest + MAX_RESULT_DELAY).into()), if !pending.is_empty() => {}
+                _ = tokio::time::sleep_until(send_at(oldest, held_until).into()), if !pending.is_empty() => {}
                 _ = tokio::time::sleep(IDLE_POLL), if idle && pending.is_empty() => idle = false,
             }
         }
@@ -323,10 +353,27 @@ impl Session<'_> {
             while !pending.is_empty() || first.is_some() {
                 let results = take_batch(&mut pending);
                 let released = first.take().unwrap_or_default();
-                client
+                let sent = results.clone();
+                let response = client
                     .complete(CompleteRequest { worker_id, results, want: 0, released, session: self.session.clone() })
                     .await
-                    .map_err(WorkerError::call("returning tiles while stopping"))?;
+                    .map_err(WorkerError::call("returning tiles while stopping"))?
+                    .into_inner();
+                if response.held_reason.is_empty() {
+                    continue;
+                }
+                let retry = hold_retry(response.retry_after_ms);
+                if tokio::time::Instant::now() + retry > deadline {
+                    tracing::warn!(
+                        results = sent.len() + pending.len(),
+                        reason = %response.held_reason,
+                        "stopping without the tiles the coordinator cannot store now; it hands them out again"
+                    );
+                    tracing::info!("stopped");
+                    return Ok(());
+                }
+                pending.splice(0..0, sent);
+                tokio::time::sleep(retry).await;
             }
             // The channel closes when the last render thread, out of leases, has exited.
             match tokio::time::timeout_at(deadline, finished.recv()).await {
@@ -479,6 +526,17 @@ impl Unrenderable {
     fn job(reason: String) -> Unrenderable {
         Unrenderable { reason, bad_scene: false }
     }
+}
+
+/// How long to wait before sending held-back results again: what the coordinator asks, within [`HOLD_RETRY`].
+fn hold_retry(retry_after_ms: u32) -> Duration {
+    Duration::from_millis(u64::from(retry_after_ms)).clamp(*HOLD_RETRY.start(), *HOLD_RETRY.end())
+}
+
+/// When the pending results go: [`MAX_RESULT_DELAY`] after the oldest came in, and not before a hold ends.
+fn send_at(oldest: Instant, held_until: Option<Instant>) -> Instant {
+    let batched = oldest + MAX_RESULT_DELAY;
+    held_until.map_or(batched, |until| until.max(batched))
 }
 
 /// The oldest pending results, up to [`BATCH_BYTES`] of samples (at least one).

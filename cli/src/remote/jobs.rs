@@ -75,6 +75,9 @@ pub fn format_listing(listing: &ListJobsResponse) -> String {
             stats.duplicate_mismatches,
             stats.results_rejected,
         ));
+        if !stats.store_unwritable.is_empty() {
+            text.push_str(&format!("warning: {}\n", stats.store_unwritable));
+        }
     }
     text
 }
