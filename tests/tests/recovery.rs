@@ -83,7 +83,7 @@ fn recovers_after(stop: Stop, name: &str) {
     let listing = wait_for(&farm.url, "the job to be done", JOB_TIMEOUT, |listing| {
         listing.jobs.first().is_some_and(|job| job.state() == JobState::Done)
     });
-    let stats = listing.stats.unwrap_or_default();
+    let stats = listing.stats.clone().unwrap_or_default();
     assert_eq!(
         stats.tiles_done,
         u64::from(total - restored),
@@ -242,7 +242,7 @@ fn results_the_worker_does_not_hold_are_refused_and_the_good_ones_kept() {
         assert_eq!(status.code(), Code::FailedPrecondition, "{status:?}");
     });
     let listing = list(&farm.url);
-    let stats = listing.stats.unwrap_or_default();
+    let stats = listing.stats.clone().unwrap_or_default();
     assert_eq!(stats.results_rejected, 2, "both refusals counted: {stats:?}");
     assert_eq!(stats.tiles_done, 1, "the good result of the refused batch was kept");
     assert_eq!(progress(&listing).0, 1);
