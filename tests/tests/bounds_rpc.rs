@@ -408,13 +408,20 @@ fn refused_calls_are_counted_and_logged_at_most_once_per_interval() {
     let security = Security { token: Some("a-token-for-the-rate-limit-test".into()), tls: None };
     let farm = TestFarm::start_with("refusal-log", 10_000, security, &["--metrics", "127.0.0.1:0"]);
     let url = farm.url.clone();
+    // A fresh connection for every 500 calls, as separate clients would make: HTTP/2 (h2's
+    // `max_local_error_reset_streams`, 1024) ends a connection with ENHANCE_YOUR_CALM, which the client sees as
+    // RESOURCE_EXHAUSTED, once it has reset that many streams, and an answer sent before the request's end
+    // (as a refusal can be, on a busy machine) resets its stream.
     let refused = |count: usize| {
         block_on(async {
             let mut client = FarmClient::new(channel(&url).await);
-            for _ in 0..count {
+            for call in 0..count {
+                if call > 0 && call % 500 == 0 {
+                    client = FarmClient::new(channel(&url).await);
+                }
                 let status =
                     client.list_jobs(ListJobsRequest::default()).await.err().unwrap_or_else(|| panic!("let in"));
-                assert_eq!(status.code(), Code::Unauthenticated);
+                assert_eq!(status.code(), Code::Unauthenticated, "call {call}: {status}");
             }
         });
     };
