@@ -60,7 +60,9 @@ fn main() -> anyhow::Result<()> {
     let exe = std::env::current_exe()?;
     let bin = exe.parent().and_then(|dir| dir.parent()).context("locating target/<profile>")?.join("farm-coordinator");
     let mut command = Command::new(&bin);
-    command.args(["--listen", "127.0.0.1:0", "--lease-timeout-ms", "60000"]);
+    // The job must outlast the measurement, which can take an image beyond the default --max-pixels.
+    let pixels = u64::from(args.size) * u64::from(args.size);
+    command.args(["--listen", "127.0.0.1:0", "--lease-timeout-ms", "60000", "--max-pixels", &pixels.to_string()]);
     if let Some(dir) = &args.data_dir {
         let _ = std::fs::remove_dir_all(dir);
         command.arg("--data-dir").arg(dir);
