@@ -2,7 +2,7 @@
 //! pointed at it, optionally with a token and TLS ([`Security`]). Everything it started dies with it.
 
 use std::io::{BufRead, BufReader};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, ExitStatus, Output, Stdio};
 use std::sync::mpsc;
 use std::time::Duration;
@@ -13,6 +13,7 @@ use farm_proto::pb::ListJobsResponse;
 use crate::bins::binary;
 use crate::process::Process;
 use crate::rpc::{list_with, wait_for_with};
+use crate::scenes::quick_scene;
 use crate::temp::TempDir;
 
 /// How long a process may take to start listening or joining on a loaded two-core machine.
@@ -295,6 +296,19 @@ impl TestFarm {
             command.args(self.security_args());
         }
         command
+    }
+
+    /// `farm submit` of the quick scene with `--detach -o OUTPUT ARGS`: the job's id.
+    pub fn submit_detached(&self, output: &Path, args: &[&str]) -> u64 {
+        let scene = quick_scene().display().to_string();
+        let output = output.display().to_string();
+        let mut submit = vec!["submit", scene.as_str(), "--detach", "-o", output.as_str()];
+        submit.extend_from_slice(args);
+        let submitted = self.farm(&submit);
+        assert_success(&submitted, "farm submit --detach");
+        let reference = String::from_utf8_lossy(&submitted.stdout).trim().to_owned();
+        let id = reference.split('@').next().unwrap_or_default();
+        id.parse().unwrap_or_else(|error| panic!("farm submit printed {reference:?}: {error}"))
     }
 
     /// `farm ARGS` against this coordinator, in the background, stdout to `NAME.stdout` in the directory.

@@ -17,6 +17,11 @@ fn status_bytes(pid: i32, field: &str) -> u64 {
     kilobytes * 1024
 }
 
+/// The process's resident memory now (`VmRSS`).
+pub fn resident_bytes(pid: i32) -> u64 {
+    status_bytes(pid, "VmRSS")
+}
+
 /// The process's peak resident memory so far (`VmHWM`).
 pub fn peak_resident_bytes(pid: i32) -> u64 {
     status_bytes(pid, "VmHWM")

@@ -6,6 +6,7 @@ use std::time::{Duration, Instant};
 use farm_proto::dial::Dial;
 use farm_proto::pb::farm_client::FarmClient;
 use farm_proto::pb::{ListJobsRequest, ListJobsResponse};
+use tonic::{Code, Status};
 
 /// Runs a future to completion on a fresh single-threaded runtime.
 pub fn block_on<T>(future: impl Future<Output = T>) -> T {
@@ -78,4 +79,18 @@ pub async fn channel(url: &str) -> tonic::transport::Channel {
     let endpoint = tonic::transport::Endpoint::from_shared(url.to_owned())
         .unwrap_or_else(|error| panic!("{url} is not a URL: {error}"));
     endpoint.connect().await.unwrap_or_else(|error| panic!("connecting to {url}: {error}"))
+}
+
+/// Asserts that `result` failed with `code` and a message containing every one of `mentions`; the message.
+#[track_caller]
+pub fn assert_status<T: std::fmt::Debug>(result: Result<T, Status>, code: Code, mentions: &[&str]) -> String {
+    let status = match result {
+        Ok(value) => panic!("expected {code:?} mentioning {mentions:?}, got {value:?}"),
+        Err(status) => status,
+    };
+    assert_eq!(status.code(), code, "{}", status.message());
+    for mention in mentions {
+        assert!(status.message().contains(mention), "{:?} should mention {mention:?}", status.message());
+    }
+    status.message().to_owned()
 }

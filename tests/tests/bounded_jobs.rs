@@ -31,19 +31,6 @@ fn render_quick_scene(farm: &TestFarm, name: &str, args: &[&str]) {
     assert!(image == reference_png(Some(quick_scene()), &[]), "{name}: the farm's image differs from farm render's");
 }
 
-/// `farm submit --detach` of the quick scene with `args`; returns the job's id.
-fn submit_detached(farm: &TestFarm, args: &[&str]) -> u64 {
-    let scene = quick_scene().display().to_string();
-    let output = farm.dir.join("detached.png").display().to_string();
-    let mut submit = vec!["submit", scene.as_str(), "--detach", "-o", output.as_str()];
-    submit.extend_from_slice(args);
-    let submitted = farm.farm(&submit);
-    assert_success(&submitted, "farm submit --detach");
-    let reference = String::from_utf8_lossy(&submitted.stdout).trim().to_owned();
-    let id = reference.split('@').next().unwrap_or_default();
-    id.parse().unwrap_or_else(|error| panic!("farm submit printed {reference:?}: {error}"))
-}
-
 /// 8192 x 8192 in tiles of one pixel is 67 million tiles: laid out up front (36 bytes a tile, sorted), it
 /// needed more than a 2 GiB address space and aborted the coordinator, losing every job it held.
 #[test]
@@ -51,7 +38,8 @@ fn a_job_of_67_million_tiles_costs_nothing_until_its_tiles_are_handed_out() {
     let mut farm = TestFarm::start("bounded-grid", 5_000);
     let pid = farm.coordinator_pid();
     limit_address_space(pid, 2 << 30);
-    let huge = submit_detached(&farm, &["--width", "8192", "--height", "8192", "--tile", "1"]);
+    let huge =
+        farm.submit_detached(&farm.dir.join("detached.png"), &["--width", "8192", "--height", "8192", "--tile", "1"]);
     let listing = farm.list();
     let job = listing.jobs.iter().find(|job| job.job_id == huge).unwrap_or_else(|| panic!("{listing:?}"));
     assert_eq!(job.tiles_total, 8192 * 8192);
@@ -97,7 +85,7 @@ fn finished_jobs_are_deleted_on_request_and_beyond_the_cap_and_stay_gone_after_a
     let mut farm = TestFarm::start_on("bounded-delete", 5_000, &listen, Default::default(), &args);
 
     // No worker yet: the jobs stay queued until cancelled.
-    let first = submit_detached(&farm, &[]);
+    let first = farm.submit_detached(&farm.dir.join("detached.png"), &[]);
     let message = refused(&farm, &["delete", &first.to_string()]);
     assert!(message.contains(&format!("job {first} is queued; cancel it first")), "{message}");
     assert_success(&farm.farm(&["cancel", &first.to_string()]), "farm cancel");
@@ -111,12 +99,15 @@ fn finished_jobs_are_deleted_on_request_and_beyond_the_cap_and_stay_gone_after_a
     // Three cancelled jobs, then a fourth submission: only the newest two finished ones are kept.
     let cancelled: Vec<u64> = (0..3)
         .map(|_| {
-            let id = submit_detached(&farm, &["--width", "2048", "--height", "2048", "--tile", "1"]);
+            let id = farm.submit_detached(
+                &farm.dir.join("detached.png"),
+                &["--width", "2048", "--height", "2048", "--tile", "1"],
+            );
             assert_success(&farm.farm(&["cancel", &id.to_string()]), "farm cancel");
             id
         })
         .collect();
-    let last = submit_detached(&farm, &[]);
+    let last = farm.submit_detached(&farm.dir.join("detached.png"), &[]);
     assert_eq!(listed_ids(&farm), [cancelled[1], cancelled[2], last], "the oldest finished job is forgotten");
     let message = refused(&farm, &["fetch", &cancelled[0].to_string(), "-o", "unused.png"]);
     assert!(message.contains(&format!("no job {}", cancelled[0])), "{message}");
@@ -151,7 +142,7 @@ fn a_full_data_budget_refuses_submissions_until_finished_jobs_are_deleted() {
     let args = ["--data-dir", data_dir.as_str(), "--max-data-bytes", "100000"];
     let mut farm = TestFarm::start_with_args("bounded-budget", 5_000, &args);
     farm.add_worker(2);
-    let done = submit_detached(&farm, &[]);
+    let done = farm.submit_detached(&farm.dir.join("detached.png"), &[]);
     farm.wait_for("the job to finish", JOB_TIMEOUT, |listing| {
         listing.jobs.iter().any(|job| job.job_id == done && job.state() == JobState::Done)
     });
@@ -248,8 +239,11 @@ fn a_damaged_store_fails_the_damaged_jobs_alone_and_checks_what_it_reads_back() 
     let worker = farm.add_worker(2);
     render_quick_scene(&farm, "done-before", &[]);
     farm.worker(worker).kill();
-    let (bad_format, bad_settings, good) =
-        (submit_detached(&farm, &[]), submit_detached(&farm, &[]), submit_detached(&farm, &[]));
+    let (bad_format, bad_settings, good) = (
+        farm.submit_detached(&farm.dir.join("detached.png"), &[]),
+        farm.submit_detached(&farm.dir.join("detached.png"), &[]),
+        farm.submit_detached(&farm.dir.join("detached.png"), &[]),
+    );
     assert!(farm.terminate_coordinator(JOB_TIMEOUT).is_some_and(|status| status.success()));
     damage(
         data.path(),
@@ -282,7 +276,7 @@ fn a_damaged_store_fails_the_damaged_jobs_alone_and_checks_what_it_reads_back() 
     for id in [bad_format, bad_settings] {
         assert_success(&farm.farm(&["delete", &id.to_string()]), "farm delete of a damaged job");
     }
-    assert_eq!(submit_detached(&farm, &["--priority", "1"]), good + 1);
+    assert_eq!(farm.submit_detached(&farm.dir.join("detached.png"), &["--priority", "1"]), good + 1);
 }
 
 /// A scene bundle changed in the store would render another image under the job's name: the resumed job fails
@@ -294,7 +288,7 @@ fn a_tampered_bundle_fails_its_resumed_job() {
     let listen = format!("127.0.0.1:{}", farm_tests::farm::free_port());
     let args = ["--data-dir", data_dir.as_str()];
     let mut farm = TestFarm::start_on("bounded-bundle", 5_000, &listen, Default::default(), &args);
-    let queued = submit_detached(&farm, &[]);
+    let queued = farm.submit_detached(&farm.dir.join("detached.png"), &[]);
     assert!(farm.terminate_coordinator(JOB_TIMEOUT).is_some_and(|status| status.success()));
     // The room's first line, rewritten: still an OBJ that loads, so only the hash can tell.
     damage(data.path(), "UPDATE bundle_files SET bytes = CAST(replace(CAST(bytes AS TEXT), 'v ', 'v  ') AS BLOB) WHERE name = 'room.obj';");

@@ -20,9 +20,10 @@ use farm_proto::pb::{
 };
 use farm_proto::version::RENDERER_VERSION;
 use farm_tests::farm::{assert_success, Security, TestFarm};
+use farm_tests::memory::{peak_resident_bytes, resident_bytes};
 use farm_tests::metrics::scrape;
 use farm_tests::process::Process;
-use farm_tests::rpc::{block_on, channel};
+use farm_tests::rpc::{assert_status, block_on, channel};
 use farm_tests::scenes::{quick_scene, reference_png};
 use tokio_stream::wrappers::ReceiverStream;
 use tokio_stream::Stream;
@@ -30,30 +31,6 @@ use tonic::codegen::Bytes;
 use tonic::{Code, Request, Response, Status, Streaming};
 
 const MIB: u64 = 1 << 20;
-
-/// A process's resident memory now and at its peak (VmRSS, VmHWM), in bytes.
-fn memory(pid: i32) -> (u64, u64) {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status"))
-        .unwrap_or_else(|error| panic!("reading /proc/{pid}/status: {error}"));
-    let field = |name: &str| {
-        let line = status.lines().find(|line| line.starts_with(name)).unwrap_or_else(|| panic!("no {name}"));
-        line.split_whitespace().nth(1).and_then(|kb| kb.parse::<u64>().ok()).unwrap_or(0) * 1024
-    };
-    (field("VmRSS:"), field("VmHWM:"))
-}
-
-/// Asserts that `result` failed with `code` and a message containing every one of `mentions`.
-#[track_caller]
-fn assert_status<T: std::fmt::Debug>(result: Result<T, Status>, code: Code, mentions: &[&str]) {
-    let status = match result {
-        Ok(value) => panic!("expected {code:?} mentioning {mentions:?}, got {value:?}"),
-        Err(status) => status,
-    };
-    assert_eq!(status.code(), code, "{}", status.message());
-    for mention in mentions {
-        assert!(status.message().contains(mention), "{:?} should mention {mention:?}", status.message());
-    }
-}
 
 // ---------------------------------------------------------------------------------------------------------------
 // Case 5: uploads.
@@ -140,7 +117,7 @@ fn stalled_uploads_stay_within_the_budget_are_dropped_when_idle_and_others_are_s
     let mut farm = TestFarm::start_with_args("upload-budget", 10_000, &args);
     farm.add_worker(1);
     let runtime = tokio::runtime::Runtime::new().unwrap_or_else(|error| panic!("a runtime: {error}"));
-    let (rss_before, _) = memory(farm.coordinator_pid());
+    let rss_before = resident_bytes(farm.coordinator_pid());
     // Six uploads of 30 MiB each that send 28 MiB and stall: the budget (64 MiB) holds two of them.
     let mut pending: Vec<_> = (0..6).map(|_| start_upload(&runtime, &farm.url, 30 * MIB, 28 * MIB)).collect();
     let deadline = Instant::now() + Duration::from_secs(60);
@@ -156,7 +133,7 @@ fn stalled_uploads_stay_within_the_budget_are_dropped_when_idle_and_others_are_s
     // The two admitted ones have sent their 28 MiB; the coordinator holds them, and no more.
     std::thread::sleep(Duration::from_secs(2));
     assert_eq!(pending.len(), 2, "two uploads are held, stalled");
-    let (rss_held, peak_held) = memory(farm.coordinator_pid());
+    let (rss_held, peak_held) = (resident_bytes(farm.coordinator_pid()), peak_resident_bytes(farm.coordinator_pid()));
     let grown = peak_held.saturating_sub(rss_before);
     eprintln!("coordinator RSS {rss_before} before, {rss_held} with two stalled uploads held, peak {peak_held}");
     assert!(grown < 110 * MIB, "six stalled uploads of 28 MiB grew the coordinator's peak by {grown} bytes");
@@ -209,10 +186,10 @@ fn stalled_uploads_peak_rss() {
     let address = line.trim().strip_prefix("farm-coordinator listening on ").unwrap_or_else(|| panic!("{line:?}"));
     let url = format!("http://{address}");
     let runtime = tokio::runtime::Runtime::new().unwrap_or_else(|error| panic!("a runtime: {error}"));
-    let (before, _) = memory(coordinator.pid());
+    let before = resident_bytes(coordinator.pid());
     let pending: Vec<_> = (0..6).map(|_| start_upload(&runtime, &url, 190 * MIB, 190 * MIB - 1)).collect();
     std::thread::sleep(Duration::from_secs(20));
-    let (now, peak) = memory(coordinator.pid());
+    let (now, peak) = (resident_bytes(coordinator.pid()), peak_resident_bytes(coordinator.pid()));
     let refused = pending.iter().filter(|receiver| receiver.try_recv().is_ok()).count();
     println!(
         "{}: RSS {:.0} MB before, {:.0} MB with six stalled 190 MiB uploads, peak {:.0} MB; {refused} refused",

@@ -11,7 +11,7 @@ use farm_proto::pb::farm_client::FarmClient;
 use farm_proto::pb::{submit_request::Part, FileChunk, FileEntry, JobSpec, SubmitRequest, SubmitResponse};
 use farm_proto::CHUNK_BYTES;
 use farm_tests::farm::{assert_success, TestFarm};
-use farm_tests::rpc::{block_on, channel, list, wait_for};
+use farm_tests::rpc::{assert_status, block_on, channel, list, wait_for};
 use farm_tests::scenes::quick_scene;
 use farm_tests::temp::TempDir;
 use tonic::{Code, Status};
@@ -75,19 +75,6 @@ fn submit(url: &str, messages: Vec<SubmitRequest>) -> Result<SubmitResponse, Sta
         let mut client = FarmClient::new(channel(url).await);
         client.submit(tokio_stream::iter(messages)).await.map(tonic::Response::into_inner)
     })
-}
-
-/// Asserts that `result` failed with `code` and a message containing every one of `mentions`.
-#[track_caller]
-fn assert_status<T: std::fmt::Debug>(result: Result<T, Status>, code: Code, mentions: &[&str]) {
-    let status = match result {
-        Ok(value) => panic!("expected {code:?} mentioning {mentions:?}, got {value:?}"),
-        Err(status) => status,
-    };
-    assert_eq!(status.code(), code, "{}", status.message());
-    for mention in mentions {
-        assert!(status.message().contains(mention), "{:?} should mention {mention:?}", status.message());
-    }
 }
 
 /// A field of `/proc/PID/status` in bytes (`VmHWM`: the peak resident memory; `VmSize`: the address space).

@@ -15,19 +15,6 @@ use farm_tests::scenes::{quick_scene, reference_png};
 /// Long enough for any of these jobs on a loaded two-core machine.
 const JOB_TIMEOUT: Duration = Duration::from_secs(300);
 
-/// `farm submit` of the quick scene with `args`, detached; returns the job's id.
-fn submit_detached(farm: &TestFarm, output: &Path, args: &[&str]) -> u64 {
-    let scene = quick_scene().display().to_string();
-    let output = output.display().to_string();
-    let mut submit = vec!["submit", scene.as_str(), "--detach", "-o", output.as_str()];
-    submit.extend_from_slice(args);
-    let submitted = farm.farm(&submit);
-    assert_success(&submitted, "farm submit --detach");
-    let reference = String::from_utf8_lossy(&submitted.stdout).trim().to_owned();
-    let id = reference.split('@').next().unwrap_or_default();
-    id.parse().unwrap_or_else(|error| panic!("farm submit printed {reference:?}: {error}"))
-}
-
 /// `farm fetch ID -o OUTPUT` (waiting for the job), and the file's bytes.
 fn fetch(farm: &TestFarm, id: u64, output: &Path) -> Vec<u8> {
     let output_arg = output.display().to_string();
@@ -47,10 +34,10 @@ fn jobs_beyond_the_budget_spill_to_disk_and_render_farm_renders_bytes() {
         &["--max-film-bytes", "60000", "--film-spill-dir", &spill_arg],
     );
     let (first, second) = (farm.dir.join("first.png"), farm.dir.join("second.png"));
-    let one = submit_detached(&farm, &first, &[]);
-    let two = submit_detached(&farm, &second, &[]);
+    let one = farm.submit_detached(&first, &[]);
+    let two = farm.submit_detached(&second, &[]);
     let deep = farm.dir.join("deep.png");
-    let sixteen = submit_detached(&farm, &deep, &["--png16"]);
+    let sixteen = farm.submit_detached(&deep, &["--png16"]);
     farm.add_worker(2);
     let reference = reference_png(Some(quick_scene()), &[]);
     assert!(fetch(&farm, one, &first) == reference, "job {one} differs from farm render's");
@@ -66,7 +53,7 @@ fn jobs_beyond_the_budget_spill_to_disk_and_render_farm_renders_bytes() {
     // A cancelled job whose film is on disk still gives its finished tiles to `farm fetch --partial`.
     let partial = farm.dir.join("partial.png");
     let big = ["--width", "640", "--height", "480", "--spp", "16", "--tile", "16", "--png16"];
-    let cancelled = submit_detached(&farm, &partial, &big);
+    let cancelled = farm.submit_detached(&partial, &big);
     farm.wait_for("a tenth of the tiles", JOB_TIMEOUT, |listing| {
         listing.jobs.iter().any(|job| job.job_id == cancelled && job.tiles_done * 10 >= job.tiles_total)
     });
@@ -90,7 +77,7 @@ fn an_unwritable_spill_directory_fails_the_spilled_job_with_one_clear_error() {
     );
     farm.add_worker(2);
     let deep = farm.dir.join("deep.png");
-    let sixteen = submit_detached(&farm, &deep, &["--png16"]);
+    let sixteen = farm.submit_detached(&deep, &["--png16"]);
     let listing = farm.wait_for("the 16-bit job failed", JOB_TIMEOUT, |listing| {
         listing.jobs.iter().any(|job| job.job_id == sixteen && job.state() == JobState::Failed)
     });
@@ -98,7 +85,7 @@ fn an_unwritable_spill_directory_fails_the_spilled_job_with_one_clear_error() {
     let error = error.unwrap_or_default();
     assert!(error.contains("--max-film-bytes") && error.contains("/dev/null/films"), "{error}");
     let first = farm.dir.join("first.png");
-    let one = submit_detached(&farm, &first, &[]);
+    let one = farm.submit_detached(&first, &[]);
     assert!(fetch(&farm, one, &first) == reference_png(Some(quick_scene()), &[]), "a job that fits still renders");
     assert!(!farm.coordinator_log().contains("panicked"), "no panic");
 }
@@ -113,7 +100,7 @@ fn a_film_far_beyond_the_budget_leaves_the_coordinators_memory_alone_while_it_re
     let pid = farm.coordinator_pid();
     let output = farm.dir.join("big.exr");
     let size = ["--width", "4096", "--height", "4096", "--spp", "1"];
-    let big = submit_detached(&farm, &output, &size);
+    let big = farm.submit_detached(&output, &size);
     let before = peak_resident_bytes(pid);
     farm.add_worker(1);
     let listing = farm.wait_for("half of the tiles", JOB_TIMEOUT, |listing| {

@@ -13,7 +13,7 @@ use farm_proto::pb::{
     FileEntry, JobSpec, JoinRequest, LeaseRequest, SubmitRequest, SubmitResponse, TileResult, WatchRequest,
 };
 use farm_tests::farm::{assert_success, TestFarm};
-use farm_tests::rpc::{block_on, channel, list, wait_for};
+use farm_tests::rpc::{assert_status, block_on, channel, list, wait_for};
 use farm_tests::scenes::{quick_scene, reference_png};
 use tokio_stream::StreamExt;
 use tonic::codegen::Bytes;
@@ -81,20 +81,6 @@ fn submit(url: &str, messages: Vec<SubmitRequest>) -> Result<SubmitResponse, Sta
         let mut client = FarmClient::new(channel(url).await);
         client.submit(tokio_stream::iter(messages)).await.map(tonic::Response::into_inner)
     })
-}
-
-/// Asserts that `result` failed with `code` and a message containing every one of `mentions`.
-#[track_caller]
-fn assert_status<T: std::fmt::Debug>(result: Result<T, Status>, code: Code, mentions: &[&str]) -> String {
-    let status = match result {
-        Ok(value) => panic!("expected {code:?} mentioning {mentions:?}, got {value:?}"),
-        Err(status) => status,
-    };
-    assert_eq!(status.code(), code, "{}", status.message());
-    for mention in mentions {
-        assert!(status.message().contains(mention), "{:?} should mention {mention:?}", status.message());
-    }
-    status.message().to_owned()
 }
 
 /// The files of the quick scene as a bundle: (name, bytes), the scene file first.
