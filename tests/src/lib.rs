@@ -6,9 +6,10 @@
 //!   and whose log is shown when it does.
 //! - [`farm`]: a coordinator on an ephemeral loopback port with workers, and the `farm` client against it,
 //!   with or without a token and TLS.
-//! - [`memory`]: a process's peak memory, and an address-space limit put on it.
+//! - [`memory`]: a process's resident and peak memory, and an address-space limit put on it.
 //! - [`metrics`]: scraping a coordinator's Prometheus metrics over TCP.
-//! - [`rpc`]: reading a live coordinator's jobs and counters over gRPC, and waiting for a condition.
+//! - [`rpc`]: reading a live coordinator's jobs and counters over gRPC, waiting for a condition, and checking
+//!   the status of a refused call.
 //! - [`scenes`]: the scenes the tests render, and `farm render`'s images of them to compare against.
 //! - [`temp`]: temporary directories.
 //! - [`tls`]: a CA and a coordinator certificate made for a test.

@@ -1,4 +1,4 @@
-//! Reading a live coordinator over gRPC, as any client could, and waiting for conditions.
+//! Reading a live coordinator over gRPC, as any client could, waiting for conditions, and checking refusals.
 
 use std::future::Future;
 use std::time::{Duration, Instant};
