@@ -1,41 +1,16 @@
 //! The robust traversal returns exactly what testing every triangle returns: the same triangle at the same `t`,
 //! on 10^5 random rays per shared model, and on primary rays.
 
+use crate::support::exact::{assert_exact, default_octree};
 use crate::support::models::{load_model, primary_rays, random_rays};
-use farm_core::geometry::{Ray, TriangleTest};
+use farm_core::geometry::TriangleTest;
 use farm_core::octree::{BruteForce, Octree, OctreeParams, RayScratch, Traversal};
 use glam::Vec3;
-
-/// Compares octree and brute force on every ray; returns how many rays hit, so callers can check the rays
-/// were not all misses.
-fn assert_exact(name: &str, triangles: &[[Vec3; 3]], rays: &[Ray], test: TriangleTest) -> usize {
-    let octree = Octree::build(triangles, OctreeParams { test, ..OctreeParams::default() });
-    let brute = BruteForce::new(triangles, test);
-    let mut scratch = RayScratch::new(&octree);
-    let mut wrong = Vec::new();
-    let mut hits = 0;
-    for (i, ray) in rays.iter().enumerate() {
-        let expected = brute.nearest(ray, f32::INFINITY);
-        let got = octree.nearest(ray, f32::INFINITY, Traversal::Robust, &mut scratch);
-        hits += expected.is_some() as usize;
-        if expected.map(|h| (h.triangle, h.t.to_bits())) != got.map(|h| (h.triangle, h.t.to_bits())) {
-            wrong.push((i, expected, got));
-        }
-    }
-    assert!(
-        wrong.is_empty(),
-        "{name} ({test:?}): {} of {} rays differ from brute force, first: {:?}",
-        wrong.len(),
-        rays.len(),
-        &wrong[..wrong.len().min(3)]
-    );
-    hits
-}
 
 fn exact_on_random_rays(name: &str) {
     let triangles = load_model(name);
     let rays = random_rays(&triangles, 100_000, 7);
-    let hits = assert_exact(name, &triangles, &rays, TriangleTest::Watertight);
+    let hits = assert_exact(name, &triangles, &rays, default_octree(TriangleTest::Watertight)).0;
     assert!(hits > 10_000, "{name}: only {hits} of the random rays hit; the test would prove little");
 }
 
@@ -80,7 +55,7 @@ fn exact_on_primary_rays_with_both_triangle_tests() {
         let triangles = load_model(name);
         let rays = primary_rays(&triangles, 256, 256);
         for test in [TriangleTest::Watertight, TriangleTest::Glassner] {
-            let hits = assert_exact(name, &triangles, &rays, test);
+            let hits = assert_exact(name, &triangles, &rays, default_octree(test)).0;
             assert!(hits > 5_000, "{name}: only {hits} primary rays hit");
         }
     }
@@ -90,7 +65,7 @@ fn exact_on_primary_rays_with_both_triangle_tests() {
 fn exact_with_the_seed_triangle_test_on_random_rays() {
     let triangles = load_model("cow");
     let rays = random_rays(&triangles, 50_000, 11);
-    assert_exact("cow", &triangles, &rays, TriangleTest::Glassner);
+    assert_exact("cow", &triangles, &rays, default_octree(TriangleTest::Glassner));
 }
 
 #[test]

@@ -1,5 +1,6 @@
 //! The hard cases of the octree and the triangle tests, each against brute force (same triangle, same `t`).
 
+use crate::support::exact;
 use crate::support::models::{bounds, load_model, random_rays, Rng};
 use farm_core::geometry::{Hit, Ray, TriangleTest};
 use farm_core::octree::{BruteForce, Octree, OctreeParams, RayScratch, Traversal};
@@ -9,25 +10,10 @@ fn key(hit: Option<Hit>) -> Option<(u32, u32)> {
     hit.map(|h| (h.triangle, h.t.to_bits()))
 }
 
-/// Every ray, robust traversal against brute force, with the default test; returns the number of hits.
-fn assert_exact_with(triangles: &[[Vec3; 3]], rays: &[Ray], params: OctreeParams) -> usize {
-    let octree = Octree::build(triangles, params);
-    let brute = BruteForce::new(triangles, params.test);
-    let mut scratch = RayScratch::new(&octree);
-    let mut hits = 0;
-    for ray in rays {
-        let expected = brute.nearest(ray, f32::INFINITY);
-        let got = octree.nearest(ray, f32::INFINITY, Traversal::Robust, &mut scratch);
-        assert_eq!(key(expected), key(got), "ray {ray:?}: brute force {expected:?}, octree {got:?}");
-        hits += got.is_some() as usize;
-    }
-    hits
-}
-
 fn assert_exact(triangles: &[[Vec3; 3]], rays: &[Ray]) -> usize {
     // A small leaf threshold makes a deep tree, so rays cross many voxel walls.
     let params = OctreeParams { leaf_threshold: 4, max_depth: Some(12), ..OctreeParams::default() };
-    assert_exact_with(triangles, rays, params)
+    exact::assert_exact("a hard case", triangles, rays, params).0
 }
 
 /// A flat grid of `n` x `n` quads (two triangles each) in the plane z = `z`, spanning [0, size]^2.
@@ -118,7 +104,7 @@ fn rays_along_split_planes_edges_and_corners_and_starting_on_voxel_faces() {
         // Starting outside the root box, aimed through the same point.
         rays.push(Ray::new(origin - rng.direction() * e.length() * 2.0, rng.direction()));
     }
-    assert!(assert_exact_with(&triangles, &rays, params) > 2000);
+    assert!(exact::assert_exact("a hard case", &triangles, &rays, params).0 > 2000);
 }
 
 #[test]
@@ -340,6 +326,6 @@ fn pathological_builds_stay_bounded() {
         let octree = Octree::build(&triangles, params);
         assert!(octree.stats().references <= 256 * 1024, "{:?}", octree.stats());
         let rays = random_rays(&triangles, 2000, 13);
-        assert_exact_with(&triangles, &rays, params);
+        exact::assert_exact("a hard case", &triangles, &rays, params);
     }
 }

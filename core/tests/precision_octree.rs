@@ -3,15 +3,12 @@
 //! traces them, with no more triangle tests per ray than at the origin; so is a small mesh beside a huge
 //! triangle, whose leaves the adaptive depth limit lets get down to the small mesh's triangles.
 
+use crate::support::exact::{assert_exact, default_octree};
 use crate::support::models::{load_model, model_path, primary_rays, random_rays};
-use farm_core::geometry::{Hit, Ray, TriangleTest};
-use farm_core::octree::{BruteForce, Octree, OctreeParams, RayScratch, Traversal};
+use farm_core::geometry::{Ray, TriangleTest};
+use farm_core::octree::{Octree, OctreeParams, RayScratch};
 use farm_core::scene::{MeshTriangles, SceneBundle};
 use glam::{DVec3, Vec3};
-
-fn key(hit: Option<Hit>) -> Option<(u32, u32)> {
-    hit.map(|h| (h.triangle, h.t.to_bits()))
-}
 
 /// A shared model's OBJ with every `v` line moved by `offset` in f64 and written in full, loaded as
 /// `farm trace-rays` loads a mesh: where the file puts it, rounded once to f32.
@@ -41,22 +38,6 @@ fn moved_model(name: &str, offset: DVec3) -> Vec<[Vec3; 3]> {
     }
 }
 
-/// Every ray, robust traversal against brute force, same triangle and same `t` bits; returns the hits and the
-/// triangle tests per ray.
-fn assert_exact(what: &str, triangles: &[[Vec3; 3]], rays: &[Ray], test: TriangleTest) -> (usize, f64) {
-    let octree = Octree::build(triangles, OctreeParams { test, ..OctreeParams::default() });
-    let brute = BruteForce::new(triangles, test);
-    let mut scratch = RayScratch::new(&octree);
-    let mut hits = 0;
-    for ray in rays {
-        let expected = brute.nearest(ray, f32::INFINITY);
-        let got = octree.nearest(ray, f32::INFINITY, Traversal::Robust, &mut scratch);
-        assert_eq!(key(expected), key(got), "{what}: ray {ray:?}: brute force {expected:?}, octree {got:?}");
-        hits += got.is_some() as usize;
-    }
-    (hits, scratch.stats.triangle_tests as f64 / rays.len() as f64)
-}
-
 /// The triangle tests per ray of the default octree over `triangles` on `rays`.
 fn tests_per_ray(triangles: &[[Vec3; 3]], rays: &[Ray]) -> f64 {
     let octree = Octree::build(triangles, OctreeParams::default());
@@ -77,13 +58,24 @@ fn meshes_moved_by_1e3_1e5_and_1e7_are_traced_exactly() {
     for size in [1e3, 1e5, 1e7] {
         let triangles = moved_model("cow", offset(size));
         let rays = random_rays(&triangles, 20_000, 21);
-        let (hits, _) = assert_exact(&format!("cow moved by {size}"), &triangles, &rays, TriangleTest::Watertight);
+        let (hits, _) =
+            assert_exact(&format!("cow moved by {size}"), &triangles, &rays, default_octree(TriangleTest::Watertight));
         assert!(hits > 2_000, "cow moved by {size}: only {hits} hits");
         // The seed's test, whose precision follows the coordinates, rejects most hits at 1e7 as within its error
         // of the ray's origin; what it does report is still what brute force reports.
-        assert_exact(&format!("cow moved by {size} (Glassner)"), &triangles, &rays, TriangleTest::Glassner);
+        assert_exact(
+            &format!("cow moved by {size} (Glassner)"),
+            &triangles,
+            &rays,
+            default_octree(TriangleTest::Glassner),
+        );
         let rays = primary_rays(&triangles, 96, 96);
-        assert_exact(&format!("cow moved by {size}, primary rays"), &triangles, &rays, TriangleTest::Watertight);
+        assert_exact(
+            &format!("cow moved by {size}, primary rays"),
+            &triangles,
+            &rays,
+            default_octree(TriangleTest::Watertight),
+        );
     }
 }
 
@@ -104,7 +96,7 @@ fn a_mesh_moved_by_1e5_takes_as_many_triangle_tests_per_ray_as_at_the_origin() {
         assert!(far <= 1.5 * near, "{kind} rays: {far} tests per ray moved by 1e5 against {near} at the origin");
     }
     let rays = shift(&random_rays(&at_origin, 5_000, 23));
-    assert_exact("the teapot moved by 1e5", &moved, &rays, TriangleTest::Watertight);
+    assert_exact("the teapot moved by 1e5", &moved, &rays, default_octree(TriangleTest::Watertight));
 }
 
 #[test]
@@ -122,11 +114,16 @@ fn a_small_mesh_beside_a_huge_triangle_is_traced_exactly_and_as_cheaply_as_alone
     );
     let mut rays = random_rays(&spot, 20_000, 24);
     rays.extend(primary_rays(&spot, 64, 64));
-    let (hits, beside) = assert_exact("spot beside a huge triangle", &triangles, &rays, TriangleTest::Watertight);
+    let (hits, beside) =
+        assert_exact("spot beside a huge triangle", &triangles, &rays, default_octree(TriangleTest::Watertight));
     assert!(hits > 10_000, "{hits}");
     let alone = tests_per_ray(&spot, &rays);
     println!("{beside:.2} triangle tests per ray beside the huge triangle, {alone:.2} alone");
     assert!(beside <= 1.5 * alone + 1.0, "{beside} tests per ray beside the huge triangle, {alone} alone");
-    let (_, _) =
-        assert_exact("spot beside a huge triangle (Glassner)", &triangles, &rays[..5_000], TriangleTest::Glassner);
+    let (_, _) = assert_exact(
+        "spot beside a huge triangle (Glassner)",
+        &triangles,
+        &rays[..5_000],
+        default_octree(TriangleTest::Glassner),
+    );
 }

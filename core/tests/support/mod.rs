@@ -1,9 +1,11 @@
-//! What the core's tests share: the shared models and ray makers ([`models`]), and scenes built in code for
+//! What the core's tests share: the shared models and ray makers ([`models`]), the octree's exactness check
+//! against brute force ([`exact`]), and scenes built in code for
 //! the caustics tests ([`caustics`]: the closed-form scenes) and the render and shading tests ([`render`]), and
 //! scenes written as files and placed anywhere for the precision tests ([`precision`]).
 //! The two scene builders share their materials and triangles, here.
 
 pub mod caustics;
+pub mod exact;
 pub mod models;
 pub mod precision;
 pub mod render;
