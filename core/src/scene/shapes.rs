@@ -137,8 +137,9 @@ fn cube() -> Vec<ObjTriangle> {
     faces.into_iter().flat_map(quad).collect()
 }
 
-/// The icosahedron's 20 faces, counter-clockwise seen from outside, as indices into [`icosahedron_vertices`].
-const ICOSAHEDRON_FACES: [[usize; 3]; 20] = [
+/// The icosahedron's 20 faces, counter-clockwise seen from outside, as indices into [`icosahedron_vertices`]
+/// (public for tests that write an icosphere as an OBJ file).
+pub const ICOSAHEDRON_FACES: [[usize; 3]; 20] = [
     [0, 11, 5],
     [0, 5, 1],
     [0, 1, 7],
@@ -162,7 +163,7 @@ const ICOSAHEDRON_FACES: [[usize; 3]; 20] = [
 ];
 
 /// The icosahedron's 12 vertices on the unit sphere.
-fn icosahedron_vertices() -> [DVec3; 12] {
+pub fn icosahedron_vertices() -> [DVec3; 12] {
     let phi = (1.0 + 5.0_f64.sqrt()) / 2.0;
     [
         DVec3::new(-1.0, phi, 0.0),

@@ -5,6 +5,7 @@ use std::collections::HashMap;
 use std::fmt::Write as _;
 
 use farm_core::render::{linear_to_srgb, render_tile, PreparedScene, Tile};
+use farm_core::scene::shapes::{icosahedron_vertices, ICOSAHEDRON_FACES};
 use farm_core::scene::{CausticsMode, RenderSettings, SceneBundle};
 use glam::DVec3;
 
@@ -24,46 +25,8 @@ pub struct Mesh {
 /// An icosphere: a regular icosahedron whose faces are split into four `subdivisions` times, every new vertex
 /// pushed out onto the sphere (20 * 4^subdivisions triangles), with exact sphere normals.
 pub fn icosphere(subdivisions: u32, radius: f64, centre: DVec3) -> Mesh {
-    let t = (1.0 + 5f64.sqrt()) / 2.0;
-    let mut vertices: Vec<DVec3> = [
-        (-1.0, t, 0.0),
-        (1.0, t, 0.0),
-        (-1.0, -t, 0.0),
-        (1.0, -t, 0.0),
-        (0.0, -1.0, t),
-        (0.0, 1.0, t),
-        (0.0, -1.0, -t),
-        (0.0, 1.0, -t),
-        (t, 0.0, -1.0),
-        (t, 0.0, 1.0),
-        (-t, 0.0, -1.0),
-        (-t, 0.0, 1.0),
-    ]
-    .iter()
-    .map(|&(x, y, z)| DVec3::new(x, y, z).normalize())
-    .collect();
-    let mut faces: Vec<[usize; 3]> = vec![
-        [0, 11, 5],
-        [0, 5, 1],
-        [0, 1, 7],
-        [0, 7, 10],
-        [0, 10, 11],
-        [1, 5, 9],
-        [5, 11, 4],
-        [11, 10, 2],
-        [10, 7, 6],
-        [7, 1, 8],
-        [3, 9, 4],
-        [3, 4, 2],
-        [3, 2, 6],
-        [3, 6, 8],
-        [3, 8, 9],
-        [4, 9, 5],
-        [2, 4, 11],
-        [6, 2, 10],
-        [8, 6, 7],
-        [9, 8, 1],
-    ];
+    let mut vertices = icosahedron_vertices().to_vec();
+    let mut faces = ICOSAHEDRON_FACES.to_vec();
     for _ in 0..subdivisions {
         let mut middle: HashMap<(usize, usize), usize> = HashMap::new();
         let mut split = |a: usize, b: usize, vertices: &mut Vec<DVec3>| {
