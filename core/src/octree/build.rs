@@ -28,7 +28,9 @@ use std::time::Instant;
 use glam::{DVec3, Vec3};
 use serde::{Deserialize, Serialize};
 
-use super::{LeafTriangle, Node, Octree, CHILD_SIDE};
+use super::pack::{pack, Subdivision};
+use super::wide::{InnerNode, Leaf};
+use super::{LeafTriangle, Octree, CHILD_SIDE};
 use crate::geometry::glassner::ProjectedTriangle;
 use crate::geometry::overlap::triangle_overlaps_box;
 use crate::geometry::{is_degenerate, Aabb, Margin, TriangleTest};
@@ -95,13 +97,40 @@ const SEED_STEP_RELATIVE: f32 = 1e-5;
 /// large depth) would otherwise grow the tree as 8^depth; the shared models use 20 to 60 per triangle.
 const REFERENCES_PER_TRIANGLE_CAP: usize = 256;
 
+/// One voxel of the subdivision, 8 bytes; the 8 children of an inner node are stored together, in the order
+/// `x_bit | y_bit << 1 | z_bit << 2` (bit set = the upper half on that axis). [`super::pack`] turns the tree
+/// into the traversals' layout.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct BuildNode {
+    /// Inner node: index of the first child. Leaf: index of its first triangle reference.
+    pub(super) first: u32,
+    /// Leaf: how many triangle references it holds (below [`BuildNode::INNER`]). Inner node:
+    /// [`BuildNode::INNER`] plus a bit per child that holds any triangle.
+    pub(super) count: u32,
+}
+
+impl BuildNode {
+    const INNER: u32 = 1 << 31;
+
+    pub(super) fn is_leaf(self) -> bool {
+        self.count < BuildNode::INNER
+    }
+
+    /// Inner nodes: whether child `index` (0..8) holds any triangle.
+    pub(super) fn child_occupied(self, index: u32) -> bool {
+        self.count & (1 << index) != 0
+    }
+}
+
 struct Builder<'a> {
     triangles: &'a [[Vec3; 3]],
     /// Per scene triangle, its error margin (0 for the degenerate ones, which are never inserted).
     margins: Vec<Margin>,
     leaf_threshold: u32,
     depth_limit: u32,
-    nodes: Vec<Node>,
+    nodes: Vec<BuildNode>,
+    /// Each node's voxel, for its tight box.
+    voxels: Vec<Aabb>,
     triangle_of_ref: Vec<u32>,
     depth: u32,
     /// References that may still be created before voxels stop splitting.
@@ -182,13 +211,21 @@ impl Octree {
             margins,
             leaf_threshold: params.leaf_threshold,
             depth_limit,
-            nodes: vec![Node { first: 0, count: 0 }],
+            nodes: vec![BuildNode { first: 0, count: 0 }],
+            voxels: vec![root],
             triangle_of_ref: Vec::new(),
             depth: 0,
             reference_budget: kept.len().max(1024) * REFERENCES_PER_TRIANGLE_CAP,
         };
         let voxel = Voxel { min: root.min, max: root.max, center: root.center(), half: root.extent() * 0.5 };
         builder.subdivide(0, voxel, kept, 0);
+        let packed = pack(&Subdivision {
+            nodes: &builder.nodes,
+            voxels: &builder.voxels,
+            references: &builder.triangle_of_ref,
+            triangles,
+            margins: &builder.margins,
+        });
 
         mark_shared_references(&mut builder.triangle_of_ref, triangles.len());
         let triangle_of = |reference: u32| triangles[(reference & REFERENCE_TRIANGLE) as usize];
@@ -222,14 +259,18 @@ impl Octree {
             degenerate_triangles: degenerate_triangles as u64,
             depth: builder.depth,
             depth_limit,
-            memory_bytes: (builder.nodes.len() * std::mem::size_of::<Node>()
+            memory_bytes: (packed.inner.len() * std::mem::size_of::<InnerNode>()
+                + packed.leaves.len() * std::mem::size_of::<Leaf>()
                 + corners.len() * std::mem::size_of::<LeafTriangle<[Vec3; 3]>>()
                 + projected.len() * std::mem::size_of::<LeafTriangle<ProjectedTriangle>>())
                 as u64,
         };
         let mut octree = Octree {
             bounds: root,
-            nodes: builder.nodes,
+            root: packed.root,
+            root_box: packed.root_box,
+            inner: packed.inner,
+            leaves: packed.leaves,
             corners,
             projected,
             test: params.test,
@@ -264,13 +305,13 @@ fn adaptive_depth(triangles: &[[Vec3; 3]], kept: &[u32], root_side: f32) -> u32 
 }
 
 /// The largest f32 at or below each component.
-fn round_down(value: DVec3) -> Vec3 {
+pub(super) fn round_down(value: DVec3) -> Vec3 {
     let rounded = value.as_vec3();
     Vec3::select(rounded.as_dvec3().cmpgt(value), rounded.map(f32::next_down), rounded)
 }
 
 /// The smallest f32 at or above each component.
-fn round_up(value: DVec3) -> Vec3 {
+pub(super) fn round_up(value: DVec3) -> Vec3 {
     let rounded = value.as_vec3();
     Vec3::select(rounded.as_dvec3().cmplt(value), rounded.map(f32::next_up), rounded)
 }
@@ -328,7 +369,8 @@ impl Builder<'_> {
         }
         self.reference_budget -= references;
         let first_child = self.nodes.len();
-        self.nodes.extend(std::iter::repeat_n(Node { first: 0, count: 0 }, 8));
+        self.nodes.extend(std::iter::repeat_n(BuildNode { first: 0, count: 0 }, 8));
+        self.voxels.extend(children.iter().map(|(child, _)| Aabb { min: child.min, max: child.max }));
         let mut occupied = 0;
         for (child, (child_voxel, inside)) in children.into_iter().enumerate() {
             if !inside.is_empty() {
@@ -336,11 +378,11 @@ impl Builder<'_> {
             }
             self.subdivide(first_child + child, child_voxel, inside, depth + 1);
         }
-        self.nodes[node] = Node { first: first_child as u32, count: Node::INNER | occupied };
+        self.nodes[node] = BuildNode { first: first_child as u32, count: BuildNode::INNER | occupied };
     }
 
     fn make_leaf(&mut self, node: usize, triangles: &[u32]) {
-        self.nodes[node] = Node { first: self.triangle_of_ref.len() as u32, count: triangles.len() as u32 };
+        self.nodes[node] = BuildNode { first: self.triangle_of_ref.len() as u32, count: triangles.len() as u32 };
         self.triangle_of_ref.extend_from_slice(triangles);
     }
 }

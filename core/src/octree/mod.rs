@@ -2,29 +2,37 @@
 //! triangle sits in every voxel it overlaps.
 //!
 //! - [`build`]: the subdivision, with the exact triangle-box test of [`crate::geometry::overlap`].
-//! - [`robust`]: the default query, a front-to-back parametric traversal (in the spirit of Revelles, Ureña and
-//!   Lastra 2000) that is exact: it returns the same triangle at the same `t` as testing every triangle.
+//! - [`wide`] and `pack`: how the tree is stored for the traversals, one 64-byte node per inner voxel with its 8
+//!   children's tight boxes quantised outwards to 8 bits a plane, and the packing of the subdivision into it.
+//! - [`robust`]: the default query, down through the children whose tight boxes the ray meets (8 boxes tested
+//!   at once), nearest octant first; it is exact: it returns the same triangle at the same `t` as testing every
+//!   triangle.
+//! - [`simd`]: which instruction set that 8-wide test runs on (AVX2 where the CPU has it, the baseline
+//!   otherwise, or what `TILEFARM_SIMD` forces); every path gives the same bits.
 //! - [`seed`]: the seed's stepping traversal (descend from the root to the voxel holding a point, test it,
 //!   step a tiny bit past its exit wall, descend again), kept so its errors can be measured.
 //! - [`brute`]: every triangle against the ray, the reference both are checked against.
 //!
 //! # Why the robust traversal is exact
-//! Floating point can report a hit a little outside its triangle, put a ray on the wrong side of a voxel wall
-//! near where it crosses it, or order two nearly simultaneous wall crossings the wrong way. The first is bounded
-//! by the triangle test's own error ([`crate::geometry::TriangleTest::margin`], for the watertight test a
-//! multiple of the triangle's size), so the build stores each triangle in every voxel it overlaps once the voxel
-//! is grown by that margin. The others are bounded relative to the ray's own parameter `t` (a crossing
-//! `(wall - o) / d` is off by a few ulps of itself), so the traversal widens each voxel's interval along the
-//! ray by that bound and visits every child it cannot rule out ([`robust`]). A computed hit then always lies in
-//! a voxel the ray visits and that holds the triangle, wherever the scene sits. The traversal keeps the nearest
-//! hit so far (ties go to the lower triangle index, as in brute force), tests a triangle stored in several
-//! voxels once per ray (a mailbox), and skips every voxel whose widened entry lies beyond that hit by more than
-//! the hit's own rounding.
+//! Floating point can report a hit a little outside its triangle, or put a ray on the wrong side of a box's
+//! plane near where it crosses it. The first is bounded by the triangle test's own error
+//! ([`crate::geometry::TriangleTest::margin`], for the watertight test a multiple of the triangle's size), so
+//! the build stores each triangle in every voxel it overlaps once the voxel is grown by that margin, and each
+//! child's tight box covers its triangles grown by their margins ([`wide`]). The second is bounded relative to
+//! the ray's own parameter `t` (a crossing `(plane - o) / d` is off by a few ulps of itself), so the traversal
+//! widens each box's interval along the ray by that bound ([`robust`]). A computed hit then always lies in a box
+//! the ray visits and that holds the triangle, wherever the scene sits. The traversal keeps the nearest hit so
+//! far (ties go to the lower triangle index, as in brute force), tests a triangle stored in several leaves once
+//! per ray (a mailbox), and skips every box whose widened entry lies beyond that hit by more than the hit's own
+//! rounding.
 
 pub mod brute;
 pub mod build;
+mod pack;
 pub mod robust;
 pub mod seed;
+pub mod simd;
+pub mod wide;
 
 use glam::{Vec3, Vec3A};
 use serde::{Deserialize, Serialize};
@@ -34,6 +42,10 @@ use crate::geometry::{Aabb, Hit, Ray, TriangleTest};
 
 pub use brute::BruteForce;
 pub use build::{BuildStats, OctreeParams};
+pub use simd::{SimdError, SimdPath};
+pub use wide::{InnerNode, Leaf};
+
+use wide::NodeRef;
 
 /// Which traversal a query uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -56,40 +68,22 @@ impl std::str::FromStr for Traversal {
     }
 }
 
-/// One octree node, 8 bytes. The 8 children of an inner node are stored together, in the order
-/// `x_bit | y_bit << 1 | z_bit << 2` (bit set = the upper half on that axis).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Node {
-    /// Inner node: index of the first child. Leaf: index of its first triangle reference.
-    first: u32,
-    /// Leaf: how many triangle references it holds (below [`Node::INNER`]). Inner node: [`Node::INNER`] plus a
-    /// bit per child that holds any triangle, so the traversal skips empty children without loading them.
-    count: u32,
-}
-
-impl Node {
-    const INNER: u32 = 1 << 31;
-
-    #[inline(always)]
-    fn is_leaf(self) -> bool {
-        self.count < Node::INNER
-    }
-
-    /// Inner nodes: whether child `index` (0..8) holds any triangle.
-    #[inline(always)]
-    fn child_occupied(self, index: u32) -> bool {
-        self.count & (1 << index) != 0
-    }
-}
-
 /// The octree over a scene's triangles, with the triangle data copied into leaf order so a leaf's triangles
 /// are read from consecutive memory.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Octree {
-    /// The root voxel: the triangles' bounds grown by their margins, no side under a quarter of the longest.
+    /// The root voxel: the triangles' bounds grown by their margins, no side under a quarter of the longest. The
+    /// seed's traversal places its walls from it.
     bounds: Aabb,
-    /// Every node; the root is node 0.
-    nodes: Vec<Node>,
+    /// The root: inner node 0, or for a tree of one voxel, leaf 0.
+    root: NodeRef,
+    /// The root's tight box (what its triangles, grown by their margins, cover), the frame its children's boxes
+    /// are quantised against.
+    root_box: Aabb,
+    /// The inner voxels, one cache line each ([`wide`]).
+    inner: Vec<InnerNode>,
+    /// The leaves' runs of triangle references.
+    leaves: Vec<Leaf>,
     /// Per triangle reference (leaf order), the corners, when the octree answers with the watertight test.
     corners: Vec<LeafTriangle<[Vec3; 3]>>,
     /// Per reference, the precomputed plane and edges, when it answers with the seed's projection test.
@@ -137,6 +131,8 @@ pub struct RayScratch {
     mailbox: Mailbox,
     /// The robust traversal's stack of voxels still to visit, kept between rays for its capacity.
     stack: Vec<robust::Pending>,
+    /// The instruction-set path the traversal runs on: the process's unless a test or benchmark sets another.
+    simd: SimdPath,
     /// Counters of the work the queries did.
     pub stats: TraversalStats,
 }
@@ -165,8 +161,24 @@ impl RayScratch {
         RayScratch {
             mailbox: Mailbox { stamps: vec![0; octree.triangle_count as usize], ray_stamp: 0 },
             stack: Vec::with_capacity(robust::STACK_SIZE),
+            simd: SimdPath::current(),
             stats: TraversalStats::default(),
         }
+    }
+
+    /// A scratch whose queries run on `path` (which must be available: [`SimdPath::is_available`]), whatever
+    /// the process's path.
+    pub fn with_simd(octree: &Octree, path: SimdPath) -> Result<RayScratch, SimdError> {
+        if !path.is_available() {
+            let names: Vec<&str> = SimdPath::available().into_iter().map(SimdPath::name).collect();
+            return Err(SimdError::Unavailable(path.name(), names.join(", ")));
+        }
+        Ok(RayScratch { simd: path, ..RayScratch::new(octree) })
+    }
+
+    /// The path this scratch's queries run on.
+    pub fn simd(&self) -> SimdPath {
+        self.simd
     }
 }
 

@@ -1,50 +1,48 @@
-//! The robust traversal: front to back through the voxels the ray crosses, with no epsilon step.
+//! The robust traversal: down the tree through the children whose tight boxes the ray meets, nearest octant
+//! first, with no epsilon step.
 //!
-//! Each voxel is entered with the ray's parameter interval `[t_enter, t_exit]` inside it. An inner voxel's
-//! three mid planes are crossed at `t_m = (mid - o) / d`; the child holding the ray at `t_enter` is found
-//! from which side of each plane it is on (for a zero direction component, the side the origin is on, and
-//! that plane is never crossed), and each crossing inside the interval flips one bit of the child index.
-//! That visits at most 4 of the 8 children, in order, without ever forming a point. The nearest hit so far is
-//! kept until the next voxel starts beyond it.
+//! Each inner node's 8 child boxes are decoded and tested against the ray at once ([`children_hit`], a slab
+//! test over arrays of 8), giving the children the ray meets and where it enters each. They go on the stack in
+//! the order of the octants along the ray's direction (`child ^ octant`), farthest first, so the nearest is
+//! popped next; a popped box entered beyond the nearest hit so far is skipped. Boxes of different octants may
+//! overlap along the ray by their margins, so the stack is only roughly in order and the traversal checks every
+//! entry rather than stopping at the first one beyond the hit.
 //!
 //! # Rounding
-//! A computed crossing is off by at most a few ulps of itself (one rounding each for `mid - o`, `1 / d` and the
-//! product), whatever the coordinates. So before a plane is compared with a voxel's interval (whose ends are
-//! earlier crossings), the interval is widened by a bound on both errors relative to `t` ([`WIDEN`]): a plane crossed within rounding of the voxel's entry or exit counts as crossed, and each child
-//! the exact ray may pass through is visited. The root's box is clipped the same way ([`clip_widened`]). When two
-//! crossings are closer than their errors, the order of the children between them is not known; such a voxel
-//! (rare: the ray passes within a few ulps of `t` of an edge or corner of the split) has all its occupied
-//! children visited over its whole interval, each then sorting out its own planes. Neighbouring intervals
-//! overlap by the widening, so a voxel entered just beyond the nearest hit so far is skipped, and the traversal
-//! ends only at one entered well beyond it.
+//! A box's planes are exact f32 numbers ([`super::wide`]); a computed crossing `(plane - o) / d` is off by at
+//! most a few ulps of itself (one rounding each for `plane - o`, `1 / d` and the product), whatever the
+//! coordinates. So each box's interval along the ray is widened by a bound on that error relative to `t`
+//! ([`WIDEN`]) before it is compared: a box the exact ray meets is always visited. A computed hit lies within
+//! its triangle's margin of it, so inside the tight box of a leaf holding it and of every ancestor
+//! ([`super::wide`]): the traversal reaches every hit brute force finds, and keeps the nearest (ties to the
+//! lower triangle index), wherever the scene sits.
 
 use glam::{Vec3, Vec3A};
 
 use super::build::{REFERENCE_SHARED, REFERENCE_TRIANGLE};
-use super::{LeafTriangle, Octree, RayScratch, CHILD_SIDE};
+use super::simd::SimdPath;
+use super::wide::{step, InnerNode, NodeRef, LEAF};
+use super::{LeafTriangle, Octree, RayScratch};
 use crate::geometry::glassner::{GlassnerRay, ProjectedTriangle};
 use crate::geometry::watertight::WatertightRay;
 use crate::geometry::{Hit, Ray, TriangleTest};
 
-/// A voxel waiting on the traversal stack.
+/// A box waiting on the traversal stack.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Pending {
-    /// The voxel's center, where its children meet.
-    center: Vec3A,
-    /// Half the voxel's size on each axis.
-    half: Vec3A,
-    /// The voxel's node.
-    node: u32,
-    /// Where the ray enters the voxel.
+    /// The box's lower corner as decoded: the frame its children's planes are decoded against.
+    lo: Vec3A,
+    /// Its upper corner.
+    hi: Vec3A,
+    /// The node (or leaf) the box bounds.
+    node: NodeRef,
+    /// Where the ray enters the box, widened.
     t_enter: f32,
-    /// Where it leaves.
-    t_exit: f32,
 }
 
 /// Deep enough for any tree this build makes: each level leaves at most 7 siblings waiting behind the child
-/// being visited (3 on the usual path), and the build caps the depth at [`super::build::DEPTH_LIMIT`], so at
-/// most 225 wait at once.
-pub(super) const STACK_SIZE: usize = 256;
+/// being visited, and the build caps the depth at [`super::build::DEPTH_LIMIT`].
+pub(super) const STACK_SIZE: usize = 8 * (super::build::DEPTH_LIMIT as usize + 1);
 
 /// The per-ray form of a triangle test, and the leaf data it reads.
 pub(super) trait LeafTest {
@@ -141,10 +139,6 @@ fn hit_slack(octree: &Octree, ray: &Ray) -> f32 {
 /// the f64 crossing's error, for rays not within about 2^-26 radians of the triangle's plane.
 const HIT_RELATIVE: f32 = 1.0 / 524_288.0;
 
-/// Beyond this relative distance past the nearest hit the traversal ends: the stack is in order of entry up to
-/// one widening per level (32 at most), which this covers.
-const END_RELATIVE: f32 = 1.0 / 4096.0;
-
 impl Octree {
     /// The nearest hit with `0 < t < t_max`, exactly as brute force would find it.
     pub fn nearest_robust(&self, ray: &Ray, t_max: f32, scratch: &mut RayScratch) -> Option<Hit> {
@@ -169,6 +163,7 @@ impl Octree {
         hit.is_some()
     }
 
+    /// The traversal on the scratch's SIMD path: the same operations on every path, compiled for each.
     #[inline(always)]
     fn traverse<T: LeafTest>(
         &self,
@@ -178,13 +173,51 @@ impl Octree {
         leaf_test: &T,
         any_hit: bool,
     ) -> Option<Hit> {
+        match scratch.simd {
+            #[cfg(target_arch = "x86_64")]
+            // Safety: a scratch is only given the AVX2 path where the CPU has it (`SimdPath::is_available`).
+            SimdPath::Avx2 => unsafe { self.traverse_avx2(ray, t_max, scratch, leaf_test, any_hit) },
+            _ => self.traverse_on_path::<false, T>(ray, t_max, scratch, leaf_test, any_hit),
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn traverse_avx2<T: LeafTest>(
+        &self,
+        ray: &Ray,
+        t_max: f32,
+        scratch: &mut RayScratch,
+        leaf_test: &T,
+        any_hit: bool,
+    ) -> Option<Hit> {
+        self.traverse_on_path::<true, T>(ray, t_max, scratch, leaf_test, any_hit)
+    }
+
+    /// The traversal itself; `AVX2` says the caller runs with AVX2 enabled, so the box test may use it.
+    #[inline(always)]
+    fn traverse_on_path<const AVX2: bool, T: LeafTest>(
+        &self,
+        ray: &Ray,
+        t_max: f32,
+        scratch: &mut RayScratch,
+        leaf_test: &T,
+        any_hit: bool,
+    ) -> Option<Hit> {
+        if self.root_box.is_empty() {
+            return None;
+        }
         let inv_dir = Vec3A::from(ray.direction.recip());
-        let (t_enter, t_exit) = clip_widened(ray, inv_dir, self.bounds.min.into(), self.bounds.max.into(), t_max)?;
+        let (t_enter, _) = clip_widened(ray, inv_dir, self.root_box.min.into(), self.root_box.max.into(), t_max)?;
         scratch.mailbox.next_ray();
         let slack = hit_slack(self, ray);
-        let origin = Vec3A::from(ray.origin);
-        let positive = Vec3A::from(ray.direction).cmpgt(Vec3A::ZERO);
-        let zero = Vec3A::from(ray.direction).cmpeq(Vec3A::ZERO);
+        let negative = ray.direction.cmplt(Vec3::ZERO);
+        let slab =
+            SlabRay { origin: ray.origin.to_array(), inv_dir: inv_dir.to_array(), negative: negative.into(), t_max };
+        let parallel = !inv_dir.is_finite();
+        // Children are visited in increasing `child ^ octant`: for boxes inside the octants of a split, front to
+        // back along this ray's direction.
+        let octant = negative.bitmask();
         let primitives = T::primitives(self);
 
         let mut best = Hit { t: t_max, triangle: u32::MAX, u: 0.0, v: 0.0 };
@@ -192,36 +225,25 @@ impl Octree {
         // with a lower triangle index still reaches the tie-break.
         let mut limit = t_max;
         let mut found = false;
-        // Voxels entered beyond this cannot hold a hit before the best one; nor can anything left on the stack
-        // once a voxel is entered beyond `done`, unless a voxel's children went on the stack out of order.
-        let (mut beyond, mut done) = (f32::INFINITY, f32::INFINITY);
-        let mut unordered = false;
+        // A box entered beyond this cannot hold a hit before the best one.
+        let mut beyond = f32::INFINITY;
 
         let stack = &mut scratch.stack;
         stack.clear();
-        // The nearest child of an inner voxel is visited next without going through the stack.
-        let mut next = Some(Pending {
-            node: 0,
-            t_enter,
-            t_exit,
-            center: self.bounds.center().into(),
-            half: (self.bounds.extent() * 0.5).into(),
-        });
-        while let Some(voxel) = next.take().or_else(|| stack.pop()) {
-            // Widened intervals of neighbouring voxels overlap, so the stack is in entry order only up to the
-            // widening: a voxel just beyond the hit is skipped, one well beyond it ends the traversal (if no
-            // voxel's children were pushed unordered).
-            if voxel.t_enter > beyond {
-                if voxel.t_enter > done && !unordered {
-                    break;
-                }
+        // The nearest child of an inner node is visited next without going through the stack.
+        let mut next =
+            Some(Pending { lo: self.root_box.min.into(), hi: self.root_box.max.into(), node: self.root, t_enter });
+        let mut boxes = ChildBoxes::default();
+        while let Some(pending) = next.take().or_else(|| stack.pop()) {
+            // The stack is in order along the ray only roughly (boxes overlap the octants' order), so every
+            // popped entry is checked, none ends the traversal.
+            if pending.t_enter > beyond {
                 continue;
             }
             scratch.stats.voxels_visited += 1;
-            let Some(&node) = self.nodes.get(voxel.node as usize) else { continue };
-            if node.is_leaf() {
-                let references = node.first as usize..node.first as usize + node.count as usize;
-                let Some(leaf) = primitives.get(references) else { continue };
+            if pending.node & LEAF != 0 {
+                let Some(leaf) = self.leaves.get((pending.node & !LEAF) as usize) else { continue };
+                let Some(leaf) = primitives.get(leaf.references()) else { continue };
                 for &LeafTriangle { ref shape, reference } in leaf {
                     let triangle = reference & REFERENCE_TRIANGLE;
                     if reference & REFERENCE_SHARED != 0 && !scratch.mailbox.first_visit(triangle) {
@@ -237,98 +259,203 @@ impl Octree {
                             }
                             limit = t.next_up();
                             beyond = t + t * HIT_RELATIVE + slack;
-                            done = t + t * END_RELATIVE + slack;
                         }
                     }
                 }
                 continue;
             }
-
-            // Each mid plane's crossing. The voxel's interval (itself made of earlier crossings) is widened by
-            // `WIDEN` before they are compared: a plane counts as crossed if it may be, and the widening, a
-            // multiplication of the interval alone, runs while the crossings are being computed.
-            let plane_t = (voxel.center - origin) * inv_dir;
-            let lowest = Vec3A::splat(voxel.t_enter * (1.0 - WIDEN) - f32::MIN_POSITIVE);
-            let highest = Vec3A::splat(voxel.t_exit * (1.0 + WIDEN) + f32::MIN_POSITIVE);
-            let crossed = !zero & plane_t.cmple(highest) & plane_t.cmpge(lowest);
-            let past = plane_t.cmplt(lowest);
-            let above_when_still = origin.cmpge(voxel.center);
-            let first = ((zero & above_when_still) | (!zero & !(past ^ positive))).bitmask();
-            // Crossings outside the voxel move to infinity and sort last; `count` says how many are real.
-            let crossing_t = Vec3A::select(crossed, plane_t, Vec3A::INFINITY);
-            let count = crossed.bitmask().count_ones() as usize;
-            let mut crossings = [(crossing_t.x, 1u32), (crossing_t.y, 2), (crossing_t.z, 4)];
-            sort3(&mut crossings);
-            // Two crossings closer than their errors: the order of the children between them is not known.
-            let close = |a: f32, b: f32| b - a <= (a.abs() + b.abs()) * WIDEN;
-            let overlapping = (count >= 2 && close(crossings[0].0, crossings[1].0))
-                | (count >= 3 && close(crossings[1].0, crossings[2].0));
-            if overlapping || (!zero & plane_t.is_nan_mask()).any() {
-                // Rare: every occupied child, each over the whole interval. Each then sorts out its own
-                // planes, and those the ray misses cost a few compares; but the stack is no longer in order
-                // of entry, so from here on the traversal does not end early.
-                unordered = true;
-                let half = voxel.half * 0.5;
-                for child in (0..8).rev().filter(|&child| node.child_occupied(child)) {
-                    stack.push(Pending {
-                        node: node.first + child,
-                        center: voxel.center + CHILD_SIDE[child as usize] * half,
-                        half,
-                        ..voxel
-                    });
-                }
+            let Some(node) = self.inner.get(pending.node as usize) else { continue };
+            let hits = if parallel {
+                children_hit::<true>(node, pending.lo, pending.hi, &slab, beyond, &mut boxes)
+            } else if AVX2 {
+                children_hit_avx2(node, pending.lo, pending.hi, &slab, beyond, &mut boxes)
+            } else {
+                children_hit::<false>(node, pending.lo, pending.hi, &slab, beyond, &mut boxes)
+            };
+            // The later children are pushed farthest first, the nearest is visited next.
+            let order = permute_by_octant(hits, octant);
+            if order == 0 {
                 continue;
             }
-
-            // The children in the order the ray meets them: the first, then one more per crossing, each from the
-            // widened crossing before it to the widened crossing after it. The later ones wait on the stack
-            // (pushed last to first), the first is visited next.
-            let mut children = [first; 4];
-            for k in 0..count {
-                children[k + 1] = children[k] ^ crossings[k].1;
-            }
-            let half = voxel.half * 0.5;
-            let child_center = |child: u32| voxel.center + CHILD_SIDE[(child & 7) as usize] * half;
-            for k in (1..=count).rev() {
-                let child = children[k];
-                if node.child_occupied(child) {
-                    let t_exit = if k == count { voxel.t_exit } else { crossings[k].0 };
-                    stack.push(Pending {
-                        node: node.first + child,
-                        t_enter: crossings[k - 1].0,
-                        t_exit,
-                        center: child_center(child),
-                        half,
-                    });
+            let pending_child = |rank: u32| {
+                let child = rank ^ octant;
+                let c = child as usize;
+                Pending {
+                    lo: Vec3A::new(boxes.lo[0][c], boxes.lo[1][c], boxes.lo[2][c]),
+                    hi: Vec3A::new(boxes.hi[0][c], boxes.hi[1][c], boxes.hi[2][c]),
+                    node: node.child(child),
+                    t_enter: boxes.t_enter[c],
                 }
+            };
+            let nearest = order.trailing_zeros();
+            let mut later = order ^ (1 << nearest);
+            while later != 0 {
+                let rank = 31 - later.leading_zeros();
+                later ^= 1 << rank;
+                stack.push(pending_child(rank));
             }
-            if node.child_occupied(first) {
-                let t_exit = if count == 0 { voxel.t_exit } else { crossings[0].0 };
-                next = Some(Pending {
-                    node: node.first + first,
-                    t_enter: voxel.t_enter,
-                    t_exit,
-                    center: child_center(first),
-                    half,
-                });
-            }
+            next = Some(pending_child(nearest));
         }
         found.then_some(best)
     }
 }
 
-/// Sorts three crossings by `t` (missing ones are at infinity and stay last) with a sorting network of
-/// conditional moves: the order is different for every ray and voxel, so branches would mispredict.
+/// The ray as the 8-wide box test reads it.
+struct SlabRay {
+    origin: [f32; 3],
+    /// `1 / d` per axis (infinite for an axis the ray does not move along).
+    inv_dir: [f32; 3],
+    /// Per axis, whether the ray runs towards lower coordinates: the upper plane is then the near one.
+    negative: [bool; 3],
+    /// The ray's far end.
+    t_max: f32,
+}
+
+/// The 8-wide box test's results for one node's children, kept between nodes so nothing is allocated.
+#[derive(Default)]
+struct ChildBoxes {
+    /// Per axis, each child's decoded lower plane: the frame its own children are decoded against.
+    lo: [[f32; 8]; 3],
+    /// Per axis, each child's decoded upper plane.
+    hi: [[f32; 8]; 3],
+    /// Each child's widened entry distance.
+    t_enter: [f32; 8],
+}
+
+/// Which of `node`'s children the ray meets within `[0, t_max]` and no later than `beyond` (a bit per child),
+/// with their decoded boxes and widened entries in `out`. Written lane by lane over arrays of 8 with
+/// compare-and-select only, so the compiler makes it 8-wide where the path allows, with the same IEEE operations
+/// in every lane as the scalar code: every path computes the same bits.
+///
+/// `PARALLEL` is for rays with an infinite `1 / d` (a direction component zero or subnormal): there a plane
+/// through the origin gives `0 * inf`, NaN, which excludes nothing. Other rays never make a NaN, and take the
+/// near and far plane of each axis from the direction's sign alone.
 #[inline(always)]
-fn sort3(c: &mut [(f32, u32); 3]) {
-    #[inline(always)]
-    fn order(c: &mut [(f32, u32); 3], i: usize, j: usize) {
-        let (a, b) = (c[i], c[j]);
-        let swap = b.0 < a.0;
-        c[i] = if swap { b } else { a };
-        c[j] = if swap { a } else { b };
+fn children_hit<const PARALLEL: bool>(
+    node: &InnerNode,
+    frame_lo: Vec3A,
+    frame_hi: Vec3A,
+    ray: &SlabRay,
+    beyond: f32,
+    out: &mut ChildBoxes,
+) -> u32 {
+    let planes = node.planes();
+    let mut enter = [f32::NEG_INFINITY; 8];
+    let mut exit = [ray.t_max; 8];
+    for axis in 0..3 {
+        let (lo, hi) = (frame_lo[axis], frame_hi[axis]);
+        let step = step(lo, hi);
+        let (o, inv) = (ray.origin[axis], ray.inv_dir[axis]);
+        let (lows, highs) = (&planes[2 * axis], &planes[2 * axis + 1]);
+        for c in 0..8 {
+            // `dequantize`, spelled out so the step is computed once per axis.
+            let low = lo + f32::from(lows[c]) * step;
+            let high = if highs[c] == 255 { hi } else { lo + f32::from(highs[c]) * step };
+            out.lo[axis][c] = low;
+            out.hi[axis][c] = high;
+            let t0 = (low - o) * inv;
+            let t1 = (high - o) * inv;
+            let (near, far) = if PARALLEL {
+                let (near0, far0) = if t0.is_nan() { (f32::NEG_INFINITY, f32::INFINITY) } else { (t0, t0) };
+                let (near1, far1) = if t1.is_nan() { (f32::NEG_INFINITY, f32::INFINITY) } else { (t1, t1) };
+                (if near0 < near1 { near0 } else { near1 }, if far0 > far1 { far0 } else { far1 })
+            } else if ray.negative[axis] {
+                (t1, t0)
+            } else {
+                (t0, t1)
+            };
+            enter[c] = if near > enter[c] { near } else { enter[c] };
+            exit[c] = if far < exit[c] { far } else { exit[c] };
+        }
     }
-    order(c, 0, 1);
-    order(c, 1, 2);
-    order(c, 0, 1);
+    let mut hits = 0u32;
+    for c in 0..8 {
+        // Widened like `clip_widened`: each end is one crossing, off by at most 1.5 ulps of itself.
+        let first = enter[c] * (1.0 - WIDEN) - f32::MIN_POSITIVE;
+        let first = if first > 0.0 { first } else { 0.0 };
+        let last = exit[c] * (1.0 + WIDEN) + f32::MIN_POSITIVE;
+        let last = if last < beyond { last } else { beyond };
+        out.t_enter[c] = first;
+        hits |= u32::from(first <= last) << c;
+    }
+    hits & u32::from(node.occupied())
+}
+
+/// [`children_hit`] for rays without an infinite `1 / d`, in AVX2 instructions: the same operations in the same
+/// order on each lane (`max_ps(a, b)` is `if a > b { a } else { b }`, `min_ps` likewise, so even the zeros'
+/// signs agree), hence the same bits as the portable code. Only called where AVX2 is enabled.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn children_hit_avx2(
+    node: &InnerNode,
+    frame_lo: Vec3A,
+    frame_hi: Vec3A,
+    ray: &SlabRay,
+    beyond: f32,
+    out: &mut ChildBoxes,
+) -> u32 {
+    use std::arch::x86_64::*;
+    // Safety: only reached from `traverse_avx2`, which runs where the CPU has AVX2; every load and store is of
+    // an array of exactly the width it moves (8 bytes of planes, 8 floats).
+    unsafe {
+        let planes = node.planes();
+        let mut enter = _mm256_set1_ps(f32::NEG_INFINITY);
+        let mut exit = _mm256_set1_ps(ray.t_max);
+        let full = _mm256_set1_epi32(255);
+        for axis in 0..3 {
+            let (lo, hi) = (frame_lo[axis], frame_hi[axis]);
+            let step = _mm256_set1_ps(step(lo, hi));
+            let (lo, hi) = (_mm256_set1_ps(lo), _mm256_set1_ps(hi));
+            let origin = _mm256_set1_ps(ray.origin[axis]);
+            let inv = _mm256_set1_ps(ray.inv_dir[axis]);
+            let lows = _mm256_cvtepu8_epi32(_mm_loadl_epi64(planes[2 * axis].as_ptr().cast()));
+            let highs = _mm256_cvtepu8_epi32(_mm_loadl_epi64(planes[2 * axis + 1].as_ptr().cast()));
+            let low = _mm256_add_ps(lo, _mm256_mul_ps(_mm256_cvtepi32_ps(lows), step));
+            let high = _mm256_add_ps(lo, _mm256_mul_ps(_mm256_cvtepi32_ps(highs), step));
+            let high = _mm256_blendv_ps(high, hi, _mm256_castsi256_ps(_mm256_cmpeq_epi32(highs, full)));
+            _mm256_storeu_ps(out.lo[axis].as_mut_ptr(), low);
+            _mm256_storeu_ps(out.hi[axis].as_mut_ptr(), high);
+            let t0 = _mm256_mul_ps(_mm256_sub_ps(low, origin), inv);
+            let t1 = _mm256_mul_ps(_mm256_sub_ps(high, origin), inv);
+            let (near, far) = if ray.negative[axis] { (t1, t0) } else { (t0, t1) };
+            enter = _mm256_max_ps(near, enter);
+            exit = _mm256_min_ps(far, exit);
+        }
+        let first = _mm256_sub_ps(_mm256_mul_ps(enter, _mm256_set1_ps(1.0 - WIDEN)), _mm256_set1_ps(f32::MIN_POSITIVE));
+        let first = _mm256_max_ps(first, _mm256_setzero_ps());
+        let last = _mm256_add_ps(_mm256_mul_ps(exit, _mm256_set1_ps(1.0 + WIDEN)), _mm256_set1_ps(f32::MIN_POSITIVE));
+        let last = _mm256_min_ps(last, _mm256_set1_ps(beyond));
+        _mm256_storeu_ps(out.t_enter.as_mut_ptr(), first);
+        let hits = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(first, last)) as u32;
+        hits & u32::from(node.occupied())
+    }
+}
+
+/// Never called off x86-64 (there is no AVX2 path there); present so the traversal reads the same everywhere.
+#[cfg(not(target_arch = "x86_64"))]
+#[inline(always)]
+fn children_hit_avx2(
+    node: &InnerNode,
+    frame_lo: Vec3A,
+    frame_hi: Vec3A,
+    ray: &SlabRay,
+    beyond: f32,
+    out: &mut ChildBoxes,
+) -> u32 {
+    children_hit::<false>(node, frame_lo, frame_hi, ray, beyond, out)
+}
+
+/// `mask` with bit `k` moved to bit `k ^ octant`: the children in the order this ray meets them.
+#[inline(always)]
+fn permute_by_octant(mut mask: u32, octant: u32) -> u32 {
+    if octant & 1 != 0 {
+        mask = ((mask & 0x55) << 1) | ((mask >> 1) & 0x55);
+    }
+    if octant & 2 != 0 {
+        mask = ((mask & 0x33) << 2) | ((mask >> 2) & 0x33);
+    }
+    if octant & 4 != 0 {
+        mask = ((mask & 0x0f) << 4) | (mask >> 4);
+    }
+    mask
 }

@@ -12,6 +12,7 @@ use glam::Vec3;
 
 use super::build::{REFERENCE_SHARED, REFERENCE_TRIANGLE};
 use super::robust::{clip_to_box, LeafTest};
+use super::wide::{Leaf, LEAF};
 use super::{LeafTriangle, Octree, RayScratch, CHILD_SIDE};
 use crate::geometry::glassner::GlassnerRay;
 use crate::geometry::watertight::WatertightRay;
@@ -44,10 +45,9 @@ impl Octree {
                 break;
             }
             let point = ray.at(t);
-            let (node, min, max) = self.locate(point);
+            let (leaf, min, max) = self.locate(point);
             scratch.stats.voxels_visited += 1;
-            let references = node.first as usize..node.first as usize + node.count as usize;
-            let leaf = T::primitives(self).get(references).unwrap_or_default();
+            let leaf = leaf.and_then(|leaf| T::primitives(self).get(leaf.references())).unwrap_or_default();
             for &LeafTriangle { ref shape, reference } in leaf {
                 let triangle = reference & REFERENCE_TRIANGLE;
                 if reference & REFERENCE_SHARED != 0 && !scratch.mailbox.first_visit(triangle) {
@@ -74,24 +74,27 @@ impl Octree {
         best
     }
 
-    /// The leaf holding `point`, with its box: descend from the root choosing the child by the point's side of
-    /// each mid plane (placed as the build places them). Points outside the root end in a boundary leaf.
-    fn locate(&self, point: Vec3) -> (super::Node, Vec3, Vec3) {
+    /// The leaf holding `point` (none for an empty voxel), with its voxel: descend from the root choosing the
+    /// child by the point's side of each mid plane (placed as the build places them). Points outside the root
+    /// end in a boundary voxel.
+    fn locate(&self, point: Vec3) -> (Option<Leaf>, Vec3, Vec3) {
         let (mut min, mut max) = (self.bounds.min, self.bounds.max);
         let (mut center, mut half) = (self.bounds.center(), self.bounds.extent() * 0.5);
-        let mut node = self.nodes[0];
-        while !node.is_leaf() {
+        let mut node = self.root;
+        while node & LEAF == 0 {
+            let Some(inner) = self.inner.get(node as usize) else { return (None, min, max) };
             let upper = point.cmpge(center);
+            let child = upper.bitmask();
             min = Vec3::select(upper, center, min);
             max = Vec3::select(upper, max, center);
             half *= 0.5;
-            center += Vec3::from(CHILD_SIDE[upper.bitmask() as usize]) * half;
-            match self.nodes.get((node.first + upper.bitmask()) as usize) {
-                Some(&child) => node = child,
-                None => break,
+            center += Vec3::from(CHILD_SIDE[child as usize]) * half;
+            if u32::from(inner.occupied()) & (1 << child) == 0 {
+                return (None, min, max);
             }
+            node = inner.child(child);
         }
-        (node, min, max)
+        (self.leaves.get((node & !LEAF) as usize).copied(), min, max)
     }
 }
 
