@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use farm_core::geometry::{Hit, TriangleTest};
-use farm_core::octree::{Octree, OctreeParams, RayScratch, Traversal};
+use farm_core::octree::{Octree, OctreeParams, RayScratch, SimdPath, Traversal};
 use serde::Serialize;
 
 use farm_core::rays::{read_rays, write_hits};
@@ -55,6 +55,8 @@ pub struct TraceRaysReport {
     pub test: TriangleTest,
     /// The octree traversal used.
     pub traversal: &'static str,
+    /// The traversal's SIMD path (`TILEFARM_SIMD`; every path gives the same hits).
+    pub simd: &'static str,
     /// Reading the mesh and the rays, seconds.
     pub load_s: f64,
     /// Building the octree, seconds.
@@ -130,6 +132,7 @@ pub fn run(args: &TraceRaysArgs) -> anyhow::Result<TraceRaysReport> {
             Traversal::Robust => "robust",
             Traversal::Seed => "seed",
         },
+        simd: SimdPath::current().name(),
         load_s,
         build_s: build.build_seconds,
         trace_s,

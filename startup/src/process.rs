@@ -3,12 +3,22 @@
 
 use std::time::Duration;
 
+use farm_core::octree::SimdPath;
 use farm_proto::dial::{error_chain, health_check, Dial};
 use tracing_subscriber::EnvFilter;
 
 /// The command line parsed into `C`. Help and version are printed as clap prints them; a bad argument is one
-/// line, `PROGRAM: what is wrong (see PROGRAM --help)`, and exit status 2.
+/// line, `PROGRAM: what is wrong (see PROGRAM --help)`, and exit status 2. The traversal's SIMD path is chosen
+/// here too, from `TILEFARM_SIMD` ([`SimdPath::from_environment`]): a path this CPU lacks or a name that is none
+/// is the same kind of one-line error.
 pub fn parse<C: clap::Parser>(program: &str) -> C {
+    match SimdPath::from_environment() {
+        Ok(path) => SimdPath::choose(path),
+        Err(error) => {
+            eprintln!("{program}: {error}");
+            std::process::exit(2);
+        }
+    }
     match C::try_parse() {
         Ok(cli) => cli,
         // Help and version are not errors; clap prints them as they are.
