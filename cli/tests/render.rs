@@ -217,3 +217,39 @@ fn an_absolute_obj_path_is_refused_as_the_readme_says() {
     let readme = readme.split_whitespace().collect::<Vec<_>>().join(" ");
     assert!(readme.contains(&message.split_whitespace().collect::<Vec<_>>().join(" ")), "the README quotes it");
 }
+
+/// `farm render` with `TILEFARM_SIMD` set to `path`.
+fn farm_on_simd_path(path: &str, args: &[&str]) -> Output {
+    match Command::new(env!("CARGO_BIN_EXE_farm")).env("TILEFARM_SIMD", path).args(args).output() {
+        Ok(output) => output,
+        Err(error) => panic!("running farm: {error}"),
+    }
+}
+
+#[test]
+fn every_simd_path_renders_the_same_bytes() {
+    let dir = TempDir::new("simd");
+    let mut images = Vec::new();
+    for path in farm_core::octree::SimdPath::available() {
+        let image = dir.0.join(format!("{}.png", path.name()));
+        let image_arg = image.display().to_string();
+        let args = ["render", "-o", &image_arg, "--width", "96", "--height", "72", "--spp", "4", "--tile", "13"];
+        let output = farm_on_simd_path(path.name(), &args);
+        assert!(output.status.success(), "{}: {}", path.name(), text(&output.stderr));
+        match std::fs::read(&image) {
+            Ok(bytes) => images.push((path.name(), bytes)),
+            Err(error) => panic!("reading {}: {error}", image.display()),
+        }
+    }
+    let (first, reference) = &images[0];
+    for (name, bytes) in &images[1..] {
+        assert!(bytes == reference, "the {name} path's image differs from the {first} path's");
+    }
+}
+
+#[test]
+fn an_unknown_simd_path_is_one_clear_error() {
+    let output = farm_on_simd_path("sse9", &["render", "--width", "8", "--height", "8"]);
+    assert_eq!(output.status.code(), Some(2));
+    assert_one_clear_error(&output, "TILEFARM_SIMD=\"sse9\" is not a SIMD path (expected auto, baseline or avx2)");
+}

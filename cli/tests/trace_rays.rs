@@ -76,3 +76,53 @@ fn bad_input_is_one_clear_line() {
         assert!(!stderr.contains("panicked"), "{stderr}");
     }
 }
+
+#[test]
+fn every_simd_path_writes_the_same_hits_and_names_itself() {
+    let dir = scratch_dir("simd");
+    let obj = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/scenes/models/suzanne.obj");
+    // Rays from a shell around the model towards points near its vertices: hits, misses and grazing rays.
+    let vertices: Vec<Vec3> = std::fs::read_to_string(&obj)
+        .unwrap()
+        .lines()
+        .filter_map(|line| line.strip_prefix("v "))
+        .map(|xyz| {
+            let c: Vec<f32> = xyz.split_whitespace().map(|n| n.parse().unwrap()).collect();
+            Vec3::new(c[0], c[1], c[2])
+        })
+        .collect();
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut unit = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
+    };
+    let rays: Vec<Ray> = (0..20_000)
+        .map(|i| {
+            let origin = Vec3::new(unit(), unit(), unit()).normalize_or(Vec3::X) * 4.0;
+            let target = vertices[i * 7919 % vertices.len()] + Vec3::new(unit(), unit(), unit()) * 0.05;
+            Ray::new(origin, target - origin)
+        })
+        .collect();
+    farm_core::rays::write_rays(&dir.join("in.rays"), &rays).unwrap();
+    let mut outputs = Vec::new();
+    for path in farm_core::octree::SimdPath::available() {
+        let hits = dir.join(format!("{}.hits", path.name()));
+        let out = farm()
+            .env("TILEFARM_SIMD", path.name())
+            .args(["trace-rays", obj.to_str().unwrap(), dir.join("in.rays").to_str().unwrap()])
+            .arg(&hits)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}: {}", path.name(), String::from_utf8_lossy(&out.stderr));
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        let report: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+        assert_eq!(report["simd"], path.name());
+        assert!(report["hits"].as_u64().unwrap() > 10_000, "{report}");
+        outputs.push((path.name(), std::fs::read(&hits).unwrap()));
+    }
+    for (name, bytes) in &outputs[1..] {
+        assert!(*bytes == outputs[0].1, "the {name} path's hits differ from the {} path's", outputs[0].0);
+    }
+}

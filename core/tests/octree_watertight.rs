@@ -3,7 +3,7 @@
 
 use crate::support::models::{bounds, load_model, Rng};
 use farm_core::geometry::{Ray, TriangleTest};
-use farm_core::octree::{Octree, OctreeParams, RayScratch, Traversal};
+use farm_core::octree::{Octree, OctreeParams, RayScratch, SimdPath, Traversal};
 use glam::{DVec3, Vec3};
 
 /// The generalized winding number of `p` (about 1 inside a closed mesh, 0 outside), in f64.
@@ -46,14 +46,16 @@ fn rays_at_edges(triangles: &[[Vec3; 3]], n: usize, seed: u64) -> Vec<Ray> {
         .collect()
 }
 
+/// The rays that miss, the most on any SIMD path this machine has.
 fn cracks(name: &str, test: TriangleTest, n: usize) -> usize {
     let triangles = load_model(name);
     let octree = Octree::build(&triangles, OctreeParams { test, ..OctreeParams::default() });
-    let mut scratch = RayScratch::new(&octree);
-    rays_at_edges(&triangles, n, 21)
-        .iter()
-        .filter(|ray| octree.nearest(ray, f32::INFINITY, Traversal::Robust, &mut scratch).is_none())
-        .count()
+    let rays = rays_at_edges(&triangles, n, 21);
+    let misses = |path: SimdPath| {
+        let mut scratch = RayScratch::with_simd(&octree, path).unwrap_or_else(|error| panic!("{error}"));
+        rays.iter().filter(|ray| octree.nearest(ray, f32::INFINITY, Traversal::Robust, &mut scratch).is_none()).count()
+    };
+    SimdPath::available().into_iter().map(misses).max().unwrap_or(0)
 }
 
 #[test]

@@ -1,8 +1,9 @@
 //! The octree's exactness check, which every octree test makes: each ray traced by the robust traversal returns
-//! what testing every triangle returns, the same triangle at the same `t` bits.
+//! what testing every triangle returns, the same triangle at the same `t` bits, on every SIMD path this machine
+//! has, and its shadow query agrees.
 
 use farm_core::geometry::{Hit, Ray, TriangleTest};
-use farm_core::octree::{BruteForce, Octree, OctreeParams, RayScratch, Traversal};
+use farm_core::octree::{BruteForce, Octree, OctreeParams, RayScratch, SimdPath, Traversal};
 use glam::Vec3;
 
 /// The default octree with triangle test `test`.
@@ -16,25 +17,32 @@ pub fn default_octree(test: TriangleTest) -> OctreeParams {
 pub fn assert_exact(what: &str, triangles: &[[Vec3; 3]], rays: &[Ray], params: OctreeParams) -> (usize, f64) {
     let octree = Octree::build(triangles, params);
     let brute = BruteForce::new(triangles, params.test);
-    let mut scratch = RayScratch::new(&octree);
+    let expected: Vec<Option<Hit>> = rays.iter().map(|ray| brute.nearest(ray, f32::INFINITY)).collect();
+    let hits = expected.iter().filter(|hit| hit.is_some()).count();
     let key = |hit: Option<Hit>| hit.map(|h| (h.triangle, h.t.to_bits()));
-    let mut wrong = Vec::new();
-    let mut hits = 0;
-    for ray in rays {
-        let expected = brute.nearest(ray, f32::INFINITY);
-        let got = octree.nearest(ray, f32::INFINITY, Traversal::Robust, &mut scratch);
-        hits += expected.is_some() as usize;
-        if key(expected) != key(got) {
-            wrong.push((ray, expected, got));
+    let mut tests_per_ray = 0.0;
+    for path in SimdPath::available() {
+        let mut scratch = RayScratch::with_simd(&octree, path).unwrap_or_else(|error| panic!("{error}"));
+        let mut shadow_scratch = RayScratch::with_simd(&octree, path).unwrap_or_else(|error| panic!("{error}"));
+        let mut wrong = Vec::new();
+        for (ray, &expected) in rays.iter().zip(&expected) {
+            let got = octree.nearest(ray, f32::INFINITY, Traversal::Robust, &mut scratch);
+            let occluded = octree.occluded(ray, f32::INFINITY, &mut shadow_scratch);
+            if key(expected) != key(got) || occluded != expected.is_some() {
+                wrong.push((ray, expected, got, occluded));
+            }
         }
+        assert!(
+            wrong.is_empty(),
+            "{what} ({:?}, SIMD path {}): {} of {} rays differ from brute force (ray, brute force, octree, \
+             occluded), first: {:?}",
+            params.test,
+            path.name(),
+            wrong.len(),
+            rays.len(),
+            &wrong[..wrong.len().min(3)]
+        );
+        tests_per_ray = scratch.stats.triangle_tests as f64 / rays.len().max(1) as f64;
     }
-    assert!(
-        wrong.is_empty(),
-        "{what} ({:?}): {} of {} rays differ from brute force (ray, brute force, octree), first: {:?}",
-        params.test,
-        wrong.len(),
-        rays.len(),
-        &wrong[..wrong.len().min(3)]
-    );
-    (hits, scratch.stats.triangle_tests as f64 / rays.len().max(1) as f64)
+    (hits, tests_per_ray)
 }
