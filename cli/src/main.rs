@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
 use farm_cli::image_args::ImageArgs;
+use farm_cli::remote::control;
 use farm_cli::remote::fetch::{self, FetchArgs};
 use farm_cli::remote::job_ref::JobRef;
 use farm_cli::remote::jobs::{self, state_name};
@@ -47,6 +48,34 @@ enum Command {
         /// List the files that would be uploaded (after the --root check) and stop, without connecting.
         #[arg(long)]
         dry_run: bool,
+        /// Who submits, as the web monitor shows it [default: USER@HOST]; a label, not checked (the token is
+        /// the farm's, shared).
+        #[arg(long, value_name = "NAME")]
+        submitter: Option<String>,
+        #[command(flatten)]
+        farm: CoordinatorArgs,
+    },
+    /// Changes a queued or running job's priority: higher gets tiles first, from the next lease on.
+    Priority {
+        /// The job: ID@INSTANCE as `farm submit --detach` prints it, or the ID `farm jobs` lists.
+        id: JobRef,
+        /// The new priority.
+        #[arg(allow_negative_numbers = true)]
+        priority: i32,
+        #[command(flatten)]
+        farm: CoordinatorArgs,
+    },
+    /// Pauses a queued or running job: no more of its tiles go out, and its workers drop the ones they hold.
+    Pause {
+        /// The job: ID@INSTANCE as `farm submit --detach` prints it, or the ID `farm jobs` lists.
+        id: JobRef,
+        #[command(flatten)]
+        farm: CoordinatorArgs,
+    },
+    /// Resumes a paused job: its tiles go out again.
+    Resume {
+        /// The job: ID@INSTANCE as `farm submit --detach` prints it, or the ID `farm jobs` lists.
+        id: JobRef,
         #[command(flatten)]
         farm: CoordinatorArgs,
     },
@@ -101,9 +130,18 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Render(args) => println!("{}", render::run(&args)?.summary_line()),
         Command::TraceRays(args) => println!("{}", serde_json::to_string(&trace_rays::run(&args)?)?),
-        Command::Submit { image, tile, priority, detach, root, dry_run, farm } => {
-            let args =
-                SubmitArgs { coordinator: farm.dial()?, image, tile_size: tile, priority, detach, root, dry_run };
+        Command::Submit { image, tile, priority, detach, root, dry_run, submitter, farm } => {
+            let submitter = submitter.unwrap_or_else(submit::default_submitter);
+            let args = SubmitArgs {
+                coordinator: farm.dial()?,
+                image,
+                tile_size: tile,
+                priority,
+                detach,
+                root,
+                dry_run,
+                submitter,
+            };
             match block_on(submit::run(&args))? {
                 SubmitOutcome::Queued(id) => println!("{id}"),
                 SubmitOutcome::Listed(listing) => println!("{listing}"),
@@ -129,6 +167,30 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 farm_proto::pb::JobState::Cancelled => println!("job {id} cancelled"),
                 other => println!("job {id} had finished already: {}", state_name(other)),
             }
+        }
+        Command::Priority { id, priority, farm } => {
+            let status = block_on(control::set_priority(&farm.dial()?, id, priority))?;
+            println!("job {}: priority {}", id.id, status.priority);
+        }
+        Command::Pause { id, farm } => {
+            let status = block_on(control::pause(&farm.dial()?, id))?;
+            println!(
+                "job {} paused ({}, {}/{} tiles)",
+                id.id,
+                state_name(status.state()),
+                status.tiles_done,
+                status.tiles_total
+            );
+        }
+        Command::Resume { id, farm } => {
+            let status = block_on(control::resume(&farm.dial()?, id))?;
+            println!(
+                "job {} resumed ({}, {}/{} tiles)",
+                id.id,
+                state_name(status.state()),
+                status.tiles_done,
+                status.tiles_total
+            );
         }
         Command::Delete { id, farm } => {
             let state = block_on(jobs::delete(&farm.dial()?, id))?;

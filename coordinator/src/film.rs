@@ -182,6 +182,31 @@ impl Film {
         Ok(Comparison::Same)
     }
 
+    /// A copy of the samples of `rect` (which the caller has clipped to the image), row by row, the tiles not
+    /// in yet all zeros; `None` when the film holds nothing (freed, or taken by the encoder). For the monitor's
+    /// preview: the caller bounds `rect`, and a spilled film is read back row by row.
+    pub fn region(&self, rect: &Tile) -> Option<Result<Vec<u8>, FilmError>> {
+        if self.cleared {
+            return None;
+        }
+        let mut copy = Vec::with_capacity(self.tile_bytes(rect));
+        for range in self.rows(rect) {
+            match &self.samples {
+                Samples::Memory { samples, .. } => copy.extend_from_slice(samples.get(range).unwrap_or_default()),
+                Samples::Spilled(file) => {
+                    let start = copy.len();
+                    copy.resize(start + range.len(), 0);
+                    if let Err(error) = file.read_at(&mut copy[start..], range.start as u64) {
+                        return Some(Err(error));
+                    }
+                }
+                // Nothing arrived yet: the region is black, as the film would be. Taken by the encoder: none.
+                Samples::Empty => return None,
+            }
+        }
+        Some(Ok(copy))
+    }
+
     /// Frees the samples for good (the job failed, or its finished tiles are no longer kept): memory goes back
     /// to the budget, a spill file is closed (and so gone).
     pub fn clear(&mut self) {

@@ -82,6 +82,22 @@ pub struct JobRequest {
     pub format: ImageFormat,
     /// The bundle the scene was prepared from, which the store keeps for a restart.
     pub bundle: BundleHash,
+    /// Who submitted it, as the client declared it (empty: unknown), for the monitor and `farm jobs`.
+    pub submitter: String,
+    /// Whether it is held back (`farm pause`): no tile goes out while it is.
+    pub paused: bool,
+}
+
+/// What the monitor shows of a job's scene: known once the scene is prepared (for a job restored after a
+/// restart, once it is prepared again; never for one that finished before the restart).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct SceneFacts {
+    /// The scene file's name inside its bundle.
+    pub name: String,
+    /// The scene's triangles.
+    pub triangles: usize,
+    /// Its loading warnings.
+    pub warnings: Vec<String>,
 }
 
 /// What a job says about itself: for `farm jobs`, the watchers and the logs.
@@ -119,6 +135,12 @@ pub struct JobSummary {
     pub error: Option<String>,
     /// The size of its image file, once done and kept in memory.
     pub result_bytes: u64,
+    /// Who submitted it, as the client declared it.
+    pub submitter: String,
+    /// Whether it is paused.
+    pub paused: bool,
+    /// Its scene, as far as known.
+    pub scene: SceneFacts,
 }
 
 /// What a result for a tile did to its job.
@@ -207,12 +229,19 @@ pub struct Job {
     failures: HashMap<u32, Vec<(WorkerId, String)>>,
     /// Tiles of this job each worker failed.
     worker_failures: HashMap<WorkerId, u32>,
+    /// Its scene's name, triangles and warnings, for the monitor: kept after the scene itself is dropped.
+    facts: SceneFacts,
+    /// A finished job's image reduced for the monitor's preview, made by the encoder from the same samples;
+    /// dropped with the image file ([`Job::forget_result`]).
+    preview: Option<Arc<crate::preview::PreviewImage>>,
 }
 
 impl Job {
     /// A queued job with every tile pending, rendering `scene`, its film held within `budget`.
     pub fn new(id: JobId, request: JobRequest, scene: Arc<PreparedEntry>, budget: Arc<FilmBudget>) -> Job {
         let mut job = Job::laid_out(id, request, budget);
+        job.facts.triangles = scene.triangles;
+        job.facts.warnings = scene.warnings.clone();
         job.scene = Some(scene);
         job
     }
@@ -271,6 +300,8 @@ impl Job {
             ended: HashMap::new(),
             failures: HashMap::new(),
             worker_failures: HashMap::new(),
+            facts: SceneFacts::default(),
+            preview: None,
         }
     }
 
@@ -294,9 +325,76 @@ impl Job {
         self.scene.as_ref()
     }
 
-    /// Whether it hands out tiles: active, with its scene.
+    /// Whether it hands out tiles: active, with its scene, and not paused.
     pub fn hands_out_tiles(&self) -> bool {
-        self.state.is_active() && self.scene.is_some()
+        self.state.is_active() && self.scene.is_some() && !self.request.paused
+    }
+
+    /// Sets the priority of an unfinished job; the caller files it again (see
+    /// [`JobQueue::set_priority`](crate::farm::queue::JobQueue::set_priority)). False for a finished job.
+    pub fn set_priority(&mut self, priority: i32) -> bool {
+        if self.state.is_finished() {
+            return false;
+        }
+        self.request.priority = priority;
+        true
+    }
+
+    /// Pauses or resumes an unfinished job; false (nothing changed) for a finished one. A paused job keeps its
+    /// state (queued or running): pausing only stops tiles going out.
+    pub fn set_paused(&mut self, paused: bool) -> bool {
+        if self.state.is_finished() {
+            return false;
+        }
+        self.request.paused = paused;
+        true
+    }
+
+    /// The workers that failed [`MAX_WORKER_FAILURES`] tiles of this job and get no more of it.
+    pub fn shut_out(&self) -> impl Iterator<Item = WorkerId> + '_ {
+        self.worker_failures.iter().filter(|(_, failed)| **failed >= MAX_WORKER_FAILURES).map(|(worker, _)| *worker)
+    }
+
+    /// Its tile grid: columns, rows and the side of a tile.
+    pub fn grid(&self) -> TileGrid {
+        self.grid
+    }
+
+    /// Whether tile `index` is done (false for an index outside the grid). A finished job keeps no per-tile
+    /// states: a done job's tiles are all done, a cancelled or failed one's are not known any more.
+    pub fn tile_done(&self, index: u32) -> bool {
+        match self.state {
+            JobState::Done | JobState::Encoding => index < self.tile_count(),
+            _ => self.tile_state(index) == TileState::Done,
+        }
+    }
+
+    /// The scene's facts, as far as known.
+    pub fn facts(&self) -> &SceneFacts {
+        &self.facts
+    }
+
+    /// Names the scene file (known from the bundle, at submission or when a restored job's is read back).
+    pub fn set_scene_name(&mut self, name: String) {
+        self.facts.name = name;
+    }
+
+    /// The samples of the rectangle `rect` of the film, copied, while the film holds them (a running job's, a
+    /// cancelled one's); `None` when it holds none.
+    pub fn film_region(&self, rect: &Tile) -> Option<Result<Vec<u8>, FilmError>> {
+        self.film.region(rect)
+    }
+
+    /// The finished image reduced for the preview, while kept.
+    pub fn preview(&self) -> Option<&Arc<crate::preview::PreviewImage>> {
+        self.preview.as_ref()
+    }
+
+    /// Keeps the encoder's reduced image of a done job (dropped with the image file).
+    pub fn set_preview(&mut self, preview: Arc<crate::preview::PreviewImage>) {
+        if self.state == JobState::Done && self.result.is_some() {
+            self.preview = Some(preview);
+        }
     }
 
     /// Its image file, while it is kept in memory.
@@ -312,6 +410,11 @@ impl Job {
     /// Tiles done.
     pub fn tiles_done(&self) -> u32 {
         self.done
+    }
+
+    /// Rays traced for the tiles done.
+    pub fn summary_rays(&self) -> u64 {
+        self.rays
     }
 
     /// The number of tiles (a job has at most `u32::MAX`: [`Limits`](crate::limits::Limits) refuses more).
@@ -357,6 +460,9 @@ impl Job {
             render_s,
             error: self.error.clone(),
             result_bytes: self.result.as_ref().map_or(0, |file| file.len() as u64),
+            submitter: self.request.submitter.clone(),
+            paused: self.request.paused,
+            scene: self.facts.clone(),
         }
     }
 
@@ -373,6 +479,8 @@ impl Job {
             state: self.state,
             error: self.error.clone(),
             renderer: farm_proto::version::RENDERER_VERSION.to_owned(),
+            submitter: self.request.submitter.clone(),
+            paused: self.request.paused,
         }
     }
 
@@ -621,6 +729,7 @@ impl Job {
     /// still has a done job's file).
     pub fn forget_result(&mut self) {
         self.result = None;
+        self.preview = None;
         self.film.clear();
     }
 
@@ -669,6 +778,8 @@ impl Job {
         if !self.state.is_active() {
             return false;
         }
+        self.facts.triangles = scene.triangles;
+        self.facts.warnings = scene.warnings.clone();
         self.scene = Some(scene);
         true
     }

@@ -19,6 +19,11 @@
 //!   new work is held back, nothing uncommitted is marked done, and it resumes by itself).
 //! - `ids.rs`: the ids and states everything shares; `config.rs`: the tunables; `error.rs`: errors with
 //!   their gRPC codes; `stats.rs`: counters; `metrics.rs`: the Prometheus endpoint (`--metrics`).
+//! - `web/`: the web monitor (`--web-listen`): the page (compiled in from `web/page/`), its JSON API behind the
+//!   token, the event stream naming finished tiles, and the once-a-second history for its plot and rates;
+//!   `preview.rs`: a job's image reduced for it, within 512 x 512; `farm/monitor.rs`, `farm/control.rs` and
+//!   `farm/events.rs`: what it reads of the farm, the priority and pause controls (also `farm priority`,
+//!   `farm pause`, `farm resume`), and the events it hears.
 //!
 //! The binary (`src/main.rs`) parses `farm-coordinator`'s flags into a [`CoordinatorConfig`] and
 //! [`ServeOptions`] and calls [`run`]; nothing else is public.
@@ -33,13 +38,16 @@ mod ids;
 mod jobs;
 mod limits;
 mod metrics;
+mod preview;
 mod rpc;
 mod scenes;
 mod stats;
 mod store;
 mod tile_grid;
 mod tile_order;
+mod web;
 
 pub use config::CoordinatorConfig;
 pub use limits::Limits;
 pub use rpc::server::{run, ServeOptions, ServerError};
+pub use web::WebOptions;

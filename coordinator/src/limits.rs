@@ -126,6 +126,14 @@ impl Limits {
                 self.max_label_bytes
             )));
         }
+        // The submitter is a label too, carried by every listing: the same bound.
+        if spec.submitter.len() > self.max_label_bytes {
+            return Err(FarmError::Limit(format!(
+                "the submitter is {} bytes, more than --max-label-bytes ({})",
+                spec.submitter.len(),
+                self.max_label_bytes
+            )));
+        }
         if spec.tile_size > Self::MAX_TILE_SIZE {
             return Err(FarmError::Upload(format!(
                 "tile size {} is more than {} (a tile's result must fit in one message)",

@@ -1,6 +1,6 @@
 //! `farm-coordinator`: the render farm's coordinator. Listens for clients (`farm submit`, ...) and workers
-//! (`farm-worker`), prints the address it bound on its first line of stdout (and the metrics address on the
-//! second, with `--metrics`), and serves until SIGINT or SIGTERM. Logs go to stderr through `tracing`
+//! (`farm-worker`), prints the address it bound on its first line of stdout (then the metrics address with
+//! `--metrics`, and the web monitor's with `--web-listen`), and serves until SIGINT or SIGTERM. Logs go to stderr through `tracing`
 //! (`RUST_LOG`, default `info`). `farm-coordinator healthcheck [URL]` probes a running one.
 
 use std::path::PathBuf;
@@ -69,6 +69,10 @@ struct Cli {
     /// Serve Prometheus metrics at http://ADDR/metrics (port 0 picks one; the address is printed).
     #[arg(long, value_name = "ADDR")]
     metrics: Option<String>,
+    /// Serve the web monitor at http://ADDR/ (https with --tls-cert; port 0 picks one; the address is printed
+    /// after the metrics'). Its API needs the farm's token, as the gRPC services do.
+    #[arg(long, value_name = "ADDR")]
+    web_listen: Option<String>,
     #[command(flatten)]
     limits: LimitFlags,
 }
@@ -231,10 +235,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     };
     let security = &cli.security;
     let token = security.token.resolve()?;
-    let tls = match (&security.tls_cert, &security.tls_key) {
-        (Some(cert), Some(key)) => Some(Identity::from_pem(read_pem(cert, "--tls-cert")?, read_pem(key, "--tls-key")?)),
+    let pems = match (&security.tls_cert, &security.tls_key) {
+        (Some(cert), Some(key)) => Some((read_pem(cert, "--tls-cert")?, read_pem(key, "--tls-key")?)),
         _ => None,
     };
+    let tls = pems.clone().map(|(cert, key)| Identity::from_pem(cert, key));
     let runtime = tokio::runtime::Runtime::new().context("starting the async runtime")?;
     runtime.block_on(async {
         let listener = TcpListener::bind(&cli.listen).await.with_context(|| format!("listening on {}", cli.listen))?;
@@ -252,6 +257,28 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             None => None,
         };
         let metrics_address = metrics.as_ref().map(TcpListener::local_addr).transpose()?;
+        let web = match &cli.web_listen {
+            Some(web) => {
+                let listener =
+                    TcpListener::bind(web).await.with_context(|| format!("listening for the web monitor on {web}"))?;
+                let web_address = listener.local_addr().context("reading the web monitor's address")?;
+                // The same rule as the gRPC port's: the API can cancel and delete jobs.
+                if token.is_none() && !web_address.ip().is_loopback() && !security.insecure {
+                    bail!(
+                        "refusing to serve the web monitor on {web_address} without a token: anyone who reaches it \
+                         could cancel and delete jobs; set --token, --token-file or FARM_TOKEN (or pass --insecure)"
+                    );
+                }
+                Some(farm_coordinator::WebOptions { listener, tls: pems.clone() })
+            }
+            None => None,
+        };
+        let web_url = web
+            .as_ref()
+            .map(|web| {
+                web.listener.local_addr().map(|address| (address, if pems.is_some() { "https" } else { "http" }))
+            })
+            .transpose()?;
         let (lease_timeout_ms, tile_size) = (cli.lease_timeout_ms, cli.tile_size);
         let (has_token, has_tls, durable) = (token.is_some(), tls.is_some(), cli.data_dir.is_some());
         // Said once the store, the stored jobs, TLS and the ports are all ready, never before.
@@ -260,6 +287,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             println!("farm-coordinator listening on {address}");
             if let Some(metrics_address) = metrics_address {
                 println!("farm-coordinator metrics on http://{metrics_address}/metrics");
+            }
+            if let Some((web_address, scheme)) = web_url {
+                println!("farm-coordinator web monitor on {scheme}://{web_address}/");
             }
             tracing::info!(
                 %address,
@@ -272,7 +302,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 "coordinator started"
             );
         });
-        let options = ServeOptions { token, tls, metrics, on_ready: Some(on_ready) };
+        let options = ServeOptions { token, tls, metrics, web, on_ready: Some(on_ready) };
         farm_coordinator::run(listener, config, options, shutdown_signal()).await?;
         tracing::info!("coordinator stopped");
         Ok(())

@@ -36,6 +36,8 @@ pub struct PreparedEntry {
     pub base_settings: RenderSettings,
     /// The loading warnings, shown to every client that submits the scene.
     pub warnings: Vec<String>,
+    /// The scene's triangles, for the monitor.
+    pub triangles: usize,
 }
 
 /// How a preparation ended, as every submission waiting for it sees it.
@@ -252,5 +254,5 @@ fn prepare(bundle: &SceneBundle, limits: &Limits) -> Result<PreparedEntry, FarmE
         serialize_s = (started.elapsed() - built).as_secs_f64(),
         "scene prepared"
     );
-    Ok(PreparedEntry { blob, base_settings, warnings })
+    Ok(PreparedEntry { blob, base_settings, warnings, triangles })
 }

@@ -32,6 +32,8 @@ pub struct TestFarm {
     pub security: Security,
     /// The metrics URL, `http://127.0.0.1:PORT/metrics`, when started with `--metrics`.
     pub metrics_url: Option<String>,
+    /// The web monitor's URL, `http://127.0.0.1:PORT/` (`https://` with TLS), when started with `--web-listen`.
+    pub web_url: Option<String>,
     /// The coordinator's arguments, to restart it the same way.
     coordinator_args: Vec<String>,
     /// Coordinators started so far, to give each its own log.
@@ -67,9 +69,13 @@ pub fn free_port() -> u16 {
     listener.local_addr().unwrap_or_else(|error| panic!("reading the address: {error}")).port()
 }
 
+/// A started coordinator, its address, and its metrics and web monitor URLs when asked for.
+type Spawned = (Process, String, Option<String>, Option<String>);
+
 /// Starts `farm-coordinator ARGS`, logging to `log`; returns it with the address from its first line of stdout
-/// and, when `ARGS` has `--metrics`, the metrics URL from its second.
-fn spawn_coordinator(args: &[String], log: &std::path::Path) -> (Process, String, Option<String>) {
+/// and, when `ARGS` has `--metrics`, the metrics URL from its second, and with `--web-listen` the web monitor's
+/// URL from the next.
+fn spawn_coordinator(args: &[String], log: &std::path::Path) -> Spawned {
     let mut command = Command::new(binary("farm-coordinator"));
     command
         .args(args)
@@ -105,7 +111,14 @@ fn spawn_coordinator(args: &[String], log: &std::path::Path) -> (Process, String
             .unwrap_or_else(|| panic!("unexpected second line {line:?}"))
             .to_owned()
     });
-    (coordinator, address, metrics_url)
+    let web_url = args.iter().any(|arg| arg == "--web-listen").then(|| {
+        let line = next_line("web monitor address");
+        line.trim()
+            .strip_prefix("farm-coordinator web monitor on ")
+            .unwrap_or_else(|| panic!("unexpected web monitor line {line:?}"))
+            .to_owned()
+    });
+    (coordinator, address, metrics_url, web_url)
 }
 
 impl TestFarm {
@@ -140,7 +153,8 @@ impl TestFarm {
             coordinator_args.extend(["--tls-cert".to_owned(), tls.cert.display().to_string()]);
             coordinator_args.extend(["--tls-key".to_owned(), tls.key.display().to_string()]);
         }
-        let (coordinator, address, metrics_url) = spawn_coordinator(&coordinator_args, &dir.join("coordinator.log"));
+        let (coordinator, address, metrics_url, web_url) =
+            spawn_coordinator(&coordinator_args, &dir.join("coordinator.log"));
         let scheme = if security.tls.is_some() { "https" } else { "http" };
         let url = format!("{scheme}://{address}");
         TestFarm {
@@ -149,6 +163,7 @@ impl TestFarm {
             url,
             security,
             metrics_url,
+            web_url,
             coordinator_args,
             coordinators_started: 1,
             dir,
@@ -171,7 +186,8 @@ impl TestFarm {
     pub fn restart_coordinator(&mut self) {
         self.coordinators_started += 1;
         let log = self.dir.join(&format!("coordinator-{}.log", self.coordinators_started));
-        let (coordinator, address, _) = spawn_coordinator(&self.coordinator_args, &log);
+        let (coordinator, address, _, web_url) = spawn_coordinator(&self.coordinator_args, &log);
+        self.web_url = web_url;
         let scheme = if self.security.tls.is_some() { "https" } else { "http" };
         assert_eq!(
             format!("{scheme}://{address}"),
@@ -291,7 +307,7 @@ impl TestFarm {
     pub fn farm_command(&self, args: &[&str]) -> Command {
         let mut command = Command::new(binary("farm"));
         command.args(args).env("FARM_COORDINATOR", &self.url).env_remove("FARM_TOKEN").env_remove("FARM_TLS_CA");
-        let farm_commands = ["submit", "jobs", "watch", "fetch", "cancel", "delete"];
+        let farm_commands = ["submit", "jobs", "watch", "fetch", "cancel", "delete", "priority", "pause", "resume"];
         if args.first().is_some_and(|command| farm_commands.contains(command)) {
             command.args(self.security_args());
         }

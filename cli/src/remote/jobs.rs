@@ -44,7 +44,11 @@ pub fn format_listing(listing: &ListJobsResponse) -> String {
         text.push_str(&format!(
             "{:>5}  {:<10} {:>15} {:>8} {:>12} {:>5} {:>8}  {}{}\n",
             job.job_id,
-            state_name(job.state()),
+            if job.paused && matches!(job.state(), JobState::Queued | JobState::Running) {
+                "paused"
+            } else {
+                state_name(job.state())
+            },
             format!("{}/{}", job.tiles_done, job.tiles_total),
             job.workers_active,
             format!("{}x{}", job.width, job.height),

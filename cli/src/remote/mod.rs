@@ -1,4 +1,5 @@
-//! The `farm` client's farm commands: `submit`, `jobs`, `watch`, `fetch`, `cancel` and `delete`, each a thin layer over
+//! The `farm` client's farm commands: `submit`, `jobs`, `watch`, `fetch`, `cancel`, `delete`, `priority`, `pause`
+//! and `resume`, each a thin layer over
 //! the coordinator's `Farm` service.
 //!
 //! - [`connect`]: dialling the coordinator, and a gRPC status as one line for the user.
@@ -8,9 +9,11 @@
 //!   5 s when stderr is not a terminal.
 //! - [`fetch`]: downloading a finished job's image file, or with `--partial` a cancelled job's finished tiles.
 //! - [`jobs`]: listing (every page), cancelling and deleting jobs.
+//! - [`control`]: a running job's priority, pause and resume (what the web monitor's buttons do too).
 //! - [`job_ref`]: how a client names a job (`ID@INSTANCE`), so a restarted coordinator cannot answer for another.
 
 pub mod connect;
+pub mod control;
 pub mod fetch;
 pub mod job_ref;
 pub mod jobs;

@@ -38,6 +38,23 @@ pub struct SubmitArgs {
     pub root: Option<PathBuf>,
     /// List what would be uploaded and stop, sending nothing.
     pub dry_run: bool,
+    /// Who submits, as the monitor and `farm jobs` show it (`user@host` by default: the token is shared).
+    pub submitter: String,
+}
+
+/// `user@host` for the submitter: the login name (`$USER`, else `$LOGNAME`) at this machine's host name
+/// (the kernel's, else `$HOSTNAME`); `unknown` for what cannot be found.
+pub fn default_submitter() -> String {
+    let user = std::env::var("USER").or_else(|_| std::env::var("LOGNAME")).unwrap_or_default();
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .or_else(|_| std::fs::read_to_string("/etc/hostname"))
+        .map(|host| host.trim().to_owned())
+        .ok()
+        .filter(|host| !host.is_empty())
+        .or_else(|| std::env::var("HOSTNAME").ok())
+        .unwrap_or_default();
+    let or_unknown = |text: String| if text.trim().is_empty() { "unknown".to_owned() } else { text.trim().to_owned() };
+    format!("{}@{}", or_unknown(user), or_unknown(host))
 }
 
 /// What happened, for the summary line.
@@ -99,6 +116,7 @@ pub async fn run(args: &SubmitArgs) -> anyhow::Result<SubmitOutcome> {
         format: farm_proto::format::to_wire(format),
         priority: args.priority,
         label,
+        submitter: args.submitter.clone(),
     };
     let response = client.submit(tokio_stream::iter(upload_messages(spec, bundle))).await.map_err(status_error)?;
     let response = response.into_inner();

@@ -134,9 +134,9 @@ type FinishedSamples = Vec<(JobId, FilmSamples)>;
 
 impl Farm {
     /// Registers a worker whose renderer matched; returns its id.
-    pub fn join(&self, name: String, threads: u32, events: EventSender) -> WorkerId {
+    pub fn join(&self, name: String, address: String, threads: u32, events: EventSender) -> WorkerId {
         let mut state = self.lock();
-        let id = state.workers.add(name.clone(), threads, events);
+        let id = state.workers.add(name.clone(), address, threads, events);
         tracing::info!(worker = id, %name, threads, workers = state.workers.len(), "worker joined");
         id
     }
@@ -150,6 +150,7 @@ impl Farm {
         id: WorkerId,
         presented: &[u8],
         name: String,
+        address: String,
         threads: u32,
         events: EventSender,
     ) -> Option<WorkerId> {
@@ -158,7 +159,7 @@ impl Farm {
             return None;
         }
         let taken_back = release_worker(&mut state, id);
-        let _ = state.workers.rejoin(id, name.clone(), threads, events);
+        let _ = state.workers.rejoin(id, name.clone(), address, threads, events);
         tracing::info!(worker = id, %name, threads, taken_back, workers = state.workers.len(), "worker rejoined its session");
         Some(id)
     }
@@ -199,8 +200,17 @@ impl Farm {
         let mut state = self.lock();
         let name = state.workers.name(worker);
         let taken_back = release_worker(&mut state, worker);
-        let released = state.workers.remove(worker).map_or(0, |entry| entry.released);
-        tracing::info!(worker = %name, released, taken_back, workers = state.workers.len(), "worker left");
+        let entry = state.workers.remove(worker);
+        let released = entry.as_ref().map_or(0, |entry| entry.released);
+        if let Some(entry) = entry {
+            // Leaving with leases in hand is being lost: a stopping worker gives its leases back first.
+            state.workers.depart(worker, &entry, taken_back > 0);
+        }
+        let workers = state.workers.len();
+        drop(state);
+        tracing::info!(worker = %name, released, taken_back, workers, "worker left");
+        // The monitor shows the worker gone (or lost) at once.
+        self.notify_changed();
     }
 
     /// Up to `want` new leases for `worker`.
@@ -416,8 +426,13 @@ impl Farm {
                 grant.jobs.extend(ticket.flatten());
             }
         }
-        if let Some(entry) = state.workers.get_mut(worker) {
+        let FarmState { jobs, workers, .. } = state;
+        if let Some(entry) = workers.get_mut(worker) {
             entry.starved = grant.leases.len() < want;
+            for ticket in &grant.jobs {
+                let name = jobs.get(ticket.job).map_or("", |job| job.facts().name.as_str());
+                entry.note_scene(&ticket.scene_hash, name);
+            }
         }
         grant
     }
@@ -505,7 +520,9 @@ impl Farm {
                 FarmCounters::add(&self.counters.rays, rays);
                 if let Some(entry) = state.workers.get_mut(worker) {
                     entry.tiles_done += 1;
+                    entry.rays += rays;
                 }
+                self.events.tile(key.job, key.tile, worker);
                 if last {
                     outcome.finished.push(key.job);
                     outcome.changed = true;

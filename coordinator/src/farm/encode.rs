@@ -28,13 +28,19 @@ impl Farm {
             return;
         };
         tokio::task::spawn_blocking(move || {
+            let mut preview = None;
             let outcome: Result<Bytes, String> = samples.load().map_err(|error| error.to_string()).and_then(|loaded| {
+                // The monitor's preview of the finished image, from the same samples (at most 1 MiB).
+                preview = Some(Arc::new(crate::preview::whole(&loaded.samples, format, width, height)));
                 let file = format.encode_samples(width, height, loaded.samples);
                 drop(loaded.held);
                 file.map(Bytes::from).map_err(|error| error.to_string())
             });
             let mut state = farm.lock();
             let Some(true) = state.jobs.update(id, |job| job.encoded(outcome.clone())) else { return };
+            if let Some(preview) = preview {
+                state.jobs.update(id, |job| job.set_preview(preview));
+            }
             match outcome {
                 Ok(file) => {
                     let running_s = state.jobs.get(id).map_or(0.0, |job| job.running_seconds());

@@ -135,6 +135,15 @@ impl LeaseTable {
         keys.into_iter().filter_map(|key| self.active.remove(&key).map(|lease| (key, lease))).collect()
     }
 
+    /// Up to `max` of `job`'s leased tiles with their holders, for the monitor, by tile.
+    pub fn of_job(&self, job: JobId, max: usize) -> Vec<(u32, WorkerId)> {
+        let mut tiles: Vec<(u32, WorkerId)> =
+            self.active.iter().filter(|(key, _)| key.job == job).map(|(key, lease)| (key.tile, lease.worker)).collect();
+        tiles.sort_unstable();
+        tiles.truncate(max);
+        tiles
+    }
+
     /// Ends every lease of `job`.
     pub fn take_job(&mut self, job: JobId) -> Vec<(TileKey, Lease)> {
         let keys: Vec<TileKey> = self.active.keys().filter(|key| key.job == job).copied().collect();

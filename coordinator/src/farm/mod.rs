@@ -18,10 +18,13 @@
 //! [`Scenes`](crate::scenes::Scenes)), and so do the store's commits (see [`store`](crate::store)):
 //! a call waits for its commit after releasing the lock.
 
+pub mod control;
 pub mod delete;
 pub mod dispatch;
 pub mod encode;
+pub mod events;
 pub mod leases;
+pub mod monitor;
 pub mod queue;
 pub mod resume;
 pub mod submit;
@@ -76,6 +79,8 @@ pub struct Farm {
     pub counters: FarmCounters,
     /// Woken whenever a job changes state, for the watchers.
     changed: Notify,
+    /// Tiles taken and changes, for the web monitor's event streams.
+    pub events: events::FarmEvents,
     /// The prepared scenes, each bundle prepared once.
     scenes: Arc<Scenes>,
     /// The memory every job's film and every encode is held within (`--max-film-bytes`).
@@ -135,6 +140,7 @@ impl Farm {
             config,
             counters: FarmCounters::default(),
             changed: Notify::new(),
+            events: events::FarmEvents::default(),
             scenes,
             film_budget,
             store,
@@ -224,6 +230,7 @@ impl Farm {
     /// Tells the watchers that a job changed state.
     fn notify_changed(&self) {
         self.changed.notify_waiters();
+        self.events.changed();
     }
 
     /// Waits until some job changes state, or `timeout` passes.
@@ -268,6 +275,11 @@ impl Farm {
             return Err(FarmError::Stopping);
         }
         let state = self.lock();
+        self.summary_locked(&state, id)
+    }
+
+    /// Job `id`'s summary from the locked state.
+    fn summary_locked(&self, state: &FarmState, id: JobId) -> Result<JobSummary, FarmError> {
         let job = state.jobs.get(id).ok_or(FarmError::NoJob(id))?;
         let active = state.leases.workers_per_job().get(&id).copied().unwrap_or(0);
         Ok(job.summary(active))

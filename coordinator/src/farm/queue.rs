@@ -96,6 +96,16 @@ impl JobQueue {
         Some(result)
     }
 
+    /// Changes job `id`'s priority (false for a finished job), moving it to its new place in the order.
+    pub fn set_priority(&mut self, id: JobId, priority: i32) -> Option<bool> {
+        let job = self.jobs.get_mut(&id)?;
+        // Its place is keyed by the old priority: taken out under it, filed again under the new one.
+        self.runnable.remove(&(Reverse(job.request().priority), id));
+        let changed = job.set_priority(priority);
+        self.refile(id);
+        Some(changed)
+    }
+
     /// Puts job `id` in the order if it hands out tiles, and takes it out if not.
     fn refile(&mut self, id: JobId) {
         let Some(job) = self.jobs.get(&id) else { return };

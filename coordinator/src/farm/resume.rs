@@ -90,6 +90,8 @@ impl Farm {
                 tile_size: record.tile_size,
                 format: record.format,
                 bundle: record.bundle,
+                submitter: record.submitter,
+                paused: record.paused,
             };
             let (job, ignored) = Job::restore(id, request, end, error, &tiles, Arc::clone(&self.film_budget));
             if restart {
@@ -159,6 +161,8 @@ impl Farm {
             .map_err(|error| error.to_string())?;
         let Some(files) = loaded else { return Err("its scene bundle is not in the store".into()) };
         let files = Arc::new(files);
+        let name = files.scene_name.clone();
+        self.lock().jobs.update(id, |job| job.set_scene_name(name));
         // A bundle changed in the store would render another image under the job's name.
         if hash_bundle(&files).await.map_err(|error| error.to_string())? != bundle {
             return Err("its stored scene bundle no longer matches its hash (the store was changed)".into());

@@ -29,6 +29,8 @@ pub struct JobOrder {
     pub tile_size: Option<u32>,
     /// The image file's format.
     pub format: ImageFormat,
+    /// Who submits it, as the client declares it (empty: unknown).
+    pub submitter: String,
 }
 
 /// What a submission made.
@@ -112,10 +114,13 @@ impl Farm {
             tile_size,
             format: order.format,
             bundle: key,
+            submitter: order.submitter,
+            paused: false,
         };
         let warnings = scene.warnings.clone();
         let id = self.lock().jobs.next_id();
-        let job = Job::new(id, request, Arc::clone(&scene), Arc::clone(&self.film_budget));
+        let mut job = Job::new(id, request, Arc::clone(&scene), Arc::clone(&self.film_budget));
+        job.set_scene_name(bundle.scene_name.clone());
         let submitted = Submitted { id, summary: job.summary(0), warnings, scene_cached, instance: self.instance() };
         let reply = reply(&submitted)?;
         // The job is on disk before the client hears of it, so a restart resumes what the client is watching.

@@ -45,6 +45,7 @@ fn order() -> JobOrder {
         overrides: RenderOverrides { width: Some(8), height: Some(8), spp: Some(1), max_depth: None },
         tile_size: Some(4),
         format: ImageFormat::Png8,
+        submitter: "tester@here".into(),
     }
 }
 
@@ -77,7 +78,7 @@ fn join<const N: usize>(farm: &Arc<Farm>) -> ([WorkerId; N], Vec<Events>) {
     let mut ids = [0; N];
     for (index, id) in ids.iter_mut().enumerate() {
         let (sender, receiver) = mpsc::channel(16);
-        *id = farm.join(format!("w{index}"), 1, sender);
+        *id = farm.join(format!("w{index}"), String::new(), 1, sender);
         receivers.push(receiver);
     }
     (ids, receivers)

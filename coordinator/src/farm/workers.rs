@@ -6,8 +6,10 @@
 //! its connection: a worker that reconnects after a network cut presents it and keeps its id (and with it the
 //! results of the leases it was given), while a restarted coordinator, with another key, issues new ones.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
 use std::time::Instant;
+
+use farm_proto::blob::SceneHash;
 
 use tokio::sync::mpsc;
 
@@ -43,11 +45,43 @@ pub struct WorkerSummary {
     pub tiles_done: u64,
 }
 
+/// The most scenes the monitor lists per worker: the latest it was given tiles of.
+pub const MAX_SCENES_PER_WORKER: usize = 8;
+/// The most workers that left (or were lost) the monitor remembers, the latest.
+pub const MAX_DEPARTED: usize = 32;
+
+/// A worker that is no longer joined, as the monitor shows it.
+#[derive(Debug, Clone)]
+pub struct Departed {
+    /// Its id.
+    pub id: WorkerId,
+    /// What it called itself.
+    pub name: String,
+    /// Where it connected from.
+    pub address: String,
+    /// Its rendering threads.
+    pub threads: u32,
+    /// Tiles it returned that were accepted.
+    pub tiles_done: u64,
+    /// When it left.
+    pub left: Instant,
+    /// Whether it was lost: its connection ended while it held leases (killed, crashed, cut off), rather than
+    /// it leaving with nothing in hand.
+    pub lost: bool,
+}
+
 /// A joined worker.
 #[derive(Debug)]
 pub struct WorkerEntry {
     /// What the worker calls itself, for logs.
     pub name: String,
+    /// The address its connection came from, for the monitor.
+    pub address: String,
+    /// Rays it traced for the tiles it returned that were accepted, for the monitor's rate.
+    pub rays: u64,
+    /// The scenes (hash, the scene's name) of the latest jobs it was given tiles of, at most
+    /// [`MAX_SCENES_PER_WORKER`]: what it holds in its cache, as far as the coordinator can tell.
+    pub scenes: VecDeque<(SceneHash, String)>,
     /// Its rendering threads, for logs and for `farm jobs`.
     pub threads: u32,
     /// Its event stream: revocations and work notices go here.
@@ -74,11 +108,46 @@ pub struct WorkerRegistry {
     next_id: WorkerId,
     /// The key sessions are derived from: random, this process's alone.
     session_key: [u8; 32],
+    /// The latest workers that left, at most [`MAX_DEPARTED`], oldest first: the monitor shows them lost or gone.
+    departed: VecDeque<Departed>,
 }
 
 impl Default for WorkerRegistry {
     fn default() -> WorkerRegistry {
-        WorkerRegistry { workers: HashMap::new(), next_id: 0, session_key: session_key() }
+        WorkerRegistry { workers: HashMap::new(), next_id: 0, session_key: session_key(), departed: VecDeque::new() }
+    }
+}
+
+impl WorkerEntry {
+    /// A new connection's entry.
+    fn new(name: String, address: String, threads: u32, events: EventSender) -> WorkerEntry {
+        WorkerEntry {
+            name,
+            address,
+            rays: 0,
+            scenes: VecDeque::new(),
+            threads,
+            events,
+            last_seen: Instant::now(),
+            tiles_done: 0,
+            released: 0,
+            starved: true,
+        }
+    }
+
+    /// Notes that it was given tiles of a scene, keeping the latest [`MAX_SCENES_PER_WORKER`].
+    pub fn note_scene(&mut self, hash: &SceneHash, name: &str) {
+        if let Some(position) = self.scenes.iter().position(|(held, _)| held == hash) {
+            // Already listed: moved to the end, as the latest.
+            if let Some(entry) = self.scenes.remove(position) {
+                self.scenes.push_back(entry);
+            }
+            return;
+        }
+        if self.scenes.len() == MAX_SCENES_PER_WORKER {
+            self.scenes.pop_front();
+        }
+        self.scenes.push_back((*hash, name.to_owned()));
     }
 }
 
@@ -105,13 +174,10 @@ fn session_key() -> [u8; 32] {
 
 impl WorkerRegistry {
     /// Registers a worker and returns its id.
-    pub fn add(&mut self, name: String, threads: u32, events: EventSender) -> WorkerId {
+    pub fn add(&mut self, name: String, address: String, threads: u32, events: EventSender) -> WorkerId {
         self.next_id += 1;
         let id = self.next_id;
-        self.workers.insert(
-            id,
-            WorkerEntry { name, threads, events, last_seen: Instant::now(), tiles_done: 0, released: 0, starved: true },
-        );
+        self.workers.insert(id, WorkerEntry::new(name, address, threads, events));
         id
     }
 
@@ -128,12 +194,42 @@ impl WorkerRegistry {
 
     /// Registers a worker under the id of a session it presented (already checked), replacing the entry of its
     /// previous connection if the coordinator has not noticed that one break yet; returns that entry.
-    pub fn rejoin(&mut self, id: WorkerId, name: String, threads: u32, events: EventSender) -> Option<WorkerEntry> {
-        let (tiles_done, released) =
-            self.workers.get(&id).map_or((0, 0), |previous| (previous.tiles_done, previous.released));
-        let entry =
-            WorkerEntry { name, threads, events, last_seen: Instant::now(), tiles_done, released, starved: true };
+    pub fn rejoin(
+        &mut self,
+        id: WorkerId,
+        name: String,
+        address: String,
+        threads: u32,
+        events: EventSender,
+    ) -> Option<WorkerEntry> {
+        let mut entry = WorkerEntry::new(name, address, threads, events);
+        if let Some(previous) = self.workers.get(&id) {
+            (entry.tiles_done, entry.released, entry.rays) = (previous.tiles_done, previous.released, previous.rays);
+            entry.scenes = previous.scenes.clone();
+        }
         self.workers.insert(id, entry)
+    }
+
+    /// Remembers a worker that left (`lost`: with leases in hand), for the monitor; the oldest beyond
+    /// [`MAX_DEPARTED`] is forgotten.
+    pub fn depart(&mut self, id: WorkerId, entry: &WorkerEntry, lost: bool) {
+        if self.departed.len() == MAX_DEPARTED {
+            self.departed.pop_front();
+        }
+        self.departed.push_back(Departed {
+            id,
+            name: entry.name.clone(),
+            address: entry.address.clone(),
+            threads: entry.threads,
+            tiles_done: entry.tiles_done,
+            left: Instant::now(),
+            lost,
+        });
+    }
+
+    /// The latest workers that left, oldest first (one that rejoined since is not among them).
+    pub fn departed(&self) -> impl Iterator<Item = &Departed> {
+        self.departed.iter().filter(|departed| !self.workers.contains_key(&departed.id))
     }
 
     /// Whether the worker's current connection is the one whose events go to `events`.

@@ -1,12 +1,14 @@
-//! The `Farm` gRPC service for clients: submit, watch, fetch, list, cancel, delete.
+//! The `Farm` gRPC service for clients: submit, watch, fetch, list, cancel, delete, and the controls of a
+//! running job (priority, pause, resume).
 
 use std::sync::Arc;
 use std::time::Duration;
 
 use farm_proto::pb::farm_server::Farm as FarmApi;
 use farm_proto::pb::{
-    CancelRequest, CancelResponse, DeleteJobRequest, DeleteJobResponse, FetchRequest, JobState as WireState, JobStatus,
-    ListJobsRequest, ListJobsResponse, ResultChunk, SubmitRequest, SubmitResponse, WatchRequest,
+    CancelRequest, CancelResponse, DeleteJobRequest, DeleteJobResponse, FetchRequest, JobControlResponse,
+    JobState as WireState, JobStatus, ListJobsRequest, ListJobsResponse, PauseRequest, ResultChunk, ResumeRequest,
+    SetPriorityRequest, SubmitRequest, SubmitResponse, WatchRequest,
 };
 use farm_proto::CHUNK_BYTES;
 use prost::Message;
@@ -147,6 +149,27 @@ impl FarmApi for ClientService {
         self.farm.check_instance(request.job_id, request.coordinator_instance)?;
         let state = self.farm.delete(request.job_id).await?;
         Ok(Response::new(DeleteJobResponse { state: wire_state(state).into() }))
+    }
+
+    async fn set_priority(&self, request: Request<SetPriorityRequest>) -> Result<Response<JobControlResponse>, Status> {
+        let request = request.into_inner();
+        self.farm.check_instance(request.job_id, request.coordinator_instance)?;
+        let summary = self.farm.set_priority(request.job_id, request.priority)?;
+        Ok(Response::new(JobControlResponse { status: Some(job_status(summary)) }))
+    }
+
+    async fn pause(&self, request: Request<PauseRequest>) -> Result<Response<JobControlResponse>, Status> {
+        let request = request.into_inner();
+        self.farm.check_instance(request.job_id, request.coordinator_instance)?;
+        let summary = self.farm.set_paused(request.job_id, true)?;
+        Ok(Response::new(JobControlResponse { status: Some(job_status(summary)) }))
+    }
+
+    async fn resume(&self, request: Request<ResumeRequest>) -> Result<Response<JobControlResponse>, Status> {
+        let request = request.into_inner();
+        self.farm.check_instance(request.job_id, request.coordinator_instance)?;
+        let summary = self.farm.set_paused(request.job_id, false)?;
+        Ok(Response::new(JobControlResponse { status: Some(job_status(summary)) }))
     }
 }
 

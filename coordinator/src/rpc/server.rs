@@ -31,6 +31,8 @@ pub struct ServeOptions {
     pub tls: Option<Identity>,
     /// Where to serve the Prometheus metrics, if anywhere.
     pub metrics: Option<TcpListener>,
+    /// Where to serve the web monitor (`--web-listen`), if anywhere.
+    pub web: Option<crate::web::WebOptions>,
     /// Called once the store is open, the stored jobs resumed and TLS set up, just before serving: what
     /// `farm-coordinator` prints as "listening" is said only then, so a start-up that fails never claims it.
     pub on_ready: Option<Box<dyn FnOnce() + Send>>,
@@ -43,6 +45,7 @@ impl std::fmt::Debug for ServeOptions {
             .field("token", &self.token)
             .field("tls", &self.tls.is_some())
             .field("metrics", &self.metrics)
+            .field("web", &self.web)
             .finish_non_exhaustive()
     }
 }
@@ -59,6 +62,9 @@ pub enum ServerError {
     /// The job store (`--data-dir`) could not be opened or read.
     #[error("{0}")]
     Store(#[from] crate::store::StoreError),
+    /// The web monitor could not be set up (its TLS).
+    #[error("{0}")]
+    Web(#[from] crate::web::WebError),
     /// The TLS certificate and key do not make a TLS configuration (swapped, mismatched, not PEM).
     #[error(
         "the TLS certificate (--tls-cert) and key (--tls-key) cannot be used: {0}; --tls-cert must name the \
@@ -125,6 +131,14 @@ async fn serve(
     let message_bytes = farm.config.limits.max_message_bytes;
     let sweep = tokio::spawn(sweep_leases(Arc::clone(&farm)));
     let metrics = options.metrics.map(|listener| tokio::spawn(crate::metrics::serve(Arc::clone(&farm), listener)));
+    let web = match options.web {
+        Some(web) => {
+            let tls = web.tls.as_ref().map(|(cert, key)| crate::web::tls_acceptor(cert, key)).transpose()?;
+            let (farm, token) = (Arc::clone(&farm), options.token.clone());
+            Some(tokio::spawn(async move { crate::web::serve(farm, web.listener, tls, token.as_ref()).await }))
+        }
+        None => None,
+    };
     // Small unary calls must not wait for Nagle's algorithm; TCP keepalive is the backstop for a peer whose
     // host vanished while HTTP/2 was idle.
     let incoming = TcpIncoming::from(listener).with_nodelay(Some(true)).with_keepalive(Some(TCP_KEEPALIVE));
@@ -187,6 +201,9 @@ async fn serve(
     sweep.abort();
     if let Some(metrics) = metrics {
         metrics.abort();
+    }
+    if let Some(web) = web {
+        web.abort();
     }
     Ok(served?)
 }

@@ -175,5 +175,6 @@ fn order(spec: &JobSpec) -> Result<JobOrder, FarmError> {
         overrides: RenderOverrides { width: spec.width, height: spec.height, spp: spec.spp, max_depth: spec.max_depth },
         tile_size: (spec.tile_size != 0).then_some(spec.tile_size),
         format,
+        submitter: spec.submitter.clone(),
     })
 }

@@ -52,6 +52,8 @@ pub fn job_status(job: JobSummary) -> JobStatus {
         format: to_wire(job.format),
         result_bytes: job.result_bytes,
         render_s: job.render_s,
+        submitter: job.submitter,
+        paused: job.paused,
     }
 }
 

@@ -44,6 +44,8 @@ impl Worker for WorkerService {
     type FetchSceneStream = ReceiverStream<Result<SceneChunk, Status>>;
 
     async fn join(&self, request: Request<JoinRequest>) -> Result<Response<Self::JoinStream>, Status> {
+        // Where the worker connects from, for the monitor ("" when the transport does not say).
+        let address = request.remote_addr().map(|address| address.to_string()).unwrap_or_default();
         let join = request.into_inner();
         if let Some(reason) = join_refusal(&join.renderer_version, join.blob_format) {
             tracing::warn!(worker = %join.name, %reason, "worker refused");
@@ -53,10 +55,11 @@ impl Worker for WorkerService {
         let resumed = (join.resume_worker_id != 0)
             .then(|| {
                 let (name, threads) = (join.name.clone(), join.threads);
-                self.farm.rejoin(join.resume_worker_id, &join.resume_session, name, threads, events.clone())
+                let address = address.clone();
+                self.farm.rejoin(join.resume_worker_id, &join.resume_session, name, address, threads, events.clone())
             })
             .flatten();
-        let id = resumed.unwrap_or_else(|| self.farm.join(join.name, join.threads, events.clone()));
+        let id = resumed.unwrap_or_else(|| self.farm.join(join.name, address, join.threads, events.clone()));
         let config = &self.farm.config;
         let welcome = Welcome {
             worker_id: id,

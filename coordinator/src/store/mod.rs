@@ -95,6 +95,10 @@ pub struct JobRecord {
     pub state: JobState,
     /// Why it failed.
     pub error: Option<String>,
+    /// Who submitted it, as the client declared it (empty: unknown, a job stored before this was recorded).
+    pub submitter: String,
+    /// Whether it is paused (`farm pause`): kept, so a restart does not set a job going that someone held back.
+    pub paused: bool,
 }
 
 /// One finished tile, as stored.
@@ -154,6 +158,15 @@ pub enum Change {
         job: JobId,
         /// The encoded file.
         file: Bytes,
+    },
+    /// An unfinished job's priority or pause changed (`farm priority`, `farm pause`, `farm resume`).
+    Control {
+        /// The job.
+        job: JobId,
+        /// Its priority now.
+        priority: i32,
+        /// Whether it is paused now.
+        paused: bool,
     },
     /// A finished job forgotten (`farm delete`, `--keep-jobs`): its row, tiles and image file, and its bundle
     /// once no other job was submitted with it.

@@ -24,8 +24,12 @@ use crate::ids::{BundleHash, InstanceId, JobId, JobState};
 pub const DATABASE_FILE: &str = "farm.sqlite";
 /// The layout version, in `PRAGMA user_version`: a database of another layout is refused, not misread.
 /// Version 2 records each job's renderer version; a version 1 database is migrated (its jobs get an empty
-/// renderer, "before versions were recorded").
-const SCHEMA_VERSION: i64 = 2;
+/// renderer, "before versions were recorded"). Version 3 records who submitted each job and whether it is paused
+/// (the web monitor's and `farm pause`'s); older databases are migrated (their jobs have no submitter, and run).
+const SCHEMA_VERSION: i64 = 3;
+/// What version 3 added to version 2, run by a migration from either older layout.
+const ADD_VERSION_3: &str = "ALTER TABLE jobs ADD COLUMN submitter TEXT NOT NULL DEFAULT ''; \
+                             ALTER TABLE jobs ADD COLUMN paused INTEGER NOT NULL DEFAULT 0;";
 /// How long a statement waits for a lock another connection holds.
 const BUSY_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(5);
 /// The largest piece of a bundle file in one row.
@@ -39,7 +43,7 @@ CREATE TABLE IF NOT EXISTS bundle_files (
 CREATE TABLE IF NOT EXISTS jobs (
     id INTEGER PRIMARY KEY, label TEXT NOT NULL, priority INTEGER NOT NULL, settings BLOB NOT NULL,
     tile_size INTEGER NOT NULL, format INTEGER NOT NULL, bundle BLOB NOT NULL, state TEXT NOT NULL, error TEXT,
-    renderer TEXT NOT NULL DEFAULT '');
+    renderer TEXT NOT NULL DEFAULT '', submitter TEXT NOT NULL DEFAULT '', paused INTEGER NOT NULL DEFAULT 0);
 CREATE TABLE IF NOT EXISTS tiles (
     job INTEGER NOT NULL, tile INTEGER NOT NULL, rays INTEGER NOT NULL, samples BLOB NOT NULL,
     PRIMARY KEY (job, tile));
@@ -95,9 +99,14 @@ impl SqliteStore {
             1 => {
                 writer
                     .execute_batch(&format!(
-                        "BEGIN; ALTER TABLE jobs ADD COLUMN renderer TEXT NOT NULL DEFAULT ''; \
+                        "BEGIN; ALTER TABLE jobs ADD COLUMN renderer TEXT NOT NULL DEFAULT ''; {ADD_VERSION_3} \
                          PRAGMA user_version = {SCHEMA_VERSION}; COMMIT;"
                     ))
+                    .map_err(open_error)?;
+            }
+            2 => {
+                writer
+                    .execute_batch(&format!("BEGIN; {ADD_VERSION_3} PRAGMA user_version = {SCHEMA_VERSION}; COMMIT;"))
                     .map_err(open_error)?;
             }
             SCHEMA_VERSION => {}
@@ -158,7 +167,8 @@ impl SqliteStore {
                     transaction
                         .prepare_cached(
                             "INSERT OR REPLACE INTO jobs (id, label, priority, settings, tile_size, format, bundle, \
-                             state, error, renderer) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)",
+                             state, error, renderer, submitter, paused) \
+                             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12)",
                         )?
                         .execute(params![
                             job.id as i64,
@@ -171,6 +181,8 @@ impl SqliteStore {
                             state_name(job.state),
                             job.error,
                             job.renderer,
+                            job.submitter,
+                            job.paused,
                         ])?;
                     if matches!(change, Change::Restart(_)) {
                         transaction.prepare_cached("DELETE FROM tiles WHERE job = ?1")?.execute([job.id as i64])?;
@@ -190,6 +202,11 @@ impl SqliteStore {
                     if state.is_finished() {
                         transaction.prepare_cached("DELETE FROM tiles WHERE job = ?1")?.execute([*job as i64])?;
                     }
+                }
+                Change::Control { job, priority, paused } => {
+                    transaction
+                        .prepare_cached("UPDATE jobs SET priority = ?2, paused = ?3 WHERE id = ?1")?
+                        .execute(params![*job as i64, priority, paused])?;
                 }
                 Change::Delete { job } => delete_job(&transaction, *job)?,
                 Change::Result { job, file } => {
@@ -256,14 +273,14 @@ impl JobStore for SqliteStore {
     fn jobs(&self) -> Result<Vec<StoredJob>, StoreError> {
         let connection = Self::locked(&self.reader);
         let mut select = connection.prepare(
-            "SELECT id, label, priority, settings, tile_size, format, bundle, state, error, renderer FROM jobs \
-             ORDER BY id",
+            "SELECT id, label, priority, settings, tile_size, format, bundle, state, error, renderer, submitter, \
+             paused FROM jobs ORDER BY id",
         )?;
         let mut rows = select.query([])?;
         let mut jobs = Vec::new();
         while let Some(row) = rows.next()? {
             // Each column as whatever it holds: a bad value fails its job, not the store.
-            let columns: Vec<Value> = (0..10).map(|column| row.get(column)).collect::<Result<_, _>>()?;
+            let columns: Vec<Value> = (0..12).map(|column| row.get(column)).collect::<Result<_, _>>()?;
             match job_record(&columns) {
                 Ok(record) => jobs.push(StoredJob { record, tiles: Vec::new() }),
                 Err(reason) => tracing::error!(row = ?columns.first(), %reason, "a stored job row is skipped"),
@@ -410,8 +427,16 @@ fn job_record(columns: &[Value]) -> Result<JobRecord, String> {
         wrong(9, "renderer", "text");
         String::new()
     });
+    let submitter = text(10).unwrap_or_else(|| {
+        wrong(10, "submitter", "text");
+        String::new()
+    });
+    // Anything but 0 pauses: a damaged flag holds the job back rather than running it unasked.
+    let paused = integer(11) != Some(0);
     let record = JobRecord {
         id,
+        submitter,
+        paused,
         label,
         priority,
         settings: Bytes::from(settings),
@@ -493,6 +518,8 @@ mod tests {
         let hash = [7; 32];
         let record = |id, state| JobRecord {
             id,
+            submitter: format!("user{id}@host"),
+            paused: id == 2,
             label: format!("job {id}"),
             priority: -1,
             settings: Bytes::from_static(b"settings"),
@@ -516,6 +543,7 @@ mod tests {
                 Change::Tile { job: 1, tile: tile(5) },
                 Change::Tile { job: 2, tile: tile(0) },
                 Change::Result { job: 2, file: Bytes::from_static(b"PNG") },
+                Change::Control { job: 1, priority: 7, paused: true },
             ];
             store.apply(&changes.iter().collect::<Vec<_>>()).unwrap_or_else(|error| panic!("{error}"));
         }
@@ -530,6 +558,9 @@ mod tests {
         assert_eq!(tiles, [3, 5], "a second copy of tile 3 is ignored");
         assert_eq!(jobs[1].record.state, JobState::Done);
         assert!(jobs[1].tiles.is_empty(), "a done job's tiles are replaced by its file");
+        let controls: Vec<(&str, i32, bool)> =
+            jobs.iter().map(|job| (job.record.submitter.as_str(), job.record.priority, job.record.paused)).collect();
+        assert_eq!(controls, [("user1@host", 7, true), ("user2@host", -1, true)], "submitters and controls are kept");
         assert_eq!(store.result(2).ok().flatten().as_deref(), Some(&b"PNG"[..]));
         assert_eq!(store.tile(1, 5).ok().flatten(), Some(vec![5; 6]));
         assert_eq!(store.tile(2, 0).ok().flatten(), None);
@@ -547,6 +578,8 @@ mod tests {
         let bundle = Arc::new(SceneBundle::from_memory("scene.toml", files).unwrap_or_else(|error| panic!("{error}")));
         let record = |id| JobRecord {
             id,
+            submitter: String::new(),
+            paused: false,
             label: format!("job {id}"),
             priority: 0,
             settings: Bytes::from_static(b"settings"),
@@ -616,6 +649,38 @@ mod tests {
         let store = SqliteStore::open(&dir).unwrap_or_else(|error| panic!("{error}"));
         let jobs = store.jobs().unwrap_or_else(|error| panic!("{error}"));
         assert_eq!((jobs.len(), jobs[0].record.renderer.as_str()), (1, ""), "stored before renderers were recorded");
+        drop(store);
+        assert!(SqliteStore::open(&dir).is_ok(), "and opens again at the new layout");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_store_of_layout_2_is_migrated_and_its_jobs_have_no_submitter_and_run() {
+        let dir = temp_dir("migrate-2");
+        std::fs::create_dir_all(&dir).unwrap_or_else(|error| panic!("{error}"));
+        {
+            let old =
+                rusqlite::Connection::open(dir.join(super::DATABASE_FILE)).unwrap_or_else(|error| panic!("{error}"));
+            old.execute_batch(
+                "CREATE TABLE jobs (id INTEGER PRIMARY KEY, label TEXT NOT NULL, priority INTEGER NOT NULL, \
+                 settings BLOB NOT NULL, tile_size INTEGER NOT NULL, format INTEGER NOT NULL, bundle BLOB NOT NULL, \
+                 state TEXT NOT NULL, error TEXT, renderer TEXT NOT NULL DEFAULT ''); \
+                 CREATE TABLE tiles (job INTEGER NOT NULL, tile INTEGER NOT NULL, rays INTEGER NOT NULL, \
+                 samples BLOB NOT NULL, PRIMARY KEY (job, tile)); \
+                 INSERT INTO jobs VALUES (1, 'old', 3, x'00', 16, 0, zeroblob(32), 'running', NULL, 'r1'); \
+                 PRAGMA user_version = 2;",
+            )
+            .unwrap_or_else(|error| panic!("{error}"));
+        }
+        let store = SqliteStore::open(&dir).unwrap_or_else(|error| panic!("{error}"));
+        let jobs = store.jobs().unwrap_or_else(|error| panic!("{error}"));
+        let record = &jobs[0].record;
+        assert_eq!(
+            (jobs.len(), record.label.as_str(), record.priority, record.renderer.as_str()),
+            (1, "old", 3, "r1"),
+            "the old job is read as it was"
+        );
+        assert_eq!((record.submitter.as_str(), record.paused), ("", false), "stored before submitters and pauses");
         drop(store);
         assert!(SqliteStore::open(&dir).is_ok(), "and opens again at the new layout");
         let _ = std::fs::remove_dir_all(&dir);
