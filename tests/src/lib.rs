@@ -13,6 +13,7 @@
 //! - [`scenes`]: the scenes the tests render, and `farm render`'s images of them to compare against.
 //! - [`temp`]: temporary directories.
 //! - [`tls`]: a CA and a coordinator certificate made for a test.
+//! - [`web`]: the web monitor's API and event stream over plain HTTP.
 
 pub mod bins;
 pub mod farm;
@@ -23,6 +24,7 @@ pub mod rpc;
 pub mod scenes;
 pub mod temp;
 pub mod tls;
+pub mod web;
 
 use std::path::PathBuf;
 

@@ -91,7 +91,7 @@ pub fn router(state: WebState) -> Router {
         .route("/workers", get(workers))
         .route("/events", get(events::stream))
         .fallback(|| async { error(StatusCode::NOT_FOUND, "no such API call".into()) })
-        .route_layer(axum::middleware::from_fn_with_state(state.clone(), authorize))
+        .layer(axum::middleware::from_fn_with_state(state.clone(), authorize))
         .with_state(state.clone());
     Router::new()
         .route("/", get(|| async { page(INDEX_HTML, "text/html; charset=utf-8") }))
