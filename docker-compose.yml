@@ -8,6 +8,8 @@
 #   FARM_TOKEN             the shared token. The default below is for a farm on your own machine only: anyone
 #                          who knows it can use the farm, so set your own before the port is reachable by others.
 #   FARM_PORT              the host port the coordinator is published on, on 127.0.0.1 only (default 50051).
+#   FARM_WEB_PORT          the host port of the web monitor, on 127.0.0.1 only (default 8080): open
+#                          http://127.0.0.1:8080/ and give it FARM_TOKEN.
 #   FARM_LEASE_TIMEOUT_MS  how long a silent worker keeps its tiles (default 10000; the compose test uses less).
 
 x-worker: &worker
@@ -35,13 +37,17 @@ x-worker: &worker
 services:
   coordinator:
     image: tilefarm/coordinator:latest
-    command: ["--listen", "0.0.0.0:50051", "--lease-timeout-ms", "${FARM_LEASE_TIMEOUT_MS:-10000}"]
+    # The web monitor listens on every interface inside the container, and is published on the host's loopback
+    # only (below); its API needs the token, as the gRPC port does.
+    command: ["--listen", "0.0.0.0:50051", "--web-listen", "0.0.0.0:8080",
+              "--lease-timeout-ms", "${FARM_LEASE_TIMEOUT_MS:-10000}"]
     environment:
       FARM_TOKEN: ${FARM_TOKEN:-local-dev-token}
       # The volume below: jobs, scenes and finished tiles survive a restart (the coordinator's --data-dir).
       FARM_DATA_DIR: /data
     ports:
       - "127.0.0.1:${FARM_PORT:-50051}:50051"
+      - "127.0.0.1:${FARM_WEB_PORT:-8080}:8080"
     volumes:
       - coordinator-data:/data
     networks: [farm]
