@@ -20,11 +20,13 @@ def ray_file(name, kind):
     return path, cmd
 
 
-def farm_trace(name, rays, tag, *flags):
+def farm_trace(name, rays, tag, *flags, simd=None):
+    """`farm trace-rays` on one thread; `simd` forces the traversal's SIMD path (`TILEFARM_SIMD`)."""
     os.makedirs(HITS, exist_ok=True)
     hits = os.path.join(HITS, f"{os.path.basename(rays)}.{tag}.hits")
     cmd = [FARM, "trace-rays", model(name), rays, hits, "--threads", "1", *flags]
-    return run_json(cmd), hits, cmd
+    env = dict(os.environ, TILEFARM_SIMD=simd) if simd else None
+    return run_json(cmd, env), hits, cmd
 
 
 def embree_trace(name, rays, robust):
@@ -41,14 +43,18 @@ def triangle_tests():
     """Table 1: Glassner against watertight, and Embree's two modes when the peer's venv has it."""
     embree = embree_available()
     t = Table("triangle_tests", "1. Triangle tests: speed on primary and random rays, cracks on watertight rays",
-              ["measured", "model", "rays", "watertight (default)", "Glassner (seed's)", "Embree 4 fast",
+              ["measured", "model", "rays", "watertight (default)", "watertight, baseline SIMD path",
+               "Glassner (seed's)", "Embree 4 fast",
                "Embree 4 robust", "watertight / Embree fast", "agreement with Embree fast", "command (watertight; "
                "`--test glassner` for Glassner; `$K trace ... [--robust]` for Embree)"])
     t.intro = ["One thread each, robust traversal, default octree (threshold 8, depth 10). Rays from `raykit.py "
                "make-rays`: primary 1024 x 1024 from a camera on +z, random 10^6 (origins in the bounds grown by 20% "
                "of the diagonal, uniform directions), watertight 10^6 from inside the closed mesh aimed exactly at "
                "edges and vertices (a miss is a crack). Mrays/s is tracing alone (`trace_s`; no loading or build)."
-               " Agreement is `raykit.py compare` of the default against Embree's fast mode."]
+               " Agreement is `raykit.py compare` of the default against Embree's fast mode. The default runs the "
+               "octree's 8-wide box test on the best SIMD path of this CPU (the `simd` field of trace-rays' report); "
+               "the baseline column forces the compiler's baseline (`TILEFARM_SIMD=baseline`), whose hits must be "
+               "the same bits (\"same hits\" in the notes)."]
     if not embree:
         t.notes.append("Embree columns skipped: the peer's venv is missing (`python3 -m venv .peers && "
                        ".peers/bin/pip install embreex numpy matplotlib`).")
@@ -57,8 +63,12 @@ def triangle_tests():
         for kind in ["primary", "random"]:
             rays, _ = ray_file(name, kind)
             wt, wt_hits, cmd = farm_trace(name, rays, "watertight")
+            base, base_hits, _ = farm_trace(name, rays, "watertight-baseline", simd="baseline")
             gl, _, _ = farm_trace(name, rays, "glassner", "--test", "glassner")
+            with open(wt_hits, "rb") as a, open(base_hits, "rb") as b:
+                same = a.read() == b.read()
             row = {"model": name, "kind": kind, "rays": wt["rays"], "watertight": wt["mrays_per_s"],
+                   "simd": wt["simd"], "baseline": base["mrays_per_s"], "same_hits_on_baseline": same,
                    "glassner": gl["mrays_per_s"]}
             cells = ["-", "-", "-", "-"]
             if embree:
@@ -70,8 +80,9 @@ def triangle_tests():
                 cells = [f"{fast['mrays_per_s']:.2f}", f"{robust['mrays_per_s']:.2f}",
                          f"{wt['mrays_per_s'] / fast['mrays_per_s']:.2f}x", f"{agree['agree_frac']:.6f}"]
             data.append(row)
-            t.row("Mrays/s", name, f"{kind} {wt['rays']}", f"{wt['mrays_per_s']:.2f}", f"{gl['mrays_per_s']:.2f}",
-                  cells[0], cells[1], cells[2], cells[3], code(cmd))
+            t.row("Mrays/s", name, f"{kind} {wt['rays']}", f"{wt['mrays_per_s']:.2f} ({wt['simd']})",
+                  f"{base['mrays_per_s']:.2f}", f"{gl['mrays_per_s']:.2f}", cells[0], cells[1], cells[2], cells[3],
+                  code(cmd))
     for name in ["nefertiti", "fandisk", "spot", "cow"]:
         rays, _ = ray_file(name, "watertight")
         _, wt_hits, cmd = farm_trace(name, rays, "watertight")
@@ -87,12 +98,17 @@ def triangle_tests():
             row.update(embree_robust_cracks=theirs["cracks_a"], embree_fast_cracks=theirs["cracks_b"])
             cells = [str(theirs["cracks_b"]), str(theirs["cracks_a"])]
         data.append(row)
-        t.row("misses per 10^6", name, f"watertight {ours['rays']}", ours["cracks_a"], ours["cracks_b"], cells[0],
-              cells[1], "", "", code(cmd))
+        t.row("misses per 10^6", name, f"watertight {ours['rays']}", ours["cracks_a"], "", ours["cracks_b"],
+              cells[0], cells[1], "", "", code(cmd))
     speed = [r for r in data if "glassner" in r]
     ratios = [r["watertight"] / r["glassner"] for r in speed]
     cracks = [r for r in data if "watertight_cracks" in r]
     median = sorted(ratios)[len(ratios) // 2]
+    paths = [r["watertight"] / r["baseline"] for r in speed]
+    t.notes.append(f"The {speed[0]['simd']} path ran at {min(paths):.2f}x to {max(paths):.2f}x the baseline path's "
+                   "speed; the hits were " + ("the same bytes on every set." if all(r["same_hits_on_baseline"]
+                                                                                     for r in speed)
+                                              else "**not the same bytes on every set**."))
     t.notes.append(f"The watertight test ran at {min(ratios):.2f}x to {max(ratios):.2f}x the Glassner test's speed "
                    f"on these sets in this run, and had {sum(r['watertight_cracks'] for r in cracks)} cracks in all "
                    f"where Glassner had {sum(r['glassner_cracks'] for r in cracks):,}. Under a load average near "
