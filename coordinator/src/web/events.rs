@@ -77,11 +77,11 @@ pub async fn stream(State(state): State<WebState>, RawQuery(raw): RawQuery) -> R
                 () = tokio::time::sleep(wait) => None,
                 () = sender.closed() => return,
             };
-            let mut tiles = Vec::new();
+            let mut tiles = TileList::default();
             let mut lagged = false;
-            let mut note = |received: Result<FarmEvent, RecvError>, tiles: &mut Vec<serde_json::Value>| match received {
+            let mut note = |received: Result<FarmEvent, RecvError>, tiles: &mut TileList| match received {
                 Ok(FarmEvent::Tile { job: of, tile, worker, unix_ms, .. }) if Some(of) == job => {
-                    tiles.push(json!([tile, worker, unix_ms]));
+                    tiles.push(tile, worker, unix_ms);
                 }
                 Ok(FarmEvent::Tile { .. }) => {}
                 Ok(FarmEvent::Changed) => changed_pending = true,
@@ -92,7 +92,7 @@ pub async fn stream(State(state): State<WebState>, RawQuery(raw): RawQuery) -> R
             if let Some(received) = first {
                 note(received, &mut tiles);
                 // Whatever else is waiting goes in the same message: a busy farm batches itself.
-                while tiles.len() < MAX_TILES_PER_MESSAGE {
+                while tiles.count < MAX_TILES_PER_MESSAGE {
                     match events.try_recv() {
                         Ok(event) => note(Ok(event), &mut tiles),
                         Err(tokio::sync::broadcast::error::TryRecvError::Lagged(skipped)) => {
@@ -106,8 +106,8 @@ pub async fn stream(State(state): State<WebState>, RawQuery(raw): RawQuery) -> R
             if lagged {
                 messages.push(Event::default().event("lagged").data("{}"));
             }
-            if !tiles.is_empty() {
-                messages.push(Event::default().event("tiles").data(json!({ "job": job, "tiles": tiles }).to_string()));
+            if tiles.count > 0 {
+                messages.push(Event::default().event("tiles").data(tiles.message(job)));
             }
             let now = tokio::time::Instant::now();
             if changed_pending && now.saturating_duration_since(last_changed) >= CHANGED_INTERVAL {
@@ -126,4 +126,107 @@ pub async fn stream(State(state): State<WebState>, RawQuery(raw): RawQuery) -> R
         }
     });
     Sse::new(ReceiverStream::new(receiver)).into_response()
+}
+
+/// The tiles of one `tiles` message, written as JSON as they are taken off the channel. Every stream writes
+/// every tile of its job, so this is the monitor's cost per tile: a `serde_json::Value` per tile (an array of
+/// three numbers, allocated, serialised, freed) took 10% of a busy coordinator's CPU with 10 streams open, and
+/// `write!` with the `f64`'s shortest form still 8% (`perf record` under `farm_capacity --web-clients 10`), so
+/// the digits are written by hand and `unix_ms` with three decimals (microseconds, finer than any latency the
+/// page or the benchmark reads from it).
+#[derive(Default)]
+struct TileList {
+    /// `[tile,worker,unix_ms],...`, without the brackets around the list: ASCII, bytes so that each is a
+    /// plain push.
+    json: Vec<u8>,
+    /// The tiles in it.
+    count: usize,
+}
+
+impl TileList {
+    /// Adds a tile.
+    fn push(&mut self, tile: u32, worker: u64, unix_ms: f64) {
+        if self.count > 0 {
+            self.json.push(b',');
+        }
+        self.json.push(b'[');
+        push_decimal(&mut self.json, u64::from(tile));
+        self.json.push(b',');
+        push_decimal(&mut self.json, worker);
+        self.json.push(b',');
+        // Whole microseconds. A clock before 1970 (or a NaN, which `SystemTime` never gives) is written as 0
+        // rather than as something that is not a JSON number; the cast saturates, so nothing overflows.
+        let micros = if unix_ms > 0.0 { (unix_ms * 1e3).round() as u64 } else { 0 };
+        push_decimal(&mut self.json, micros / 1000);
+        let fraction = micros % 1000;
+        self.json.extend_from_slice(&[
+            b'.',
+            b'0' + (fraction / 100) as u8,
+            b'0' + (fraction / 10 % 10) as u8,
+            b'0' + (fraction % 10) as u8,
+            b']',
+        ]);
+        self.count += 1;
+    }
+
+    /// The message's data: `{"job":ID,"tiles":[...]}`: the numbers `serde_json` wrote before, `unix_ms` to the
+    /// microsecond.
+    fn message(&self, job: Option<u64>) -> String {
+        let job = job.map_or_else(|| "null".to_owned(), |job| job.to_string());
+        // Only ASCII digits and punctuation were pushed: the lossy conversion never replaces anything.
+        format!("{{\"job\":{job},\"tiles\":[{}]}}", String::from_utf8_lossy(&self.json))
+    }
+}
+
+/// Appends `value` in decimal, without `fmt`'s machinery.
+fn push_decimal(out: &mut Vec<u8>, mut value: u64) {
+    let mut digits = [0u8; 20];
+    let mut start = digits.len();
+    loop {
+        start -= 1;
+        digits[start] = b'0' + (value % 10) as u8;
+        value /= 10;
+        if value == 0 {
+            break;
+        }
+    }
+    out.extend_from_slice(&digits[start..]);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::TileList;
+
+    #[test]
+    fn a_tile_list_is_the_json_serde_json_would_parse_back() {
+        let mut tiles = TileList::default();
+        tiles.push(7, 3, 1_734_400_000_123.25);
+        tiles.push(u32::MAX, u64::MAX, f64::NAN);
+        tiles.push(0, 1, 0.0015);
+        tiles.push(10, 0, -5.0);
+        assert_eq!(
+            tiles.message(Some(12)),
+            "{\"job\":12,\"tiles\":[[7,3,1734400000123.250],[4294967295,18446744073709551615,0.000],[0,1,0.002],\
+             [10,0,0.000]]}"
+        );
+        let parsed: serde_json::Value =
+            serde_json::from_str(&tiles.message(Some(12))).unwrap_or_else(|error| panic!("{error}"));
+        assert_eq!(parsed["job"], 12);
+        let read: Vec<(Option<u64>, Option<u64>, Option<f64>)> = parsed["tiles"]
+            .as_array()
+            .map(|tiles| tiles.iter().map(|tile| (tile[0].as_u64(), tile[1].as_u64(), tile[2].as_f64())).collect())
+            .unwrap_or_default();
+        assert_eq!(
+            read,
+            [
+                (Some(7), Some(3), Some(1_734_400_000_123.25)),
+                (Some(u64::from(u32::MAX)), Some(u64::MAX), Some(0.0)),
+                (Some(0), Some(1), Some(0.002)),
+                (Some(10), Some(0), Some(0.0)),
+            ]
+        );
+        let empty: serde_json::Value =
+            serde_json::from_str(&TileList::default().message(None)).unwrap_or_else(|error| panic!("{error}"));
+        assert_eq!(empty, serde_json::json!({ "job": null, "tiles": [] }));
+    }
 }
