@@ -18,7 +18,8 @@
 //! - [`geometry`]: rays, boxes, the two ray-triangle tests (the seed's Glassner/Badouel projection test and
 //!   the watertight Woop-Benthin-Wald test) with their error margins, the exact triangle-box overlap test the
 //!   octree builds with, and hit points with their error bounds and the offsets of the rays leaving them.
-//! - [`octree`]: the seed's octree: build, the robust front-to-back traversal, and the seed's stepping
+//! - [`octree`]: the seed's octree: build, its packing into 64-byte nodes with each child's tight box, the
+//!   robust traversal (8 child boxes tested at once, on the SIMD path the CPU has), and the seed's stepping
 //!   traversal kept for comparison.
 //! - [`shading`]: the Whitted shading model: normals, reflection and refraction directions, Fresnel, and the
 //!   recursive shader.
