@@ -383,8 +383,8 @@ fn children_hit<const PARALLEL: bool>(
 
 /// [`children_hit`] for rays without an infinite `1 / d`, in AVX2 instructions: the same operations in the same
 /// order on each lane (`max_ps(a, b)` is `if a > b { a } else { b }`, `min_ps` likewise, so even the zeros'
-/// signs agree), hence the same bits as the portable code. Only called where AVX2 is enabled.
-#[cfg(target_arch = "x86_64")]
+/// signs agree), hence the same bits as the portable code. Only called where AVX2 is enabled; off x86-64 (which
+/// has no AVX2 path) it is the portable code.
 #[inline(always)]
 fn children_hit_avx2(
     node: &InnerNode,
@@ -394,10 +394,13 @@ fn children_hit_avx2(
     beyond: f32,
     out: &mut ChildBoxes,
 ) -> u32 {
-    use std::arch::x86_64::*;
+    #[cfg(not(target_arch = "x86_64"))]
+    return children_hit::<false>(node, frame_lo, frame_hi, ray, beyond, out);
+    #[cfg(target_arch = "x86_64")]
     // Safety: only reached from `traverse_avx2`, which runs where the CPU has AVX2; every load and store is of
     // an array of exactly the width it moves (8 bytes of planes, 8 floats).
     unsafe {
+        use std::arch::x86_64::*;
         let planes = node.planes();
         let mut enter = _mm256_set1_ps(f32::NEG_INFINITY);
         let mut exit = _mm256_set1_ps(ray.t_max);
@@ -429,20 +432,6 @@ fn children_hit_avx2(
         let hits = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(first, last)) as u32;
         hits & u32::from(node.occupied())
     }
-}
-
-/// Never called off x86-64 (there is no AVX2 path there); present so the traversal reads the same everywhere.
-#[cfg(not(target_arch = "x86_64"))]
-#[inline(always)]
-fn children_hit_avx2(
-    node: &InnerNode,
-    frame_lo: Vec3A,
-    frame_hi: Vec3A,
-    ray: &SlabRay,
-    beyond: f32,
-    out: &mut ChildBoxes,
-) -> u32 {
-    children_hit::<false>(node, frame_lo, frame_hi, ray, beyond, out)
 }
 
 /// `mask` with bit `k` moved to bit `k ^ octant`: the children in the order this ray meets them.
