@@ -628,24 +628,31 @@ mod tests {
         let _ = std::fs::remove_dir_all(&other);
     }
 
+    /// A store directory `name` whose database has an earlier layout: the jobs table's columns end with
+    /// `last_columns`, and `rows` fills it and sets the layout's version.
+    fn old_store(name: &str, last_columns: &str, rows: &str) -> std::path::PathBuf {
+        let dir = temp_dir(name);
+        std::fs::create_dir_all(&dir).unwrap_or_else(|error| panic!("{error}"));
+        let old = rusqlite::Connection::open(dir.join(super::DATABASE_FILE)).unwrap_or_else(|error| panic!("{error}"));
+        old.execute_batch(&format!(
+            "CREATE TABLE jobs (id INTEGER PRIMARY KEY, label TEXT NOT NULL, priority INTEGER NOT NULL, \
+             settings BLOB NOT NULL, tile_size INTEGER NOT NULL, format INTEGER NOT NULL, bundle BLOB NOT NULL, \
+             {last_columns}); \
+             CREATE TABLE tiles (job INTEGER NOT NULL, tile INTEGER NOT NULL, rays INTEGER NOT NULL, \
+             samples BLOB NOT NULL, PRIMARY KEY (job, tile)); {rows}"
+        ))
+        .unwrap_or_else(|error| panic!("{error}"));
+        dir
+    }
+
     #[test]
     fn a_store_of_the_previous_layout_is_migrated_and_its_jobs_have_no_renderer() {
-        let dir = temp_dir("migrate");
-        std::fs::create_dir_all(&dir).unwrap_or_else(|error| panic!("{error}"));
-        {
-            let old =
-                rusqlite::Connection::open(dir.join(super::DATABASE_FILE)).unwrap_or_else(|error| panic!("{error}"));
-            old.execute_batch(
-                "CREATE TABLE jobs (id INTEGER PRIMARY KEY, label TEXT NOT NULL, priority INTEGER NOT NULL, \
-                 settings BLOB NOT NULL, tile_size INTEGER NOT NULL, format INTEGER NOT NULL, bundle BLOB NOT NULL, \
-                 state TEXT NOT NULL, error TEXT); \
-                 CREATE TABLE tiles (job INTEGER NOT NULL, tile INTEGER NOT NULL, rays INTEGER NOT NULL, \
-                 samples BLOB NOT NULL, PRIMARY KEY (job, tile)); \
-                 INSERT INTO jobs VALUES (1, 'old', 0, x'00', 16, 0, zeroblob(32), 'running', NULL); \
-                 PRAGMA user_version = 1;",
-            )
-            .unwrap_or_else(|error| panic!("{error}"));
-        }
+        let dir = old_store(
+            "migrate",
+            "state TEXT NOT NULL, error TEXT",
+            "INSERT INTO jobs VALUES (1, 'old', 0, x'00', 16, 0, zeroblob(32), 'running', NULL); \
+             PRAGMA user_version = 1;",
+        );
         let store = SqliteStore::open(&dir).unwrap_or_else(|error| panic!("{error}"));
         let jobs = store.jobs().unwrap_or_else(|error| panic!("{error}"));
         assert_eq!((jobs.len(), jobs[0].record.renderer.as_str()), (1, ""), "stored before renderers were recorded");
@@ -656,22 +663,12 @@ mod tests {
 
     #[test]
     fn a_store_of_layout_2_is_migrated_and_its_jobs_have_no_submitter_and_run() {
-        let dir = temp_dir("migrate-2");
-        std::fs::create_dir_all(&dir).unwrap_or_else(|error| panic!("{error}"));
-        {
-            let old =
-                rusqlite::Connection::open(dir.join(super::DATABASE_FILE)).unwrap_or_else(|error| panic!("{error}"));
-            old.execute_batch(
-                "CREATE TABLE jobs (id INTEGER PRIMARY KEY, label TEXT NOT NULL, priority INTEGER NOT NULL, \
-                 settings BLOB NOT NULL, tile_size INTEGER NOT NULL, format INTEGER NOT NULL, bundle BLOB NOT NULL, \
-                 state TEXT NOT NULL, error TEXT, renderer TEXT NOT NULL DEFAULT ''); \
-                 CREATE TABLE tiles (job INTEGER NOT NULL, tile INTEGER NOT NULL, rays INTEGER NOT NULL, \
-                 samples BLOB NOT NULL, PRIMARY KEY (job, tile)); \
-                 INSERT INTO jobs VALUES (1, 'old', 3, x'00', 16, 0, zeroblob(32), 'running', NULL, 'r1'); \
-                 PRAGMA user_version = 2;",
-            )
-            .unwrap_or_else(|error| panic!("{error}"));
-        }
+        let dir = old_store(
+            "migrate-2",
+            "state TEXT NOT NULL, error TEXT, renderer TEXT NOT NULL DEFAULT ''",
+            "INSERT INTO jobs VALUES (1, 'old', 3, x'00', 16, 0, zeroblob(32), 'running', NULL, 'r1'); \
+             PRAGMA user_version = 2;",
+        );
         let store = SqliteStore::open(&dir).unwrap_or_else(|error| panic!("{error}"));
         let jobs = store.jobs().unwrap_or_else(|error| panic!("{error}"));
         let record = &jobs[0].record;
