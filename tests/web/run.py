@@ -27,6 +27,7 @@ os.environ["SE_OFFLINE"] = "true"  # Selenium Manager must never go to the netwo
 from PIL import Image, ImageChops  # noqa: E402
 from selenium import webdriver  # noqa: E402
 from selenium.webdriver.chrome.service import Service  # noqa: E402
+from selenium.common.exceptions import StaleElementReferenceException  # noqa: E402
 from selenium.webdriver.common.by import By  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -45,13 +46,26 @@ def fail(message):
 
 
 def wait(what, condition, timeout=TIMEOUT, period=0.2):
+    """Polls `condition` until it returns something true. The page redraws its tables as events arrive, so an
+    element found a moment ago may be gone: that try counts as not yet."""
     deadline = time.time() + timeout
     while time.time() < deadline:
-        value = condition()
+        try:
+            value = condition()
+        except StaleElementReferenceException:
+            value = None
         if value:
             return value
         time.sleep(period)
     fail(f"timed out waiting for {what}")
+
+
+def click(driver, what, by, selector):
+    """Clicks the element `selector` names, found afresh on each try (the page may redraw it in between)."""
+    def clicked():
+        driver.find_element(by, selector).click()
+        return True
+    wait(what, clicked)
 
 
 class Farm:
@@ -162,10 +176,10 @@ def run(driver, farm):
     # The right one lists the job.
     driver.find_element(By.ID, "token-input").send_keys(TOKEN)
     driver.find_element(By.ID, "token-submit").click()
-    row = wait("the job listed", lambda: driver.find_elements(By.CSS_SELECTOR, f"#jobs tr[data-job='{job}']"))
+    wait("the job listed", lambda: driver.find_elements(By.CSS_SELECTOR, f"#jobs tr[data-job='{job}']"))
     if driver.execute_script("return sessionStorage.getItem('tilefarm-token')") != TOKEN:
         fail("the token is not kept in sessionStorage")
-    row[0].click()
+    click(driver, "a click on the job's row", By.CSS_SELECTOR, f"#jobs tr[data-job='{job}']")
     wait("the job's panel", lambda: text(driver, "job-id") == str(job))
     # While it runs the filled count grows and the canvas changes.
     farm.add_worker("browser-worker-a")
@@ -210,7 +224,7 @@ def run(driver, farm):
     # Pausing from the page holds the job; resuming lets it go on; cancelling ends it.
     second = farm.submit("--width", "640", "--height", "480", "--tile", "8", "--spp", "25")
     wait("the second job listed", lambda: driver.find_elements(By.CSS_SELECTOR, f"#jobs tr[data-job='{second}']"))
-    driver.find_element(By.CSS_SELECTOR, f"#jobs tr[data-job='{second}']").click()
+    click(driver, "a click on the second job's row", By.CSS_SELECTOR, f"#jobs tr[data-job='{second}']")
     wait("the second job's panel", lambda: text(driver, "job-id") == str(second))
     wait("the second job running", lambda: farm.api(f"/api/jobs/{second}")["tiles_done"] > 0)
     wait("the pause button", lambda: driver.find_element(By.ID, "pause").is_enabled())
@@ -230,7 +244,7 @@ def run(driver, farm):
     wait("the farm to cancel the job", lambda: farm.api(f"/api/jobs/{second}")["state"] == "cancelled")
     wait("the page to show it cancelled", lambda: text(driver, "job-state") == "cancelled")
     # Back to the finished job for the README's screenshot.
-    driver.find_element(By.CSS_SELECTOR, f"#jobs tr[data-job='{job}']").click()
+    click(driver, "a click on the first job's row", By.CSS_SELECTOR, f"#jobs tr[data-job='{job}']")
     wait("the first job again", lambda: text(driver, "job-id") == str(job))
     wait("its preview", matches, timeout=30)
     driver.save_screenshot(os.path.join(SHOTS, "monitor.png"))
