@@ -127,6 +127,9 @@ struct Outcome {
     refused: Vec<String>,
     /// Whether a job changed state, for the watchers.
     changed: bool,
+    /// The tiles taken (job, tile, worker), for the web monitor, told once the farm's lock is let go; only
+    /// while it listens.
+    tiles: Vec<(JobId, u32, WorkerId)>,
 }
 
 /// The samples of the jobs whose last tile came in, by job, for the encoder.
@@ -243,6 +246,8 @@ impl Farm {
         }
         let mut outcome = Outcome::default();
         let (next, encode) = self.take_results(worker, reports, &committed, want, &mut outcome)?;
+        // Before `notify_changed`, so a stream hears a job's last tile before the change it made.
+        self.events.tiles(&outcome.tiles);
         for (id, reason) in outcome.failed.drain(..) {
             self.record(vec![Change::State { job: id, state: JobState::Failed, error: Some(reason) }]);
         }
@@ -522,7 +527,9 @@ impl Farm {
                     entry.tiles_done += 1;
                     entry.rays += rays;
                 }
-                self.events.tile(key.job, key.tile, worker);
+                if self.events.tiles_wanted() {
+                    outcome.tiles.push((key.job, key.tile, worker));
+                }
                 if last {
                     outcome.finished.push(key.job);
                     outcome.changed = true;

@@ -80,7 +80,7 @@ pub struct Farm {
     /// Woken whenever a job changes state, for the watchers.
     changed: Notify,
     /// Tiles taken and changes, for the web monitor's event streams.
-    pub events: events::FarmEvents,
+    pub events: Arc<events::FarmEvents>,
     /// The prepared scenes, each bundle prepared once.
     scenes: Arc<Scenes>,
     /// The memory every job's film and every encode is held within (`--max-film-bytes`).
@@ -140,7 +140,7 @@ impl Farm {
             config,
             counters: FarmCounters::default(),
             changed: Notify::new(),
-            events: events::FarmEvents::default(),
+            events: Arc::default(),
             scenes,
             film_budget,
             store,

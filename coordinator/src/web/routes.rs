@@ -32,7 +32,7 @@ use serde_json::{json, Value};
 use tokio::sync::Semaphore;
 
 use super::api::{self, DEFAULT_PAGE_JOBS, MAX_GRID_TILES, MAX_LEASED_TILES, MAX_PAGE_JOBS, MAX_REGION_IMAGE_PIXELS};
-use super::events::{self, MAX_EVENT_STREAMS};
+use super::events::{self, Fanout, MAX_EVENT_STREAMS};
 use super::history::History;
 use crate::error::FarmError;
 use crate::farm::Farm;
@@ -61,12 +61,15 @@ pub struct WebState {
     pub history: Arc<History>,
     /// Places for event streams: at most [`MAX_EVENT_STREAMS`] at once.
     pub streams: Arc<Semaphore>,
+    /// The event streams' shared tiles messages, written once per job rather than by each stream.
+    pub fanout: Arc<Fanout>,
 }
 
 impl WebState {
     /// The state for `farm`, checking `token`.
     pub fn new(farm: Arc<Farm>, token: Option<&Token>, history: Arc<History>) -> WebState {
         WebState {
+            fanout: Fanout::new(Arc::clone(&farm)),
             farm,
             token: token.map(|token| blake3::hash(token.secret().as_bytes())),
             history,
