@@ -359,7 +359,7 @@ fn self_cpu() -> f64 {
 
 /// The most bytes of a response head, and of a chunk-size line: the coordinator's are far smaller.
 const MAX_HEAD_BYTES: u64 = 16 * 1024;
-/// The most bytes of one event (a `tiles` message of 1,024 tiles is about 40 KB).
+/// The most bytes of one event (a `tiles` message of 4,096 tiles is about 160 KB).
 const MAX_EVENT_BYTES: usize = 16 << 20;
 
 /// One server-sent event.

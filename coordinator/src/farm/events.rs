@@ -21,7 +21,7 @@ use crate::ids::{JobId, WorkerId};
 /// The changes a listener may fall behind by before it is told it lagged.
 pub const CAPACITY: usize = 256;
 /// The most taken tiles buffered for the tile listener between two takes (about 1.5 MiB; a second of the
-/// fastest farm measured here, 54,000 tiles/s, while the listener takes them every 50 ms): beyond it tiles are
+/// fastest farm measured here, 54,000 tiles/s, while the listener takes them every 100 ms): beyond it tiles are
 /// counted as skipped, not kept.
 pub const MAX_PENDING_TILES: usize = 65_536;
 

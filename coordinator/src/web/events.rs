@@ -42,11 +42,12 @@ use crate::ids::JobId;
 
 /// The most event streams open at once.
 pub const MAX_EVENT_STREAMS: usize = 16;
-/// The most tiles one `tiles` message names (about 45 KB of JSON at most).
-pub const MAX_TILES_PER_MESSAGE: usize = 1024;
+/// The most tiles one `tiles` message names (about 180 KB of JSON at most): a tick's tiles of the fastest farm
+/// measured here (54,000 tiles/s) fit in one message, so each stream is woken and writes once a tick.
+pub const MAX_TILES_PER_MESSAGE: usize = 4096;
 /// How often the tiles taken are sent: a tile reaches the page this much later at most, plus the network;
 /// in exchange a busy farm's tiles are a few messages a second per stream, not one per tile or per call.
-pub const TILE_INTERVAL: Duration = Duration::from_millis(50);
+pub const TILE_INTERVAL: Duration = Duration::from_millis(100);
 /// The least time between two `changed` messages.
 pub const CHANGED_INTERVAL: Duration = Duration::from_millis(250);
 /// How often a quiet stream sends a comment.
@@ -54,8 +55,8 @@ pub const KEEPALIVE: Duration = Duration::from_secs(15);
 /// Messages buffered for a client, on each of its two channels (the fan-out's to its task, its task's to the
 /// connection); a client this far behind is cut off. The tiles' messages are shared by every stream of the
 /// job, so what they buffer is bounded by [`BUFFER`] messages of [`MAX_TILES_PER_MESSAGE`] tiles per job,
-/// however many streams: about 3 MB, a second or more of the fastest farm measured here.
-const BUFFER: usize = 64;
+/// however many streams: about 6 MB, three seconds or more of the fastest farm measured here.
+const BUFFER: usize = 32;
 
 /// The `lagged` message: tiles were skipped.
 const LAGGED: &[u8] = b"event: lagged\ndata: {}\n\n";
