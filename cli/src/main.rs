@@ -121,6 +121,12 @@ enum Command {
     },
 }
 
+/// The line `farm pause` and `farm resume` print: what was done, and where the job stands.
+fn print_control(id: u64, done: &str, status: &farm_proto::pb::JobStatus) {
+    let state = state_name(status.state());
+    println!("job {id} {done} ({state}, {}/{} tiles)", status.tiles_done, status.tiles_total);
+}
+
 fn main() {
     let cli: Cli = farm_startup::parse("farm");
     farm_startup::exit_on_error("farm", run(cli));
@@ -172,26 +178,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let status = block_on(control::set_priority(&farm.dial()?, id, priority))?;
             println!("job {}: priority {}", id.id, status.priority);
         }
-        Command::Pause { id, farm } => {
-            let status = block_on(control::pause(&farm.dial()?, id))?;
-            println!(
-                "job {} paused ({}, {}/{} tiles)",
-                id.id,
-                state_name(status.state()),
-                status.tiles_done,
-                status.tiles_total
-            );
-        }
-        Command::Resume { id, farm } => {
-            let status = block_on(control::resume(&farm.dial()?, id))?;
-            println!(
-                "job {} resumed ({}, {}/{} tiles)",
-                id.id,
-                state_name(status.state()),
-                status.tiles_done,
-                status.tiles_total
-            );
-        }
+        Command::Pause { id, farm } => print_control(id.id, "paused", &block_on(control::pause(&farm.dial()?, id))?),
+        Command::Resume { id, farm } => print_control(id.id, "resumed", &block_on(control::resume(&farm.dial()?, id))?),
         Command::Delete { id, farm } => {
             let state = block_on(jobs::delete(&farm.dial()?, id))?;
             println!("job {} deleted ({})", id.id, state_name(state));
