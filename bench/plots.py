@@ -83,6 +83,39 @@ def farm(table, path):
     plt.close(fig)
 
 
+def sampling(table, path):
+    scenes = table["scenes"]
+    fig, axes = plt.subplots(1, len(scenes), figsize=(6.5 * len(scenes), 5.2))
+    for ax, scene in zip(axes if len(scenes) > 1 else [axes], scenes.values()):
+        rows = scene["rows"]
+        grid = [r for r in rows if r["name"].startswith("grid-")]
+        ax.loglog([r["render_s"] for r in grid], [r["rmse"] for r in grid], "o-", color="black", label="grid")
+        for r in grid:
+            ax.annotate(r["name"][len("grid-"):] + " spp", (r["render_s"], r["rmse"]), fontsize=9,
+                        textcoords="offset points", xytext=(6, 4))
+        adaptive = [r for r in rows if r["name"].startswith("adaptive-") and not r["name"].startswith("adaptive-defaults")]
+        levels = sorted({int(r["name"].rsplit("-", 1)[1]) for r in adaptive})
+        for level, colour in zip(levels, ["tab:blue", "tab:orange", "tab:green", "tab:red"]):
+            series = sorted((r for r in adaptive if r["name"].endswith(f"-{level}")), key=lambda r: r["render_s"])
+            ax.loglog([r["render_s"] for r in series], [r["rmse"] for r in series], "s--", color=colour,
+                      label=f"adaptive, max level {level} (labels: threshold)")
+            for r in series:
+                ax.annotate(r["name"].split("-")[1], (r["render_s"], r["rmse"]), fontsize=8, color=colour,
+                            textcoords="offset points", xytext=(5, -10))
+        for name, marker, label in [("adaptive-defaults", "*", "adaptive, the defaults"),
+                                    ("adaptive-defaults-no-object-edges", "x", "the defaults, no object edges")]:
+            r = next(r for r in rows if r["name"] == name)
+            ax.loglog([r["render_s"]], [r["rmse"]], marker, color="purple", markersize=13, label=label)
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.set_xlabel("render time, s (2 threads)")
+        ax.set_ylabel("RMSE against 1024 spp (linear radiance)")
+        ax.set_title(f"{scene['label']} at {table['width']}x{table['height']}")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
 def main():
     results, out = sys.argv[1], sys.argv[2]
     with open(results) as file:
@@ -90,7 +123,8 @@ def main():
     os.makedirs(out, exist_ok=True)
     written = []
     for key, draw, name in [("anti_aliasing", anti_aliasing, "anti-aliasing.png"),
-                            ("caustic_errors", caustics, "caustics.png"), ("farm", farm, "farm.png")]:
+                            ("caustic_errors", caustics, "caustics.png"), ("farm", farm, "farm.png"),
+                            ("sampling", sampling, "sampling.png")]:
         if key in tables:
             draw(tables[key], os.path.join(out, name))
             written.append(name)

@@ -28,6 +28,7 @@ import tables_far  # noqa: E402
 import tables_farm  # noqa: E402
 import tables_rays  # noqa: E402
 import tables_render  # noqa: E402
+import tables_sampling  # noqa: E402
 from common import OUT, PY, ROOT, VENV  # noqa: E402
 
 PLOTS = os.path.join(ROOT, "bench", "plots")
@@ -48,9 +49,11 @@ TABLES = [
     ("far_rays", tables_far.far_rays),
     ("hard_cases", tables_far.hard_cases),
     ("far_renders", tables_far.far_renders),
+    ("sampling", tables_sampling.sampling),
 ]
 ORDER = ["triangle_tests", "traversals", "octree_parameters", "anti_aliasing", "caustic_errors", "caustic_passes",
-         "precision", "farm", "scaling", "render_throughput", "far_rays", "hard_cases", "far_renders"]
+         "precision", "farm", "scaling", "render_throughput", "far_rays", "hard_cases", "far_renders",
+         "sampling"]
 
 
 def log(message):
@@ -106,11 +109,13 @@ when `.peers` is missing). Speeds on this shared machine move by 10-20% between 
 table, which were measured minutes apart.
 
 Plots: [anti-aliasing, time against error](bench/plots/anti-aliasing.png),
-[caustics, time against error](bench/plots/caustics.png), [farm throughput against workers](bench/plots/farm.png).
+[caustics, time against error](bench/plots/caustics.png), [farm throughput against workers](bench/plots/farm.png),
+[adaptive sampling against the grid, time against error](bench/plots/sampling.png).
 
 ![anti-aliasing](bench/plots/anti-aliasing.png)
 ![caustics](bench/plots/caustics.png)
 ![farm](bench/plots/farm.png)
+![adaptive sampling](bench/plots/sampling.png)
 
 ## Generated tables
 

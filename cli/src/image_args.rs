@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use anyhow::bail;
 use farm_core::render::default_scene::DEFAULT_SCENE_NAME;
 use farm_core::render::{ImageFormat, RenderOverrides};
+use farm_core::scene::{SamplingKind, SamplingKnobs};
 
 /// The scene, the image file, and the settings replacing the scene file's.
 #[derive(Debug, Clone, clap::Args)]
@@ -27,6 +28,18 @@ pub struct ImageArgs {
     /// Reflection/refraction bounce limit (default: the scene file's).
     #[arg(long)]
     pub max_depth: Option<u32>,
+    /// Where a pixel's rays go: "grid" (--spp of them on a regular grid) or "adaptive" (its corners, each
+    /// square split in four where its corners differ) (default: the scene file's).
+    #[arg(long, value_parser = parse_sampling)]
+    pub sampling: Option<SamplingKind>,
+    /// Adaptive sampling: split a square when its corners' linear radiances differ by more than this in some
+    /// channel (default: the scene file's, else 0.03).
+    #[arg(long)]
+    pub threshold: Option<f32>,
+    /// Adaptive sampling: the deepest level, 0 to 5; level k takes at most (2^k + 1)^2 samples a pixel
+    /// (default: the scene file's, else 3).
+    #[arg(long)]
+    pub max_level: Option<u32>,
     /// Write a 16-bit PNG instead of an 8-bit one.
     #[arg(long)]
     pub png16: bool,
@@ -43,9 +56,20 @@ impl ImageArgs {
         })
     }
 
-    /// The size, samples and depth that replace the scene file's.
+    /// The size, samples, sampling and depth that replace the scene file's.
     pub fn overrides(&self) -> RenderOverrides {
-        RenderOverrides { width: self.width, height: self.height, spp: self.spp, max_depth: self.max_depth }
+        RenderOverrides {
+            width: self.width,
+            height: self.height,
+            spp: self.spp,
+            max_depth: self.max_depth,
+            sampling: SamplingKnobs {
+                kind: self.sampling,
+                threshold: self.threshold,
+                max_level: self.max_level,
+                object_edges: None,
+            },
+        }
     }
 
     /// How messages name the scene: its file, or the built-in scene's name.
@@ -54,5 +78,14 @@ impl ImageArgs {
             Some(path) => path.display().to_string(),
             None => DEFAULT_SCENE_NAME.to_owned(),
         }
+    }
+}
+
+/// `--sampling`'s value.
+fn parse_sampling(value: &str) -> Result<SamplingKind, String> {
+    match value {
+        "grid" => Ok(SamplingKind::Grid),
+        "adaptive" => Ok(SamplingKind::Adaptive),
+        other => Err(format!("{other:?} is not a sampling: use grid or adaptive")),
     }
 }

@@ -7,12 +7,13 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::Context;
+use anyhow::{bail, Context};
 use farm_core::caustics::{CausticParams, CausticStats};
 use farm_core::render::{
-    default_scene, render_image, write_image, LocalOptions, PreparedScene, RayCounts, Tile, ViewTransform,
+    default_scene, render_image, write_image, LevelHistogram, LocalOptions, PreparedScene, RayCounts, Tile,
+    ViewTransform,
 };
-use farm_core::scene::Scene;
+use farm_core::scene::{Sampling, Scene};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 
@@ -34,6 +35,10 @@ pub struct RenderArgs {
     /// Also write the summary as JSON to this file.
     #[arg(long)]
     pub stats_json: Option<PathBuf>,
+    /// With adaptive sampling, also write the level every pixel reached as a PNG (dark blue: level 0, the
+    /// corners alone; yellow: the deepest), to see where the rays went.
+    #[arg(long)]
+    pub sampling_map: Option<PathBuf>,
 }
 
 /// What a render did and cost: the summary line, and the `--stats-json` file.
@@ -47,8 +52,15 @@ pub struct RenderReport {
     pub width: u32,
     /// Image height in pixels.
     pub height: u32,
-    /// Samples per pixel.
+    /// Samples per pixel of the grid (1 with adaptive sampling).
     pub spp: u32,
+    /// The sampling, as the summary names it: `spp 16`, or adaptive with its knobs.
+    pub sampling: String,
+    /// Primary rays per pixel: `spp` on the grid; with adaptive sampling, the mean over the image (tile
+    /// borders' corners, traced by both tiles, included).
+    pub rays_per_pixel: f64,
+    /// With adaptive sampling, how many pixels reached each level, from level 0; empty on the grid.
+    pub levels: Vec<u64>,
     /// The bounce limit.
     pub max_depth: u32,
     /// Rendering threads.
@@ -90,7 +102,7 @@ impl RenderReport {
         let rays = &self.rays;
         format!(
             "{}: {} triangles, octree {} nodes built in {:.3} s; caustics {:.3} s: {} beams, {} subdivisions, \
-             {} caustic triangles, {:.3}% of the flux lost; {}x{} at {} spp: rays {} primary, {} shadow, \
+             {} caustic triangles, {:.3}% of the flux lost; {}x{} at {}{}: rays {} primary, {} shadow, \
              {} reflected, {} refracted ({} total) in {:.3} s on {} threads = {:.2} Mrays/s; wall {:.3} s; \
              wrote {}",
             self.scene,
@@ -104,7 +116,8 @@ impl RenderReport {
             100.0 * self.caustic_lost_fraction,
             self.width,
             self.height,
-            self.spp,
+            self.sampling,
+            self.adaptive_summary(),
             rays.primary,
             rays.shadow,
             rays.reflected,
@@ -116,6 +129,17 @@ impl RenderReport {
             self.wall_s,
             self.output,
         )
+    }
+}
+
+impl RenderReport {
+    /// With adaptive sampling, where its rays went: ` (2.41 rays a pixel; levels 0: 91.2%, 1: 3.0%, ...)`.
+    fn adaptive_summary(&self) -> String {
+        if self.levels.is_empty() {
+            return String::new();
+        }
+        let histogram = LevelHistogram::from_counts(&self.levels);
+        format!(" ({:.2} rays a pixel; levels {})", self.rays_per_pixel, histogram.describe())
     }
 }
 
@@ -132,6 +156,9 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<RenderReport> {
         eprintln!("farm: warning: {warning}");
     }
     let settings = args.image.overrides().apply(&scene.render)?;
+    if args.sampling_map.is_some() && settings.sampling == Sampling::Grid {
+        bail!("--sampling-map draws the levels of adaptive sampling, and this render samples a grid (add --sampling adaptive)");
+    }
     let triangles = scene.triangles.len() as u64;
     let caustic_params = CausticParams { threads, ..CausticParams::default() };
     let prepared = PreparedScene::prepare_with(scene, &caustic_params);
@@ -152,13 +179,21 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<RenderReport> {
     let rendered = rendered?;
 
     write_image(&ViewTransform::for_output(&settings, format).image(&rendered.image), format, &args.image.output)?;
+    let levels = rendered.sampling_map.as_ref().map(|map| map.histogram());
+    if let (Some(path), Some(map)) = (&args.sampling_map, &rendered.sampling_map) {
+        std::fs::write(path, map.png()?).with_context(|| format!("writing the sampling map to {}", path.display()))?;
+    }
     let rays_total = rendered.rays.total();
+    let pixels = f64::from(settings.width) * f64::from(settings.height);
     let report = RenderReport {
         scene: args.image.scene_name(),
         output: args.image.output.display().to_string(),
         width: settings.width,
         height: settings.height,
         spp: settings.spp,
+        sampling: settings.sampling_label(),
+        rays_per_pixel: rendered.rays.primary as f64 / pixels,
+        levels: levels.map_or(Vec::new(), |levels| levels.counts().to_vec()),
         max_depth: settings.max_depth,
         threads,
         tile_size: args.tile_size,

@@ -366,7 +366,7 @@ mod tests {
                         [value(base), value(base + 1), value(base + 2)]
                     })
                     .collect();
-                TilePixels { tile, pixels, rays: Default::default() }
+                TilePixels { tile, pixels, rays: Default::default(), levels: Vec::new() }
             })
             .collect();
         let image_of_tiles = Image::from_tiles(width, height, &tiles).unwrap_or_else(|error| panic!("{error}"));

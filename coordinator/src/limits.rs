@@ -437,6 +437,7 @@ mod tests {
             width,
             height,
             spp,
+            sampling: farm_core::scene::Sampling::Grid,
             max_depth,
             ambient: Vec3::ZERO,
             background: Vec3::ZERO,

@@ -221,7 +221,7 @@ fn black() -> Material {
 /// The parallelogram `corner + s u + t v` as `nu` x `nv` cells of two triangles, wound along `u x v`.
 fn grid(corner: Vec3, u: Vec3, v: Vec3, nu: u32, nv: u32, material: u32) -> Vec<Triangle> {
     let at = |i: u32, j: u32| corner + u * (i as f32 / nu as f32) + v * (j as f32 / nv as f32);
-    let flat = |positions| Triangle { positions, normals: None, material, degenerate: false };
+    let flat = |positions| Triangle { positions, normals: None, material, object: 0, degenerate: false };
     (0..nv)
         .flat_map(|j| (0..nu).map(move |i| (i, j)))
         .flat_map(|(i, j)| {
@@ -239,6 +239,7 @@ fn check_scene(light: Vec3, materials: Vec<Material>, triangles: Vec<Triangle>) 
             width: 64,
             height: 48,
             spp: 1,
+            sampling: farm_core::scene::Sampling::Grid,
             max_depth: 5,
             ambient: Vec3::ZERO,
             background: Vec3::ZERO,
@@ -271,7 +272,7 @@ fn mirror_scene(ny: u32, nz: u32) -> Scene {
     let floor = Material { kd: Vec3::ONE, ..black() };
     let mut triangles = grid(Vec3::new(-1.0, -1.0, 0.0), Vec3::new(0.0, 2.0, 0.0), Vec3::new(0.0, 0.0, 3.0), ny, nz, 0);
     let corners = [Vec3::new(-1.0, -100.0, 0.0), Vec3::new(200.0, 0.0, 0.0), Vec3::new(-1.0, 100.0, 0.0)];
-    triangles.push(Triangle { positions: corners, normals: None, material: 1, degenerate: false });
+    triangles.push(Triangle { positions: corners, normals: None, material: 1, object: 1, degenerate: false });
     check_scene(Vec3::new(0.0, 0.0, 1.0), vec![mirror, floor], triangles)
 }
 

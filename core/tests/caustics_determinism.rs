@@ -25,7 +25,8 @@ fn the_pass_and_the_render_do_not_depend_on_threads_or_tiles() {
         assert_eq!(stats(&reference), stats(&other), "{threads} pass threads");
     }
 
-    let overrides = RenderOverrides { width: Some(64), height: Some(48), spp: Some(4), max_depth: None };
+    let overrides =
+        RenderOverrides { width: Some(64), height: Some(48), spp: Some(4), max_depth: None, ..Default::default() };
     let settings = match overrides.apply(&reference.scene().render) {
         Ok(settings) => settings,
         Err(error) => panic!("{error}"),

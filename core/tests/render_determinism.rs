@@ -12,7 +12,8 @@ fn every_tiling_and_thread_count_gives_the_same_bytes() {
         Err(error) => panic!("{error}"),
     };
     // Small, with 4 samples per pixel so sub-pixel positions are exercised too.
-    let overrides = RenderOverrides { width: Some(64), height: Some(48), spp: Some(4), max_depth: None };
+    let overrides =
+        RenderOverrides { width: Some(64), height: Some(48), spp: Some(4), max_depth: None, ..Default::default() };
     let settings = match overrides.apply(&scene.render) {
         Ok(settings) => settings,
         Err(error) => panic!("{error}"),

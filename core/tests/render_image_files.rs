@@ -9,6 +9,7 @@ fn image() -> Image {
         tile: Tile { x, y, width: 1, height: 1 },
         pixels: vec![value],
         rays: RayCounts::default(),
+        levels: Vec::new(),
     };
     let tiles = [
         tile(0, 0, [0.0, 0.5, 1.0]),
@@ -108,6 +109,7 @@ fn a_tile_outside_the_image_or_of_the_wrong_size_is_refused() {
         tile: Tile { x: 3, y: 0, width: 2, height: 1 },
         pixels: vec![[0.0; 3]; 2],
         rays: RayCounts::default(),
+        levels: Vec::new(),
     };
     assert!(image.insert(&outside).is_err());
     let short = TilePixels { tile: Tile { x: 0, y: 0, width: 2, height: 2 }, pixels: vec![[0.0; 3]; 3], ..outside };

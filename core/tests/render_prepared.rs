@@ -9,7 +9,8 @@ fn a_serialized_prepared_scene_renders_the_same_bytes() {
         Ok(scene) => scene,
         Err(error) => panic!("{error}"),
     };
-    let overrides = RenderOverrides { width: Some(40), height: Some(30), spp: None, max_depth: None };
+    let overrides =
+        RenderOverrides { width: Some(40), height: Some(30), spp: None, max_depth: None, ..Default::default() };
     let settings = match overrides.apply(&scene.render) {
         Ok(settings) => settings,
         Err(error) => panic!("{error}"),

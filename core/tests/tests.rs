@@ -19,6 +19,7 @@ mod precision_anchor;
 mod precision_octree;
 mod precision_offsets;
 mod render_acne;
+mod render_adaptive;
 mod render_determinism;
 mod render_glass;
 mod render_image_files;

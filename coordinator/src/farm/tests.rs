@@ -42,7 +42,13 @@ fn order() -> JobOrder {
     JobOrder {
         label: String::new(),
         priority: 0,
-        overrides: RenderOverrides { width: Some(8), height: Some(8), spp: Some(1), max_depth: None },
+        overrides: RenderOverrides {
+            width: Some(8),
+            height: Some(8),
+            spp: Some(1),
+            max_depth: None,
+            ..Default::default()
+        },
         tile_size: Some(4),
         format: ImageFormat::Png8,
         submitter: "tester@here".into(),

@@ -172,7 +172,13 @@ fn order(spec: &JobSpec) -> Result<JobOrder, FarmError> {
     Ok(JobOrder {
         label: spec.label.clone(),
         priority: spec.priority,
-        overrides: RenderOverrides { width: spec.width, height: spec.height, spp: spec.spp, max_depth: spec.max_depth },
+        overrides: RenderOverrides {
+            width: spec.width,
+            height: spec.height,
+            spp: spec.spp,
+            max_depth: spec.max_depth,
+            ..Default::default()
+        },
         tile_size: (spec.tile_size != 0).then_some(spec.tile_size),
         format,
         submitter: spec.submitter.clone(),

@@ -9,12 +9,13 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Mutex, PoisonError};
 
 use crate::octree::RayScratch;
-use crate::scene::RenderSettings;
+use crate::scene::{RenderSettings, Sampling};
 use crate::shading::RayCounts;
 
 use super::error::RenderError;
 use super::image::Image;
 use super::prepared::PreparedScene;
+use super::sampling_map::SamplingMap;
 use super::settings::check_settings;
 use super::tile::{render_tile_with, Tile, TilePixels};
 
@@ -40,6 +41,8 @@ pub struct RenderedImage {
     pub image: Image,
     /// The rays traced, by kind, summed over the tiles.
     pub rays: RayCounts,
+    /// With adaptive sampling, the level every pixel reached; `None` with the grid.
+    pub sampling_map: Option<SamplingMap>,
 }
 
 /// Renders the image `settings` describes with `options.threads` threads, calling `on_tile` (from the
@@ -60,6 +63,8 @@ pub fn render_image(
     let tiles: Vec<Tile> = Tile::grid(settings.width, settings.height, options.tile_size).collect();
     let next = AtomicUsize::new(0);
     let image = Mutex::new(Image::new(settings.width, settings.height));
+    let adaptive = matches!(settings.sampling, Sampling::Adaptive(_));
+    let sampling_map = Mutex::new(adaptive.then(|| SamplingMap::new(settings.width, settings.height)));
     let worker = || -> Result<RayCounts, RenderError> {
         let mut scratch = RayScratch::new(prepared.octree());
         let mut rays = RayCounts::default();
@@ -67,6 +72,9 @@ pub fn render_image(
             let pixels = render_tile_with(prepared, settings, tile, &mut scratch)?;
             rays += pixels.rays;
             image.lock().unwrap_or_else(PoisonError::into_inner).insert(&pixels)?;
+            if let Some(map) = sampling_map.lock().unwrap_or_else(PoisonError::into_inner).as_mut() {
+                map.insert(&pixels)?;
+            }
             on_tile(&pixels);
         }
         Ok(rays)
@@ -87,5 +95,6 @@ pub fn render_image(
         rays += result?;
     }
     let image = image.into_inner().unwrap_or_else(PoisonError::into_inner);
-    Ok(RenderedImage { image, rays })
+    let sampling_map = sampling_map.into_inner().unwrap_or_else(PoisonError::into_inner);
+    Ok(RenderedImage { image, rays, sampling_map })
 }

@@ -2,17 +2,19 @@
 //! settings and the rectangle alone, so any machine, thread or tiling gives the same pixels.
 //!
 //! # A pixel
-//! With `spp = n * n`, pixel `(x, y)` is the mean (a box filter) of `n * n` primary rays through the image
-//! positions `(x + (i + 0.5) / n, y + (j + 0.5) / n)`, `i, j = 0 .. n`: a regular grid, not random jitter, so
-//! nothing depends on where a random sequence starts. Samples are summed in a fixed order, and no value is
-//! shared between pixels, which is why the bytes do not depend on the tile size or the thread count.
+//! With grid sampling and `spp = n * n`, pixel `(x, y)` is the mean (a box filter) of `n * n` primary rays
+//! through the image positions `(x + (i + 0.5) / n, y + (j + 0.5) / n)`, `i, j = 0 .. n`: a regular grid, not
+//! random jitter, so nothing depends on where a random sequence starts. Samples are summed in a fixed order,
+//! and no value is shared between pixels, which is why the bytes do not depend on the tile size or the thread
+//! count. Adaptive sampling ([`super::adaptive`]) keeps the same two rules.
 
 use serde::{Deserialize, Serialize};
 
 use crate::octree::RayScratch;
-use crate::scene::RenderSettings;
+use crate::scene::{RenderSettings, Sampling};
 use crate::shading::{RayCounts, Whitted};
 
+use super::adaptive::render_adaptive;
 use super::camera::PrimaryRays;
 use super::error::RenderError;
 use super::prepared::PreparedScene;
@@ -41,6 +43,9 @@ pub struct TilePixels {
     pub pixels: Vec<[f32; 3]>,
     /// The rays traced for this tile, by kind.
     pub rays: RayCounts,
+    /// With adaptive sampling, the deepest level each pixel was split to, row by row like `pixels`; empty
+    /// with the grid. What `--sampling-map` draws and the level histograms count.
+    pub levels: Vec<u8>,
 }
 
 impl Tile {
@@ -92,9 +97,13 @@ pub fn render_tile_with(
     let scene = prepared.scene();
     let camera = PrimaryRays::new(&settings.camera, settings.width, settings.height);
     let shader = Whitted::new(scene, prepared.octree(), settings).with_caustics(prepared.caustics());
+    let mut rays = RayCounts::default();
+    if let Sampling::Adaptive(adaptive) = settings.sampling {
+        let sampled = render_adaptive(&camera, &shader, adaptive, tile, scratch, &mut rays);
+        return Ok(TilePixels { tile, pixels: sampled.pixels, rays, levels: sampled.levels });
+    }
     let side = settings.samples_per_side();
     let (n, spp) = (side as f32, settings.spp as f32);
-    let mut rays = RayCounts::default();
     let mut pixels = Vec::with_capacity(tile.pixel_count());
     for y in tile.y..tile.y + tile.height {
         for x in tile.x..tile.x + tile.width {
@@ -111,5 +120,5 @@ pub fn render_tile_with(
             pixels.push((sum / spp).to_array());
         }
     }
-    Ok(TilePixels { tile, pixels, rays })
+    Ok(TilePixels { tile, pixels, rays, levels: Vec::new() })
 }

@@ -42,6 +42,8 @@ pub(super) struct Builder<'a> {
     meshes: HashMap<String, ObjMesh>,
     /// Parsed material libraries by bundle name; `None` for one that is not in the bundle.
     libraries: HashMap<String, Option<MaterialLibrary>>,
+    /// The objects (meshes and shapes) added so far: the next one's [`Triangle::object`].
+    objects: u32,
 }
 
 /// Where the triangles being added get their shading normals from.
@@ -94,6 +96,7 @@ impl<'a> Builder<'a> {
             warnings: Warnings::new(),
             meshes: HashMap::new(),
             libraries: HashMap::new(),
+            objects: 0,
         }
     }
 
@@ -187,6 +190,8 @@ impl<'a> Builder<'a> {
         // so that only materials some triangle uses enter the scene.
         let mut slots: Vec<Option<u32>> = vec![None; by_usemtl.len() + 1];
         let mut degenerate = 0;
+        let object = self.objects;
+        self.objects += 1;
         for (index, source) in mesh.triangles.iter().enumerate() {
             let slot = source.material.and_then(|index| usize::try_from(index).ok()).unwrap_or(by_usemtl.len());
             let material = match slots.get(slot).copied().flatten() {
@@ -218,7 +223,7 @@ impl<'a> Builder<'a> {
                     normals.swap(1, 2);
                 }
             }
-            let triangle = Triangle { positions, normals, material, degenerate: is_degenerate(&positions) };
+            let triangle = Triangle { positions, normals, material, object, degenerate: is_degenerate(&positions) };
             degenerate += usize::from(triangle.degenerate);
             self.triangles.push(triangle);
         }

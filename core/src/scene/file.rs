@@ -53,6 +53,7 @@ use serde::Deserialize;
 use super::error::SceneError;
 use super::normals::VertexNormals;
 use super::render::{CausticsMode, Falloff, ToneMap};
+use super::sampling::SamplingKind;
 
 /// A whole scene file.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -107,6 +108,14 @@ pub struct RenderSection {
     pub height: Option<u32>,
     /// Samples per pixel, a perfect square; default 1.
     pub spp: Option<u32>,
+    /// Where a pixel's rays go: `"grid"` (default) or `"adaptive"`.
+    pub sampling: Option<SamplingKind>,
+    /// Adaptive sampling's contrast in linear radiance.
+    pub threshold: Option<f32>,
+    /// Adaptive sampling's deepest level.
+    pub max_level: Option<u32>,
+    /// Whether adaptive sampling splits where corners saw different objects or materials.
+    pub object_edges: Option<bool>,
     /// How many reflection/refraction bounces a path may take; default 5.
     pub max_depth: Option<u32>,
     /// Ambient light, `[r, g, b]` or one number for gray; default 0.1.

@@ -48,6 +48,7 @@ pub mod material;
 pub mod normals;
 pub mod obj;
 pub mod render;
+pub mod sampling;
 pub mod shapes;
 pub mod transform;
 pub mod warnings;
@@ -66,6 +67,7 @@ pub use light::PointLight;
 pub use material::Material;
 pub use normals::VertexNormals;
 pub use render::{CausticsMode, Falloff, RenderSettings, ToneMap};
+pub use sampling::{Adaptive, Sampling, SamplingKind, SamplingKnobs};
 pub use transform::Transform;
 pub use warnings::Warnings;
 
@@ -109,6 +111,10 @@ pub struct Triangle {
     pub normals: Option<[Vec3; 3]>,
     /// Index into [`Scene::materials`].
     pub material: u32,
+    /// Which object of the scene file the triangle belongs to: the `[[mesh]]` tables in order, then the built-in
+    /// shapes' tables. Adaptive sampling refines where neighbouring samples see different objects, even of
+    /// one colour.
+    pub object: u32,
     /// Whether the triangle has zero area (its edges' cross product is exactly zero in `f32`): kept so that
     /// triangle indices are the file's, but left out of the octree since no ray can hit it.
     pub degenerate: bool,

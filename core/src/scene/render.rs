@@ -4,7 +4,8 @@
 //! | key | default | accepted |
 //! |---|---|---|
 //! | `width`, `height` | 640, 480 | 1 ..= 65536 |
-//! | `spp` | 1 | 1 ..= 4096, a perfect square n*n (the samples form an n x n grid in each pixel) |
+//! | `spp` | 1 | 1 ..= 4096, a perfect square n*n (the samples form an n x n grid in each pixel); grid sampling only |
+//! | `sampling`, `threshold`, `max_level` | `"grid"` | see [`crate::scene::sampling`] |
 //! | `max_depth` | 5 | 0 ..= 64 |
 //! | `ambient` | 0.1 gray | `[r, g, b]` or one number for gray, each >= 0 |
 //! | `background` | black | `[r, g, b]` or one number for gray, each >= 0 |
@@ -22,6 +23,7 @@ use serde::{Deserialize, Serialize};
 use super::camera::Camera;
 use super::error::SceneError;
 use super::file::{colour, RenderSection};
+use super::sampling::{Adaptive, Sampling, SamplingKnobs};
 
 /// How the image is rendered.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -36,6 +38,8 @@ pub struct RenderSettings {
     /// Samples per pixel; always a perfect square so the samples fill a regular grid, which keeps the image
     /// identical however the pixels are split into tiles.
     pub spp: u32,
+    /// Where a pixel's rays go: the grid of `spp`, or adaptive corners (then `spp` is 1 and unused).
+    pub sampling: Sampling,
     /// How many reflection/refraction bounces a path may take before it is cut off.
     pub max_depth: u32,
     /// Ambient light, multiplied by each material's `ka`, so surfaces no light reaches are not black.
@@ -131,6 +135,17 @@ impl RenderSettings {
                 format!("{spp} is not a perfect square (use 1, 4, 9, 16, 25, ...)"),
             ));
         }
+        let knobs = SamplingKnobs {
+            kind: section.sampling,
+            threshold: section.threshold,
+            max_level: section.max_level,
+            object_edges: section.object_edges,
+        };
+        let sampling = Sampling::with(Sampling::Grid, knobs)
+            .map_err(|(key, problem)| SceneError::invalid(file, format!("[render] {key}"), problem))?;
+        if sampling != Sampling::Grid && section.spp.is_some() {
+            return Err(SceneError::invalid(file, "[render] spp", SPP_WITH_ADAPTIVE));
+        }
         let max_depth = section.max_depth.unwrap_or(Self::DEFAULT_MAX_DEPTH);
         if max_depth > Self::MAX_DEPTH {
             return Err(SceneError::invalid(
@@ -150,6 +165,7 @@ impl RenderSettings {
             width,
             height,
             spp,
+            sampling,
             max_depth,
             ambient: colour(file, "[render] ambient", ambient)?,
             background: colour(file, "[render] background", background)?,
@@ -163,6 +179,33 @@ impl RenderSettings {
     /// The side of the square grid of samples in each pixel: `sqrt(spp)`.
     pub fn samples_per_side(&self) -> u32 {
         self.spp.isqrt()
+    }
+
+    /// The most primary rays a pixel can take: `spp` on the grid, the deepest level's corners when adaptive;
+    /// what a farm's `--max-spp` bounds.
+    pub fn max_samples_per_pixel(&self) -> u32 {
+        match self.sampling {
+            Sampling::Grid => self.spp,
+            Sampling::Adaptive(adaptive) => adaptive.max_samples(),
+        }
+    }
+}
+
+/// Why `spp` cannot go with adaptive sampling, for the scene file and a job's overrides alike.
+pub(crate) const SPP_WITH_ADAPTIVE: &str =
+    "applies to grid sampling; adaptive sampling takes threshold and max_level (or use sampling = \"grid\")";
+
+impl RenderSettings {
+    /// A one-line description of the sampling, for summaries and job lists: `spp 16` or
+    /// `adaptive (threshold 0.03, max level 3)`.
+    pub fn sampling_label(&self) -> String {
+        match self.sampling {
+            Sampling::Grid => format!("spp {}", self.spp),
+            Sampling::Adaptive(Adaptive { threshold, max_level, object_edges }) => {
+                let edges = if object_edges { "" } else { ", no object edges" };
+                format!("adaptive (threshold {threshold}, max level {max_level}{edges})")
+            }
+        }
     }
 }
 

@@ -19,4 +19,4 @@ pub mod normal;
 pub mod whitted;
 
 pub use counts::RayCounts;
-pub use whitted::Whitted;
+pub use whitted::{FirstHit, Whitted};

@@ -51,6 +51,20 @@ pub struct Whitted<'a> {
     caustics: Option<&'a CausticMap>,
 }
 
+/// What a ray met first: the object and material of its nearest triangle, or nothing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FirstHit {
+    /// No triangle: the ray shows the background.
+    Background,
+    /// A triangle of this [`crate::scene::Triangle::object`] and material.
+    Surface {
+        /// The triangle's object.
+        object: u32,
+        /// The triangle's material.
+        material: u32,
+    },
+}
+
 /// Where a ray hit, as the lighting and the secondary rays need it.
 struct Surface {
     /// The hit point and its error bound, where the rays that leave it start from.
@@ -85,7 +99,18 @@ impl<'a> Whitted<'a> {
     /// shading dot products rely on it). `depth` is the number of bounces before this ray: 0 for a primary
     /// ray. Counts the shadow and secondary rays it traces (not `ray` itself) into `rays`.
     pub fn radiance(&self, ray: &Ray, depth: u32, scratch: &mut RayScratch, rays: &mut RayCounts) -> Vec3 {
-        let background = self.settings.background;
+        self.radiance_and_first_hit(ray, depth, scratch, rays).0
+    }
+
+    /// [`Whitted::radiance`], and what the ray met first: adaptive sampling compares it between samples.
+    pub fn radiance_and_first_hit(
+        &self,
+        ray: &Ray,
+        depth: u32,
+        scratch: &mut RayScratch,
+        rays: &mut RayCounts,
+    ) -> (Vec3, FirstHit) {
+        let background = (self.settings.background, FirstHit::Background);
         let Some(hit) = self.octree.nearest_robust(ray, f32::INFINITY, scratch) else {
             return background;
         };
@@ -97,6 +122,7 @@ impl<'a> Whitted<'a> {
         let Some(material) = self.scene.materials.get(triangle.material as usize) else {
             return background;
         };
+        let first_hit = FirstHit::Surface { object: triangle.object, material: triangle.material };
         let surface = Surface {
             at: SurfacePoint::at_hit(ray.origin, ray.direction, &triangle.positions, hit.u, hit.v),
             normals: SurfaceNormals::at(triangle, hit.u, hit.v, ray.direction),
@@ -112,7 +138,7 @@ impl<'a> Whitted<'a> {
             }
         }
         if depth >= self.settings.max_depth {
-            return colour;
+            return (colour, first_hit);
         }
         let (reflected, refracted) = branches(ray.direction, &surface.normals, material);
         if let Some(branch) = reflected {
@@ -123,7 +149,7 @@ impl<'a> Whitted<'a> {
             rays.refracted += 1;
             colour += self.follow(&surface, &branch, depth, scratch, rays);
         }
-        colour
+        (colour, first_hit)
     }
 
     /// The weighted colour of a secondary ray, started just off the surface on the side it goes to.

@@ -5,7 +5,9 @@ use farm_core::caustics::{CausticParams, CausticTriangle, IrradianceMode};
 use farm_core::geometry::Ray;
 use farm_core::octree::RayScratch;
 use farm_core::render::PreparedScene;
-use farm_core::scene::{Camera, CausticsMode, Falloff, Material, PointLight, RenderSettings, Scene, ToneMap, Triangle};
+use farm_core::scene::{
+    Camera, CausticsMode, Falloff, Material, PointLight, RenderSettings, Sampling, Scene, ToneMap, Triangle,
+};
 use farm_core::shading::normal::SurfaceNormals;
 use glam::Vec3;
 
@@ -26,6 +28,7 @@ pub fn settings() -> RenderSettings {
         width: 48,
         height: 36,
         spp: 1,
+        sampling: Sampling::Grid,
         max_depth: 5,
         ambient: Vec3::ZERO,
         background: Vec3::ZERO,

@@ -30,5 +30,5 @@ pub fn black() -> Material {
 
 /// A flat triangle of material `material`.
 pub fn triangle(positions: [Vec3; 3], material: u32) -> Triangle {
-    Triangle { positions, normals: None, material, degenerate: false }
+    Triangle { positions, normals: None, material, object: 0, degenerate: false }
 }

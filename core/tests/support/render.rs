@@ -1,7 +1,9 @@
 //! What the render and shading tests share: scenes built in code (no files), and rendering them whole.
 
 use farm_core::render::{render_tile, Image, PreparedScene, Tile};
-use farm_core::scene::{Camera, CausticsMode, Falloff, Material, PointLight, RenderSettings, Scene, ToneMap, Triangle};
+use farm_core::scene::{
+    Camera, CausticsMode, Falloff, Material, PointLight, RenderSettings, Sampling, Scene, ToneMap, Triangle,
+};
 use glam::Vec3;
 
 pub use super::{black, triangle};
@@ -13,6 +15,7 @@ pub fn settings(width: u32, height: u32) -> RenderSettings {
         width,
         height,
         spp: 1,
+        sampling: Sampling::Grid,
         max_depth: 5,
         ambient: Vec3::ZERO,
         background: Vec3::ZERO,
