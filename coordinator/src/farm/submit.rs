@@ -17,7 +17,7 @@ use crate::scenes::{hash_bundle, Slot};
 use crate::store::Change;
 
 /// What a client asks to render (its scene comes as the bundle beside it).
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct JobOrder {
     /// How `farm jobs` names the job; empty for the scene's name.
     pub label: String,
