@@ -93,7 +93,7 @@ def sampling(table, path):
         for r in grid:
             ax.annotate(r["name"][len("grid-"):] + " spp", (r["render_s"], r["rmse"]), fontsize=9,
                         textcoords="offset points", xytext=(6, 4))
-        adaptive = [r for r in rows if r["name"].startswith("adaptive-") and not r["name"].startswith("adaptive-defaults")]
+        adaptive = [r for r in rows if r["name"].startswith("adaptive-") and "no-object-edges" not in r["name"]]
         levels = sorted({int(r["name"].rsplit("-", 1)[1]) for r in adaptive})
         for level, colour in zip(levels, ["tab:blue", "tab:orange", "tab:green", "tab:red"]):
             series = sorted((r for r in adaptive if r["name"].endswith(f"-{level}")), key=lambda r: r["render_s"])
@@ -102,9 +102,9 @@ def sampling(table, path):
             for r in series:
                 ax.annotate(r["name"].split("-")[1], (r["render_s"], r["rmse"]), fontsize=8, color=colour,
                             textcoords="offset points", xytext=(5, -10))
-        for name, marker, label in [("adaptive-defaults", "*", "adaptive, the defaults"),
-                                    ("adaptive-defaults-no-object-edges", "x", "the defaults, no object edges")]:
-            r = next(r for r in rows if r["name"] == name)
+        for pick, marker, label in [(lambda r: r.get("default"), "*", "adaptive, the defaults"),
+                                    (lambda r: "no-object-edges" in r["name"], "x", "the defaults, no object edges")]:
+            r = next(r for r in rows if pick(r))
             ax.loglog([r["render_s"]], [r["rmse"]], marker, color="purple", markersize=13, label=label)
         ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.set_xlabel("render time, s (2 threads)")

@@ -81,7 +81,8 @@ def sampling():
                "of every pixel in linear radiance. \"rays a pixel\" counts primary rays (`rays_per_pixel` of "
                "`--stats-json`), adaptive tiles' border corners (traced by both tiles) included; \"render s\" is "
                "`render_s`, the tiles alone. Adaptive rows are `--sampling adaptive --threshold T --max-level K`; "
-               "\"no object edges\" renders a copy of the scene file with `object_edges = false`. The references "
+               "\"no object edges\" renders a copy of the scene file with `object_edges = false`. Times are one run "
+               "each, the best of 3 for grid spp 64 and the defaults, whose ratio is the issue's target. The references "
                "are cached in `$O/references/`, keyed by a hash of core/src, core/assets and the scene's files."]
     renderer = renderer_hash()
     data = {}
@@ -90,9 +91,12 @@ def sampling():
         ref_exr, ref_s, cached = reference(tag, scene, paths, size, renderer)
         rows = []
 
-        def measure(name, flags, scene_file=scene):
+        def measure(name, flags, scene_file=scene, runs=1):
             exr = os.path.join(IMAGES, f"sampling-{tag}-{name}.exr")
-            report, cmd = farm_render(f"sampling-{tag}-{name}", "-o", exr, *size, *flags, scene=scene_file)
+            # The same bytes every run; the best time of `runs` for the rows the verdict compares.
+            reports = [farm_render(f"sampling-{tag}-{name}", "-o", exr, *size, *flags, scene=scene_file)
+                       for _ in range(runs)]
+            report, cmd = min(reports, key=lambda pair: pair[0]["render_s"])
             error = run_json([os.path.join(EXAMPLES, "image_error"), ref_exr, exr])
             row = {"name": name, "rays_per_pixel": report["rays_per_pixel"], "levels": report["levels"],
                    "render_s": report["render_s"], "rmse": error["rmse"], "max": error["max_abs"],
@@ -102,27 +106,28 @@ def sampling():
             return row
 
         for spp in GRID:
-            measure(f"grid-{spp}", ["--sampling", "grid", "--spp", str(spp)])
+            measure(f"grid-{spp}", ["--sampling", "grid", "--spp", str(spp)], runs=3 if spp == 64 else 1)
         for threshold in THRESHOLDS:
             for level in LEVELS:
-                measure(f"adaptive-{threshold}-{level}",
-                        ["--sampling", "adaptive", "--threshold", str(threshold), "--max-level", str(level)])
-        measure("adaptive-defaults", ["--sampling", "adaptive"])
+                flags = ["--sampling", "adaptive", "--threshold", str(threshold), "--max-level", str(level)]
+                measure(f"adaptive-{threshold}-{level}", flags, runs=3 if (threshold, level) == DEFAULT else 1)
         edges_off = os.path.join(IMAGES, f"sampling-{tag}-no-object-edges.toml")
         write_without_object_edges(scene, edges_off)
         measure("adaptive-defaults-no-object-edges", ["--sampling", "adaptive"], scene_file=edges_off)
+        defaults = next(r for r in rows if r["name"] == "adaptive-{}-{}".format(*DEFAULT))
+        defaults["default"] = True
 
         grid64 = next(r for r in rows if r["name"] == "grid-64")
         for r in rows:
             levels = ", ".join(str(count) for count in r["levels"]) or "-"
-            t.row("rays, time, error against 1024 spp", label, r["sampling"], f"{r['rays_per_pixel']:.2f}", levels,
+            sampling = r["sampling"] + (", **the defaults**" if r is defaults else "")
+            t.row("rays, time, error against 1024 spp", label, sampling, f"{r['rays_per_pixel']:.2f}", levels,
                   f"{r['render_s']:.3f}", f"{r['render_s'] / grid64['render_s']:.3f}", f"{r['rmse']:.3e}",
                   f"{r['rmse'] / grid64['rmse']:.2f}", f"{r['max']:.3f}", f"{100 * r['off']:.2f}%", r["cmd"])
         t.row("reference", label, f"spp {REFERENCE_SPP}", REFERENCE_SPP, "-", f"{ref_s:.3f}",
               f"{ref_s / grid64['render_s']:.1f}", "0", "0", "0", "0%",
               ("cached from an earlier run: " if cached else "") + f"`$F render ... -o {ref_exr.replace(OUT, '$O')} "
               f"--width {width} --height {height} --spp {REFERENCE_SPP}`")
-        defaults = next(r for r in rows if r["name"] == "adaptive-defaults")
         no_edges = next(r for r in rows if r["name"] == "adaptive-defaults-no-object-edges")
         reached = defaults["rmse"] <= grid64["rmse"] and defaults["render_s"] <= 0.25 * grid64["render_s"]
         t.notes.append(

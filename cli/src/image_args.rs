@@ -33,11 +33,11 @@ pub struct ImageArgs {
     #[arg(long, value_parser = parse_sampling)]
     pub sampling: Option<SamplingKind>,
     /// Adaptive sampling: split a square when its corners' linear radiances differ by more than this in some
-    /// channel (default: the scene file's, else 0.03).
+    /// channel (default: the scene file's, else 0.1).
     #[arg(long)]
     pub threshold: Option<f32>,
     /// Adaptive sampling: the deepest level, 0 to 5; level k takes at most (2^k + 1)^2 samples a pixel
-    /// (default: the scene file's, else 3).
+    /// (default: the scene file's, else 4).
     #[arg(long)]
     pub max_level: Option<u32>,
     /// Write a 16-bit PNG instead of an 8-bit one.

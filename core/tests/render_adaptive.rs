@@ -13,7 +13,7 @@ use super::support::render::{camera, diffuse, light, quad, scene, settings};
 
 /// `settings` sampled adaptively with these knobs.
 fn adaptive(settings: RenderSettings, threshold: f32, max_level: u32, object_edges: bool) -> RenderSettings {
-    RenderSettings { sampling: Sampling::Adaptive(Adaptive { threshold, max_level, object_edges }), ..settings }
+    RenderSettings { spp: 1, sampling: Sampling::Adaptive(Adaptive { threshold, max_level, object_edges }), ..settings }
 }
 
 /// The whole image of `prepared` with `settings`, on `threads` threads in tiles of `tile_size`.
@@ -215,7 +215,7 @@ fn the_knobs_are_checked_and_belong_to_their_sampling() {
 #[test]
 fn the_scene_file_takes_the_knobs() {
     let load = |render: &str| {
-        let toml = format!("[camera]\neye = [0, 0, 5]\nlook_at = [0, 0, 0]\n[render]\n{render}\n");
+        let toml = format!("[camera]\neye = [0, 0, 5]\nlook_at = [0, 0, 0]\nup = [0, 1, 0]\nfov_y = 40\n[[box]]\n[render]\n{render}\n");
         farm_core::scene::SceneBundle::from_memory("s.toml", [("s.toml".to_owned(), toml.into_bytes())])
             .and_then(|bundle| Scene::load(&bundle))
             .map(|scene| scene.render.sampling)
@@ -233,4 +233,18 @@ fn the_scene_file_takes_the_knobs() {
     );
     let with_spp = load("sampling = \"adaptive\"\nspp = 4");
     assert!(with_spp.is_err_and(|error| error.contains("[render] spp: applies to grid sampling")));
+}
+
+#[test]
+fn each_mesh_is_its_own_object() {
+    let scene = match default_scene() {
+        Ok(scene) => scene,
+        Err(error) => panic!("{error}"),
+    };
+    // The default scene's four [[mesh]] tables (room, short block, tall block, ball), in file order.
+    let objects: Vec<u32> = scene.triangles.iter().map(|triangle| triangle.object).collect();
+    assert!(objects.windows(2).all(|pair| pair[0] <= pair[1]));
+    let mut distinct = objects.clone();
+    distinct.dedup();
+    assert_eq!(distinct, [0, 1, 2, 3]);
 }

@@ -53,9 +53,9 @@ pub enum SamplingKind {
 
 impl Adaptive {
     /// The default threshold, chosen from BENCHMARKS.md's adaptive-sampling table.
-    pub const DEFAULT_THRESHOLD: f32 = 0.03;
+    pub const DEFAULT_THRESHOLD: f32 = 0.1;
     /// The default depth, chosen from the same table.
-    pub const DEFAULT_MAX_LEVEL: u32 = 3;
+    pub const DEFAULT_MAX_LEVEL: u32 = 4;
     /// The deepest level: 5 gives at most 33 x 33 = 1089 samples a pixel; level 6 (4225) would pass
     /// [`crate::scene::RenderSettings::MAX_SPP`].
     pub const MAX_LEVEL: u32 = 5;
