@@ -253,3 +253,76 @@ fn an_unknown_simd_path_is_one_clear_error() {
     assert_eq!(output.status.code(), Some(2));
     assert_one_clear_error(&output, "TILEFARM_SIMD=\"sse9\" is not a SIMD path (expected auto, baseline or avx2)");
 }
+
+#[test]
+fn adaptive_sampling_gives_the_same_bytes_and_map_on_every_simd_path_and_tiling() {
+    let dir = TempDir::new("adaptive");
+    let mut outputs = Vec::new();
+    for path in farm_core::octree::SimdPath::available() {
+        for tile in ["5", "16"] {
+            let name = format!("{}-{tile}", path.name());
+            let [image, map, stats] =
+                [".png", "-map.png", ".json"].map(|end| dir.0.join(format!("{name}{end}")).display().to_string());
+            let args = [
+                "render",
+                "-o",
+                &image,
+                "--width",
+                "80",
+                "--height",
+                "60",
+                "--sampling",
+                "adaptive",
+                "--max-level",
+                "3",
+                "--tile",
+                tile,
+                "--sampling-map",
+                &map,
+                "--stats-json",
+                &stats,
+            ];
+            let output = farm_on_simd_path(path.name(), &args);
+            assert!(output.status.success(), "{name}: {}", text(&output.stderr));
+            let summary = text(&output.stdout) + &text(&output.stderr);
+            assert!(summary.contains("rays a pixel; levels 0: "), "{summary}");
+            let read = |file: &str| match std::fs::read(file) {
+                Ok(bytes) => bytes,
+                Err(error) => panic!("reading {file}: {error}"),
+            };
+            assert_eq!(png_size(Path::new(&map)), (80, 60));
+            let report: serde_json::Value = match serde_json::from_slice(&read(&stats)) {
+                Ok(report) => report,
+                Err(error) => panic!("{stats}: {error}"),
+            };
+            let levels: Vec<u64> =
+                report["levels"].as_array().into_iter().flatten().filter_map(|n| n.as_u64()).collect();
+            assert_eq!(levels.iter().sum::<u64>(), 80 * 60, "{report}");
+            assert_eq!(levels.len(), 4, "the default scene's edges reach level 3: {report}");
+            assert!(report["rays_per_pixel"].as_f64().is_some_and(|rays| rays > 1.0 && rays < 81.0), "{report}");
+            outputs.push((name, read(&image), read(&map)));
+        }
+    }
+    for (name, image, map) in &outputs[1..] {
+        assert!(*image == outputs[0].1, "{name}: the image differs from {}'s", outputs[0].0);
+        assert!(*map == outputs[0].2, "{name}: the sampling map differs from {}'s", outputs[0].0);
+    }
+}
+
+#[test]
+fn a_sampling_map_of_a_grid_and_a_stray_knob_are_one_clear_error_each() {
+    let dir = TempDir::new("sampling-errors");
+    let map = dir.0.join("map.png").display().to_string();
+    let image = dir.0.join("out.png").display().to_string();
+    let output = farm(&["render", "-o", &image, "--width", "8", "--height", "8", "--sampling-map", &map]);
+    assert_one_clear_error(&output, "--sampling-map draws the levels of adaptive sampling");
+    assert!(!Path::new(&image).exists(), "refused before rendering");
+    let output = farm(&["render", "-o", &image, "--width", "8", "--height", "8", "--threshold", "0.2"]);
+    assert_one_clear_error(&output, "threshold: applies to adaptive sampling");
+    let output = farm(&["render", "-o", &image, "--sampling", "adaptive", "--spp", "16"]);
+    assert_one_clear_error(&output, "spp: applies to grid sampling");
+    let output = farm(&["render", "-o", &image, "--sampling", "adaptive", "--max-level", "6"]);
+    assert_one_clear_error(&output, "max_level: 6 is more than 5");
+    let output = farm(&["render", "-o", &image, "--sampling", "random"]);
+    assert!(!output.status.success() && text(&output.stderr).contains("use grid or adaptive"));
+}
