@@ -93,6 +93,8 @@ def sampling():
 
         def measure(name, flags, scene_file=scene, runs=1):
             exr = os.path.join(IMAGES, f"sampling-{tag}-{name}.exr")
+            if "--sampling" in flags and flags[flags.index("--sampling") + 1] == "adaptive":
+                flags = flags + ["--sampling-map", exr[:-4] + "-map.png"]
             # The same bytes every run; the best time of `runs` for the rows the verdict compares.
             reports = [farm_render(f"sampling-{tag}-{name}", "-o", exr, *size, *flags, scene=scene_file)
                        for _ in range(runs)]
@@ -114,10 +116,20 @@ def sampling():
         edges_off = os.path.join(IMAGES, f"sampling-{tag}-no-object-edges.toml")
         write_without_object_edges(scene, edges_off)
         measure("adaptive-defaults-no-object-edges", ["--sampling", "adaptive"], scene_file=edges_off)
+        grid64 = next(r for r in rows if r["name"] == "grid-64")
         defaults = next(r for r in rows if r["name"] == "adaptive-{}-{}".format(*DEFAULT))
         defaults["default"] = True
+        probe, _ = farm_render(f"sampling-{tag}-probe", "-o", os.path.join(IMAGES, "probe.png"), "--width", "8",
+                               "--height", "8", "--sampling", "adaptive")
+        assert probe["sampling"] == defaults["sampling"], ("DEFAULT is not the renderer's default", probe["sampling"])
+        # Where the defaults' error is: in the pixels they left at level 0, or in those they split, and the grid's
+        # error in the same pixels.
+        defaults_map = os.path.join(IMAGES, f"sampling-{tag}-{defaults['name']}-map.png")
+        split = {}
+        for r in (defaults, grid64):
+            exr = os.path.join(IMAGES, f"sampling-{tag}-{r['name']}.exr")
+            split[r["name"]] = run_json([os.path.join(EXAMPLES, "image_error"), ref_exr, exr, defaults_map])["by_level"]
 
-        grid64 = next(r for r in rows if r["name"] == "grid-64")
         for r in rows:
             levels = ", ".join(str(count) for count in r["levels"]) or "-"
             sampling = r["sampling"] + (", **the defaults**" if r is defaults else "")
@@ -138,12 +150,29 @@ def sampling():
             f"most a quarter of its time) is {'**reached**' if reached else '**not reached**'}. Without object edges "
             f"it takes {no_edges['rays_per_pixel']:.2f} rays a pixel instead of {defaults['rays_per_pixel']:.2f} "
             f"and its RMSE is {no_edges['rmse'] / defaults['rmse']:.2f}x.")
+        level0 = {name: next((l for l in levels if l["level"] == 0), None) for name, levels in split.items()}
+        ours, grids = level0[defaults["name"]], level0["grid-64"]
+        if ours and grids:
+            t.notes.append(
+                f"{label}: the {100 * ours['pixels'] / (width * height):.1f}% of pixels the defaults leave at level 0 "
+                f"(their four corners agree) hold {100 * ours['squared_error_share']:.0f}% of their squared error, at "
+                f"an RMSE of {ours['rmse']:.2e} there against grid spp 64's {grids['rmse']:.2e} in the same pixels; "
+                f"the split pixels are at {split_rmse(split[defaults['name']]):.2e} against spp 64's "
+                f"{split_rmse(split['grid-64']):.2e} (`$X/image_error REFERENCE IMAGE MAP` with the defaults' "
+                "sampling map).")
         data[tag] = {"label": label, "rows": rows, "reference_s": ref_s}
     t.notes.append("A square that splits usually goes on to the deepest level (the histograms are nearly all level 0 "
                    "or the deepest): the edges that split it are still there a level down. So the depth sets the "
                    "error at edges and the threshold mainly how many smooth gradients (caustics, highlights) refine.")
     t.data = {"scenes": data, "width": width, "height": height, "default": DEFAULT}
     return t.done()
+
+
+def split_rmse(by_level):
+    """The RMSE over the pixels of levels above 0, from image_error's `by_level`."""
+    split = [l for l in by_level if l["level"] > 0]
+    pixels = sum(l["pixels"] for l in split)
+    return (sum(l["rmse"] ** 2 * l["pixels"] for l in split) / max(pixels, 1)) ** 0.5
 
 
 def write_without_object_edges(scene, path):

@@ -80,8 +80,9 @@ pub struct SamplingMap {
 }
 
 /// The colour of each level in the map's PNG: dark blue for level 0 through to yellow for the deepest, so
-/// that the few pixels that took many rays stand out against the many that took four.
-const COLOURS: [[u8; 3]; LEVELS] =
+/// that the few pixels that took many rays stand out against the many that took four. Public so that a tool
+/// reading a map back (`examples/image_error.rs`) finds each pixel's level.
+pub const LEVEL_COLOURS: [[u8; 3]; LEVELS] =
     [[20, 24, 82], [36, 104, 160], [32, 164, 134], [122, 206, 76], [222, 222, 40], [255, 255, 200]];
 
 impl SamplingMap {
@@ -124,9 +125,10 @@ impl SamplingMap {
         histogram
     }
 
-    /// The map as an 8-bit PNG, one colour per level ([`COLOURS`]), through the images' one encoder.
+    /// The map as an 8-bit PNG, one colour per level ([`LEVEL_COLOURS`]), through the images' one encoder.
     pub fn png(&self) -> Result<Vec<u8>, RenderError> {
-        let samples = self.levels.iter().flat_map(|&level| COLOURS[usize::from(level).min(LEVELS - 1)]).collect();
+        let samples =
+            self.levels.iter().flat_map(|&level| LEVEL_COLOURS[usize::from(level).min(LEVELS - 1)]).collect();
         ImageFormat::Png8.encode_samples(self.width, self.height, samples)
     }
 }
