@@ -13,8 +13,8 @@
 //! # Layout
 //! - [`scene`]: the scene file format, the scene bundle (a scene file and every file it names, as bytes), OBJ/MTL
 //!   parsing with line-numbered errors, smooth vertex normals, the built-in shapes, validation, materials,
-//!   lights, camera, the loading warnings (deduplicated and capped), and the anchor the scene is stored
-//!   relative to.
+//!   lights, camera, the sampling (grid or adaptive), the loading warnings (deduplicated and capped), and the
+//!   anchor the scene is stored relative to.
 //! - [`geometry`]: rays, boxes, the two ray-triangle tests (the seed's Glassner/Badouel projection test and
 //!   the watertight Woop-Benthin-Wald test) with their error margins, the exact triangle-box overlap test the
 //!   octree builds with, and hit points with their error bounds and the offsets of the rays leaving them.
@@ -26,7 +26,8 @@
 //! - [`caustics`]: the caustic pass: light beams from each point light through the specular triangles, the
 //!   caustic triangles they leave on the receivers, and the per-receiver index the shader looks them up in;
 //!   with a budget (beams, caustic triangles, a deadline) for scenes from others.
-//! - [`render`]: the prepared scene (with its anchor), the camera, tiles, the image, a PNG's exposure and tone
+//! - [`render`]: the prepared scene (with its anchor), the camera, tiles (on the grid or adaptively sampled, with
+//!   the sampling map of where the rays went), the image, a PNG's exposure and tone
 //!   curve, its PNG/EXR files (one encoder), local rendering on all cores, and the built-in default scene.
 //! - [`rays`]: the raw ray and hit files of `../shared/peers/raykit.py`, which `farm trace-rays` and the
 //!   benches' examples read and write.

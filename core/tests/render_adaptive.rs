@@ -215,7 +215,9 @@ fn the_knobs_are_checked_and_belong_to_their_sampling() {
 #[test]
 fn the_scene_file_takes_the_knobs() {
     let load = |render: &str| {
-        let toml = format!("[camera]\neye = [0, 0, 5]\nlook_at = [0, 0, 0]\nup = [0, 1, 0]\nfov_y = 40\n[[box]]\n[render]\n{render}\n");
+        let toml = format!(
+            "[camera]\neye = [0, 0, 5]\nlook_at = [0, 0, 0]\nup = [0, 1, 0]\nfov_y = 40\n[[box]]\n[render]\n{render}\n"
+        );
         farm_core::scene::SceneBundle::from_memory("s.toml", [("s.toml".to_owned(), toml.into_bytes())])
             .and_then(|bundle| Scene::load(&bundle))
             .map(|scene| scene.render.sampling)
