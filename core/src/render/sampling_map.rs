@@ -127,8 +127,7 @@ impl SamplingMap {
 
     /// The map as an 8-bit PNG, one colour per level ([`LEVEL_COLOURS`]), through the images' one encoder.
     pub fn png(&self) -> Result<Vec<u8>, RenderError> {
-        let samples =
-            self.levels.iter().flat_map(|&level| LEVEL_COLOURS[usize::from(level).min(LEVELS - 1)]).collect();
+        let samples = self.levels.iter().flat_map(|&level| LEVEL_COLOURS[usize::from(level).min(LEVELS - 1)]).collect();
         ImageFormat::Png8.encode_samples(self.width, self.height, samples)
     }
 }
