@@ -22,8 +22,9 @@ use std::time::Instant;
 
 use bytes::Bytes;
 use farm_core::render::{ImageFormat, Tile};
-use farm_core::scene::RenderSettings;
+use farm_core::scene::{RenderSettings, Sampling};
 
+use crate::cost::{Cost, Reported};
 use crate::film::{Comparison, Film, FilmSamples};
 use crate::film_budget::FilmBudget;
 use crate::film_spill::FilmError;
@@ -32,6 +33,7 @@ use crate::scenes::PreparedEntry;
 use crate::store::{JobRecord, TileRecord};
 use crate::tile_grid::TileGrid;
 use crate::tile_order::CenterOut;
+use crate::time_left::TimeLeft;
 
 /// The number of different workers a tile may fail on before its job fails.
 pub const MAX_TILE_FAILURES: usize = 3;
@@ -123,8 +125,11 @@ pub struct JobSummary {
     pub tiles_total: u32,
     /// Workers holding its leases now.
     pub workers_active: usize,
-    /// Rays traced for the tiles done.
-    pub rays: u64,
+    /// What the tiles done cost: rays, primary rays, pixels, levels.
+    pub cost: Cost,
+    /// Seconds of rendering left, predicted from the work left ([`TimeLeft`]); `None` while unknown (no tile
+    /// done since it started, paused) and once every tile is in.
+    pub eta_s: Option<f64>,
     /// Seconds since it was submitted.
     pub queued_s: f64,
     /// Seconds from its first tile out to its end (or to now).
@@ -214,8 +219,13 @@ pub struct Job {
     returned: VecDeque<u32>,
     /// Tiles done.
     done: u32,
-    /// Rays traced for the tiles done.
-    rays: u64,
+    /// What the tiles done cost.
+    cost: Cost,
+    /// The rays of the tiles restored from the store, which this coordinator's running time did not trace: its
+    /// rays per second leave them out.
+    restored_rays: u64,
+    /// The finished tiles' work by region, from which the work left is predicted.
+    time_left: TimeLeft,
     /// The finished tiles' samples.
     film: Film,
     /// The encoded image file, once done (until the farm stops keeping it in memory).
@@ -246,21 +256,26 @@ impl Job {
         job
     }
 
-    /// A job read back from the store after a restart: a finished one as it was, an unfinished one with the
-    /// stored `tiles` that fit it, waiting for its scene (see [`Job::restart`]). Also returns how many stored
-    /// tiles did not fit.
+    /// A job read back from the store after a restart: a finished one as it was (a done one with the `totals`
+    /// stored with its image file), an unfinished one with the stored `tiles` that fit it, waiting for its scene
+    /// (see [`Job::restart`]). Also returns how many stored tiles did not fit.
     pub fn restore(
         id: JobId,
         request: JobRequest,
         state: JobState,
         error: Option<String>,
         tiles: &[TileRecord],
+        totals: &Reported,
         budget: Arc<FilmBudget>,
     ) -> (Job, usize) {
         let mut job = Job::laid_out(id, request, budget);
         if state.is_finished() {
             job.error = error;
-            job.done = if state == JobState::Done { job.tile_count() } else { 0 };
+            if state == JobState::Done {
+                job.done = job.tile_count();
+                let (width, height) = job.grid.image();
+                job.cost = Cost::of_done_job(totals, u64::from(width) * u64::from(height));
+            }
             job.finish(state);
             // Nothing of a finished job's film survives a restart.
             job.film.clear();
@@ -293,7 +308,9 @@ impl Job {
             order: CenterOut::new(grid),
             returned: VecDeque::new(),
             done: 0,
-            rays: 0,
+            cost: Cost::default(),
+            restored_rays: 0,
+            time_left: TimeLeft::new(grid),
             film,
             result: None,
             error: None,
@@ -414,7 +431,33 @@ impl Job {
 
     /// Rays traced for the tiles done.
     pub fn summary_rays(&self) -> u64 {
-        self.rays
+        self.cost.rays
+    }
+
+    /// What the tiles done cost, for the store to keep with a done job's image file.
+    pub fn cost(&self) -> &Cost {
+        &self.cost
+    }
+
+    /// How its pixels are sampled (the grid for a job whose settings no longer decode: it renders nothing).
+    fn sampling(&self) -> Sampling {
+        self.request.settings.map_or(Sampling::Grid, |settings| settings.sampling)
+    }
+
+    /// Seconds of rendering left: the rays predicted for the tiles not done, at the rays per second this
+    /// coordinator has traced for the job so far. `None` while unknown (no tile done since it started, paused),
+    /// and once every tile is in.
+    fn eta_s(&mut self, now: Instant) -> Option<f64> {
+        if !matches!(self.state, JobState::Queued | JobState::Running) || self.request.paused {
+            return None;
+        }
+        let rays_left = self.time_left.rays_left(now)?;
+        let traced = self.cost.rays.saturating_sub(self.restored_rays);
+        let running_s = self.running_seconds();
+        if traced == 0 || running_s <= 0.0 {
+            return None;
+        }
+        Some(rays_left / (traced as f64 / running_s))
     }
 
     /// The number of tiles (a job has at most `u32::MAX`: [`Limits`](crate::limits::Limits) refuses more).
@@ -436,8 +479,11 @@ impl Job {
         }
     }
 
-    /// What it says about itself, with `workers_active` workers holding its leases.
-    pub fn summary(&self, workers_active: usize) -> JobSummary {
+    /// What it says about itself, with `workers_active` workers holding its leases. Mutable because the time left
+    /// is predicted again here when that is due ([`TimeLeft::rays_left`]): every watcher and listing of the job
+    /// shares one prediction, made at most every [`REFRESH`](crate::time_left::REFRESH).
+    pub fn summary(&mut self, workers_active: usize) -> JobSummary {
+        let eta_s = self.eta_s(Instant::now());
         let running_s = self.running_seconds();
         let render_s = match (self.started, self.rendered) {
             (Some(started), Some(rendered)) => rendered.saturating_duration_since(started).as_secs_f64(),
@@ -454,7 +500,8 @@ impl Job {
             tiles_done: self.done,
             tiles_total: self.tile_count(),
             workers_active,
-            rays: self.rays,
+            cost: self.cost,
+            eta_s,
             queued_s: self.submitted.elapsed().as_secs_f64(),
             running_s,
             render_s,
@@ -543,16 +590,16 @@ impl Job {
         self.give_back(index);
     }
 
-    /// Deliver: `worker`'s result for attempt `attempt` at tile `index`: its samples and rays, or why it could
-    /// not render the tile (`Err`, which names the worker). `lease_held` says whether the worker still holds
-    /// that lease, so a failed tile goes back to the queue. The `Err` of the return is why the result is
-    /// refused; then nothing changed.
+    /// Deliver: `worker`'s result for attempt `attempt` at tile `index`: its samples and what it reports the
+    /// tile cost, or why it could not render the tile (`Err`, which names the worker). `lease_held` says whether
+    /// the worker still holds that lease, so a failed tile goes back to the queue. The `Err` of the return is why
+    /// the result is refused; then nothing changed.
     pub fn deliver(
         &mut self,
         index: u32,
         attempt: u32,
         worker: WorkerId,
-        outcome: Result<(Bytes, u64), String>,
+        outcome: Result<(Bytes, &Reported), String>,
         lease_held: bool,
     ) -> Result<Delivery, String> {
         let Some(tile) = self.grid.tile(index) else {
@@ -577,7 +624,7 @@ impl Job {
         if !self.was_given(index, attempt, worker) {
             return Err("this worker does not hold that attempt".into());
         }
-        let (samples, rays) = match outcome {
+        let (samples, reported) = match outcome {
             Ok(taken) => taken,
             Err(reason) => return Ok(Delivery::Failed(self.tile_failed(index, tile, worker, reason, lease_held))),
         };
@@ -588,6 +635,7 @@ impl Job {
                 self.film.tile_bytes(&tile)
             ));
         }
+        let cost = reported.check(&tile, self.sampling())?;
         if !self.state.is_active() {
             return Ok(Delivery::AfterEnd(samples));
         }
@@ -604,7 +652,8 @@ impl Job {
             slot.state = TileState::Done;
         }
         self.done += 1;
-        self.rays += rays;
+        self.cost.add(&cost);
+        self.time_left.finished(index, cost.pixels, cost.rays);
         let last = self.done == self.tile_count();
         if last {
             self.state = JobState::Encoding;
@@ -620,10 +669,10 @@ impl Job {
         Delivery::FilmFailed(message)
     }
 
-    /// Whether [`Job::deliver`] would take `worker`'s samples, `bytes` long, for attempt `attempt` at tile
-    /// `index`, changing nothing: the farm commits those to the store first, so no tile is done here that the
-    /// store does not have.
-    pub fn would_take(&self, index: u32, attempt: u32, worker: WorkerId, bytes: usize) -> bool {
+    /// Whether [`Job::deliver`] would take `worker`'s samples, `bytes` long, and `reported` figures for attempt
+    /// `attempt` at tile `index`, changing nothing: the farm commits those to the store first, so no tile is done
+    /// here that the store does not have.
+    pub fn would_take(&self, index: u32, attempt: u32, worker: WorkerId, bytes: usize, reported: &Reported) -> bool {
         let Some(tile) = self.grid.tile(index) else { return false };
         let open = self.slots.get(&index).is_some_and(|slot| attempt <= slot.attempts && slot.state != TileState::Done);
         self.state.is_active()
@@ -631,6 +680,7 @@ impl Job {
             && open
             && self.was_given(index, attempt, worker)
             && bytes == self.film.tile_bytes(&tile)
+            && reported.check(&tile, self.sampling()).is_ok()
     }
 
     /// Whether `worker` was given attempt `attempt` at tile `index`: its result for it is legitimate, however
@@ -718,6 +768,7 @@ impl Job {
         self.order = CenterOut::new(TileGrid::new(0, 0, 1));
         // The scene cache keeps the scene for later jobs if it is worth keeping; a finished job needs none.
         self.scene = None;
+        self.time_left.clear();
         // A cancelled job keeps its finished tiles for `farm fetch --partial`, as long as the farm keeps
         // results ([`Job::forget_result`]).
         if state != JobState::Done && state != JobState::Cancelled {
@@ -749,13 +800,22 @@ impl Job {
         if self.tile_state(index) == TileState::Done || record.samples.len() != self.film.tile_bytes(&tile) {
             return false;
         }
+        let cost = match record.cost.check(&tile, self.sampling()) {
+            Ok(cost) => cost,
+            Err(reason) => {
+                tracing::warn!(job = self.id, tile = index, %reason, "a stored tile's figures do not fit it; it is rendered again");
+                return false;
+            }
+        };
         if let Err(error) = self.film.insert(&tile, &record.samples) {
             tracing::warn!(job = self.id, tile = index, %error, "a stored tile cannot be put back; it is rendered again");
             return false;
         }
         self.slots.insert(index, TileSlot { state: TileState::Done, attempts: 0, holder: 0 });
         self.done += 1;
-        self.rays += record.rays;
+        self.cost.add(&cost);
+        self.restored_rays += cost.rays;
+        self.time_left.finished(index, cost.pixels, cost.rays);
         true
     }
 

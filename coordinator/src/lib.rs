@@ -14,7 +14,10 @@
 //! - `jobs.rs`: a job and every change of its state; `film.rs`: its finished tiles as the image file's samples
 //!   (kept after a cancel for `farm fetch --partial`), in memory within `film_budget.rs` (`--max-film-bytes`,
 //!   which also bounds encodes) or on disk in `film_spill.rs`'s spill file; `tile_grid.rs`: its tiles, each computed from its index;
-//!   `tile_order.rs`: centre-first tile order, as a merge that stores nothing per tile.
+//!   `tile_order.rs`: centre-first tile order, as a merge that stores nothing per tile; `cost.rs`: what a tile
+//!   cost (rays, primary rays, pixels by adaptive sampling's level), checked as a worker reports it, and the
+//!   job's sum; `time_left.rs`: the work left predicted from the finished tiles nearest each unfinished one,
+//!   for the job's time left.
 //! - `store/`: the job store behind `--data-dir` (SQLite), its group commits, and its outages (a full disk:
 //!   new work is held back, nothing uncommitted is marked done, and it resumes by itself).
 //! - `ids.rs`: the ids and states everything shares; `config.rs`: the tunables; `error.rs`: errors with
@@ -29,6 +32,7 @@
 //! [`ServeOptions`] and calls [`run`]; nothing else is public.
 
 mod config;
+mod cost;
 mod error;
 mod farm;
 mod film;
@@ -45,6 +49,7 @@ mod stats;
 mod store;
 mod tile_grid;
 mod tile_order;
+mod time_left;
 mod web;
 
 pub use config::CoordinatorConfig;

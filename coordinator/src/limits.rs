@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 
 use farm_core::caustics::{BudgetLimit, CausticBudget};
 use farm_core::render::{RenderError, RenderOverrides};
-use farm_core::scene::{RenderSettings, SceneBundle, SceneError};
+use farm_core::scene::{Adaptive, RenderSettings, Sampling, SamplingKind, SceneBundle, SceneError};
 use farm_proto::pb::JobSpec;
 
 use crate::error::FarmError;
@@ -33,7 +33,8 @@ pub struct Limits {
     pub max_triangles: usize,
     /// The most pixels (width x height) a job's image may have: the coordinator keeps the whole image.
     pub max_pixels: u64,
-    /// The most samples per pixel a job may ask for: the work grows with them.
+    /// The most samples per pixel a job may ask for: the work grows with them. With adaptive sampling it bounds
+    /// the most a pixel can take, `(2^max_level + 1)^2`.
     pub max_spp: u32,
     /// The deepest reflection and refraction a job may ask for: with glass, rays fan out as 2^depth.
     pub max_depth: u32,
@@ -223,6 +224,11 @@ impl Limits {
         if let Some(spp) = spec.spp {
             self.check_spp(spp)?;
         }
+        // A depth beyond the renderer's is left to its own message, once the scene's settings are known.
+        let adaptive = spec.sampling.and_then(farm_proto::sampling::from_wire) == Some(SamplingKind::Adaptive);
+        if let Some(max_level) = spec.max_level.filter(|&level| adaptive && level <= Adaptive::MAX_LEVEL) {
+            self.check_max_level(max_level)?;
+        }
         if let Some(depth) = spec.max_depth {
             self.check_depth(depth)?;
         }
@@ -232,7 +238,10 @@ impl Limits {
     /// Refuses a job's final settings (the scene file's, overridden) beyond the limits.
     fn check_settings(&self, settings: &RenderSettings) -> Result<(), FarmError> {
         self.check_pixels(settings.width, settings.height)?;
-        self.check_spp(settings.spp)?;
+        match settings.sampling {
+            Sampling::Grid => self.check_spp(settings.spp)?,
+            Sampling::Adaptive(adaptive) => self.check_max_level(adaptive.max_level)?,
+        }
         self.check_depth(settings.max_depth)
     }
 
@@ -383,6 +392,20 @@ impl Limits {
         Ok(())
     }
 
+    /// Adaptive sampling's depth against `--max-spp`: the most samples a pixel can take at that depth.
+    fn check_max_level(&self, max_level: u32) -> Result<(), FarmError> {
+        let samples = Adaptive { max_level, ..Adaptive::default() }.max_samples();
+        if samples > self.max_spp {
+            let message = format!(
+                "{max_level} takes up to {samples} samples a pixel ((2^{max_level} + 1)^2), more than the \
+                 coordinator's --max-spp ({}); ask for a lower max_level",
+                self.max_spp
+            );
+            return Err(RenderError::InvalidSetting { setting: "max_level", message }.into());
+        }
+        Ok(())
+    }
+
     /// The bounce limit against `--max-depth`.
     fn check_depth(&self, depth: u32) -> Result<(), FarmError> {
         if depth > self.max_depth {
@@ -418,7 +441,8 @@ impl Default for Limits {
 
 #[cfg(test)]
 mod tests {
-    use farm_core::scene::{Camera, CausticsMode, Falloff, RenderSettings, ToneMap};
+    use farm_core::scene::{Adaptive, Camera, CausticsMode, Falloff, RenderSettings, Sampling, ToneMap};
+    use farm_proto::pb::JobSpec;
     use glam::Vec3;
     use tonic::{Code, Status};
 
@@ -475,6 +499,19 @@ mod tests {
             status(limits.check_settings(&settings(1, 1, 1, 4))),
             (Code::InvalidArgument, "max_depth: 4 is more than the coordinator's --max-depth (3)".into())
         );
+        let deep = RenderSettings {
+            sampling: Sampling::Adaptive(Adaptive { max_level: 1, ..Adaptive::default() }),
+            ..settings(1, 1, 1, 1)
+        };
+        assert_eq!(
+            status(limits.check_settings(&deep)),
+            (
+                Code::InvalidArgument,
+                "max_level: 1 takes up to 9 samples a pixel ((2^1 + 1)^2), more than the coordinator's --max-spp \
+                 (4); ask for a lower max_level"
+                    .into()
+            )
+        );
         let (code, message) = status(limits.check_queue(2));
         assert_eq!(code, Code::ResourceExhausted);
         assert!(message.contains("the coordinator's --max-queued-jobs (2)"), "{message}");
@@ -482,5 +519,34 @@ mod tests {
         let (code, message) = status(limits.check_declared_upload(limits.max_upload_bytes + 1));
         assert_eq!(code, Code::ResourceExhausted);
         assert!(message.contains("exceeds the coordinator's --max-upload-bytes (268435456)"), "{message}");
+    }
+
+    #[test]
+    fn an_adaptive_depth_beyond_max_spp_is_refused_from_the_spec_alone() {
+        let limits = Limits::default();
+        let five = Adaptive { max_level: 5, ..Adaptive::default() };
+        let adaptive = RenderSettings { sampling: Sampling::Adaptive(five), ..settings(8, 8, 1, 1) };
+        let (code, message) = status(limits.check_settings(&adaptive));
+        assert_eq!(code, Code::InvalidArgument);
+        assert!(
+            message.starts_with("max_level: 5 takes up to 1089 samples") && message.contains("(1024)"),
+            "{message}"
+        );
+        assert!(limits
+            .check_settings(&RenderSettings {
+                sampling: Sampling::Adaptive(Adaptive { max_level: 4, ..five }),
+                ..adaptive
+            })
+            .is_ok());
+        let spec = |sampling, max_level| JobSpec { sampling, max_level, ..JobSpec::default() };
+        let adaptive_wire = Some(farm_proto::sampling::to_wire(farm_core::scene::SamplingKind::Adaptive));
+        let (code, message) = status(limits.check_overrides(&spec(adaptive_wire, Some(5))));
+        assert_eq!(code, Code::InvalidArgument, "{message}");
+        assert!(limits.check_overrides(&spec(adaptive_wire, Some(4))).is_ok());
+        assert!(
+            limits.check_overrides(&spec(adaptive_wire, Some(6))).is_ok(),
+            "past the renderer's depth: its message, later"
+        );
+        assert!(limits.check_overrides(&spec(None, Some(5))).is_ok(), "without adaptive: the renderer says why, later");
     }
 }

@@ -10,6 +10,8 @@
 //!   `OutputFormat`. A tile's result carries the image file's own samples in that format
 //!   ([`ImageFormat::samples`](farm_core::render::ImageFormat::samples)), so the coordinator only copies them
 //!   into place.
+//! - [`sampling`](mod@sampling): the core's [`SamplingKind`](farm_core::scene::SamplingKind) as the wire's
+//!   `Sampling`, which a job spec asks for and a job's status reports.
 //! - [`version`]: what a worker and a coordinator must agree on.
 //! - [`dial`]: reaching the coordinator as a client or worker: the shared token, TLS, keepalive, and the
 //!   health probe of the `healthcheck` subcommands.
@@ -19,6 +21,7 @@
 pub mod blob;
 pub mod dial;
 pub mod format;
+pub mod sampling;
 pub mod settings;
 pub mod version;
 

@@ -2,13 +2,14 @@
 //! [`render_tile_with`] (keeping one [`RayScratch`] per thread while the scene stays the same), turns the
 //! pixels into the image file's samples with the core's encoder
 //! ([`ImageFormat::samples`](farm_core::render::ImageFormat::samples)), through the job's [`ViewTransform`] first
-//! as `farm render` does, and hands the result to the connection.
+//! as `farm render` does, and hands the result to the connection with what the tile cost: its rays, its primary
+//! rays and, with adaptive sampling, its pixels by level.
 
 use std::sync::Arc;
 use std::thread::JoinHandle;
 
 use farm_core::octree::RayScratch;
-use farm_core::render::{render_tile_with, Tile, ViewTransform};
+use farm_core::render::{render_tile_with, LevelHistogram, Tile, ViewTransform};
 use farm_proto::blob::SceneHash;
 use farm_proto::pb::TileResult;
 use tokio::sync::mpsc::UnboundedSender;
@@ -62,6 +63,11 @@ fn render(assignment: &Assignment, scratch: &mut Option<(SceneHash, RayScratch)>
             let view = ViewTransform::for_output(&job.settings, job.format);
             result.samples = job.format.samples(&view.pixels(&pixels.pixels)).into();
             result.rays = pixels.rays.total();
+            result.primary_rays = pixels.rays.primary;
+            // Counts a level at most, rather than a byte a pixel: the coordinator only sums them.
+            let mut levels = LevelHistogram::default();
+            levels.add_levels(&pixels.levels);
+            result.levels = levels.counts().to_vec();
         }
         Err(error) => result.error = error.to_string(),
     }

@@ -16,7 +16,7 @@ impl Farm {
             Some(false) => return Err(finished(id)),
             Some(true) => {}
         }
-        let summary = self.summary_locked(&state, id)?;
+        let summary = self.summary_locked(&mut state, id)?;
         drop(state);
         self.record(vec![Change::Control { job: id, priority, paused: summary.paused }]);
         tracing::info!(job = id, priority, "job priority changed");
@@ -47,7 +47,7 @@ impl Farm {
             state.workers.announce_work();
             0
         };
-        let summary = self.summary_locked(&state, id)?;
+        let summary = self.summary_locked(&mut state, id)?;
         drop(state);
         self.record(vec![Change::Control { job: id, priority: summary.priority, paused }]);
         tracing::info!(job = id, paused, taken_back, "job {}", if paused { "paused" } else { "resumed" });

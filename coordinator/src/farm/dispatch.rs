@@ -38,6 +38,7 @@ use farm_proto::blob::SceneHash;
 use super::leases::{Lease, LeaseId, TileKey};
 use super::workers::EventSender;
 use super::{let_go, Farm, FarmState};
+use crate::cost::Reported;
 use crate::error::FarmError;
 use crate::film::{Comparison, FilmSamples};
 use crate::ids::{JobId, JobState, WorkerId};
@@ -58,8 +59,8 @@ pub const MAX_LEASES_PER_WORKER: usize = 1024;
 pub struct TileReport {
     /// The lease it answers.
     pub lease: LeaseId,
-    /// Rays traced for it.
-    pub rays: u64,
+    /// What the worker says it cost (rays, primary rays, levels), checked against the tile when it is taken.
+    pub cost: Reported,
     /// The tile's samples, in the job's image format; or why the worker could not render the tile.
     pub samples: Result<Bytes, String>,
     /// With a failure: the worker found the job's prepared scene, as served, bad.
@@ -285,9 +286,9 @@ impl Farm {
         let row = |report: &TileReport| {
             let LeaseId { job, tile, attempt } = report.lease;
             let samples = report.samples.as_ref().ok()?;
-            let taken = state.jobs.get(job)?.would_take(tile, attempt, worker, samples.len());
+            let taken = state.jobs.get(job)?.would_take(tile, attempt, worker, samples.len(), &report.cost);
             // The store keeps the worker's bytes as they came (a second reference to them, not a copy).
-            let record = TileRecord { tile, rays: report.rays, samples: samples.clone() };
+            let record = TileRecord { tile, cost: report.cost.clone(), samples: samples.clone() };
             taken.then_some(Change::Tile { job, tile: record })
         };
         Ok(reports.iter().map(row).collect())
@@ -452,14 +453,15 @@ impl Farm {
         committed: bool,
         outcome: &mut Outcome,
     ) -> Result<(), String> {
-        let TileReport { lease, rays, samples, bad_scene } = report;
+        let TileReport { lease, cost, samples, bad_scene } = report;
         let key = lease.key();
         let name = state.workers.name(worker);
         let lease_held = state.leases.holds(worker, &key, lease.attempt);
         if self.durable() && !committed {
             let job = state.jobs.get(key.job);
-            let takes =
-                |samples: &Bytes| job.is_some_and(|job| job.would_take(key.tile, lease.attempt, worker, samples.len()));
+            let takes = |samples: &Bytes| {
+                job.is_some_and(|job| job.would_take(key.tile, lease.attempt, worker, samples.len(), &cost))
+            };
             if samples.as_ref().is_ok_and(takes) {
                 // Only a worker sending a result for an attempt it was being given at that moment gets here.
                 return Err(
@@ -468,7 +470,7 @@ impl Farm {
             }
         }
         let (samples, failure) = match samples {
-            Ok(samples) => (Ok((samples, rays)), None),
+            Ok(samples) => (Ok((samples, &cost)), None),
             // The job's reasons name the worker.
             Err(reason) => (Err(format!("worker {name}: {reason}")), Some(reason)),
         };
@@ -522,10 +524,10 @@ impl Farm {
             Delivery::Taken { last } => {
                 let _ = state.leases.release(&key);
                 FarmCounters::bump(&self.counters.tiles_done);
-                FarmCounters::add(&self.counters.rays, rays);
+                FarmCounters::add(&self.counters.rays, cost.rays);
                 if let Some(entry) = state.workers.get_mut(worker) {
                     entry.tiles_done += 1;
-                    entry.rays += rays;
+                    entry.rays += cost.rays;
                 }
                 if self.events.tiles_wanted() {
                     outcome.tiles.push((key.job, key.tile, worker));

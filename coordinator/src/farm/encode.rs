@@ -43,9 +43,12 @@ impl Farm {
             }
             match outcome {
                 Ok(file) => {
-                    let running_s = state.jobs.get(id).map_or(0.0, |job| job.running_seconds());
+                    let (running_s, totals) = state
+                        .jobs
+                        .get(id)
+                        .map_or((0.0, Default::default()), |job| (job.running_seconds(), job.cost().reported()));
                     tracing::info!(job = id, bytes = file.len(), running_s, "job done");
-                    farm.record(vec![Change::Result { job: id, file }]);
+                    farm.record(vec![Change::Result { job: id, file, totals }]);
                     retain(&mut state, id, farm.config.keep_results);
                 }
                 Err(error) => {

@@ -274,23 +274,25 @@ impl Farm {
             // Ends every watch, so the coordinator can stop; the clients watch the restarted one.
             return Err(FarmError::Stopping);
         }
-        let state = self.lock();
-        self.summary_locked(&state, id)
+        let mut state = self.lock();
+        self.summary_locked(&mut state, id)
     }
 
-    /// Job `id`'s summary from the locked state.
-    fn summary_locked(&self, state: &FarmState, id: JobId) -> Result<JobSummary, FarmError> {
-        let job = state.jobs.get(id).ok_or(FarmError::NoJob(id))?;
+    /// Job `id`'s summary from the locked state (whose job predicts its time left again if that is due).
+    fn summary_locked(&self, state: &mut FarmState, id: JobId) -> Result<JobSummary, FarmError> {
         let active = state.leases.workers_per_job().get(&id).copied().unwrap_or(0);
-        Ok(job.summary(active))
+        state.jobs.update(id, |job| job.summary(active)).ok_or(FarmError::NoJob(id))
     }
 
     /// Up to `max_jobs` jobs with ids after `after`, and every worker.
     pub fn list(&self, after: JobId, max_jobs: usize) -> Listing {
-        let state = self.lock();
+        let mut state = self.lock();
         let active = state.leases.workers_per_job();
         let (page, more) = state.jobs.page(after, max_jobs);
-        let jobs = page.into_iter().map(|job| job.summary(active.get(&job.id()).copied().unwrap_or(0))).collect();
+        let jobs = page
+            .into_iter()
+            .filter_map(|id| state.jobs.update(id, |job| job.summary(active.get(&id).copied().unwrap_or(0))))
+            .collect();
         let mut workers: Vec<WorkerSummary> = state
             .workers
             .iter()

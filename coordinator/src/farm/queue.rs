@@ -80,10 +80,10 @@ impl JobQueue {
         self.jobs.values().filter(|job| job.state().is_finished()).map(Job::id).collect()
     }
 
-    /// Up to `max` jobs with ids after `after`, by id, and whether more follow.
-    pub fn page(&self, after: JobId, max: usize) -> (Vec<&Job>, bool) {
-        let mut jobs = self.jobs.range(after.saturating_add(1)..).map(|(_, job)| job);
-        let page: Vec<&Job> = jobs.by_ref().take(max).collect();
+    /// The ids of up to `max` jobs with ids after `after`, in order, and whether more follow.
+    pub fn page(&self, after: JobId, max: usize) -> (Vec<JobId>, bool) {
+        let mut jobs = self.jobs.range(after.saturating_add(1)..).map(|(id, _)| *id);
+        let page: Vec<JobId> = jobs.by_ref().take(max).collect();
         let more = jobs.next().is_some();
         (page, more)
     }

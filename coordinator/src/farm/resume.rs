@@ -44,7 +44,7 @@ impl Farm {
         let mut state = self.lock();
         let mut failed = Vec::new();
         let mut restarted = Vec::new();
-        for StoredJob { record, mut tiles } in stored {
+        for StoredJob { record, mut tiles, totals } in stored {
             let id = record.id;
             let other_renderer = !record.state.is_finished() && record.renderer != RENDERER_VERSION;
             let started_by =
@@ -93,7 +93,7 @@ impl Farm {
                 submitter: record.submitter,
                 paused: record.paused,
             };
-            let (job, ignored) = Job::restore(id, request, end, error, &tiles, Arc::clone(&self.film_budget));
+            let (job, ignored) = Job::restore(id, request, end, error, &tiles, &totals, Arc::clone(&self.film_budget));
             if restart {
                 restarted.push(job.record());
             }

@@ -8,7 +8,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use farm_core::render::{ImageFormat, RenderOverrides};
-use farm_core::scene::SceneBundle;
+use farm_core::scene::{SamplingKind, SamplingKnobs, SceneBundle};
 use tokio::sync::mpsc;
 use tonic::{Code, Status};
 
@@ -18,6 +18,7 @@ use super::submit::{JobOrder, Submitted};
 use super::workers::Notice;
 use super::Farm;
 use crate::config::CoordinatorConfig;
+use crate::cost::{Cost, Reported};
 use crate::error::FarmError;
 use crate::film::Comparison;
 use crate::ids::{JobId, JobState, WorkerId};
@@ -95,8 +96,14 @@ async fn farm(lease_timeout: Duration) -> (Arc<Farm>, [WorkerId; 2], Vec<Events>
     farm_with(CoordinatorConfig::with_lease_timeout(lease_timeout)).await
 }
 
+/// What a grid tile of [`order`] costs: one primary ray a pixel.
+fn grid_cost() -> Reported {
+    Reported { rays: 16, primary_rays: 16, levels: Vec::new() }
+}
+
 fn result_of(job: JobId, tile: u32, attempt: u32, fill: u8) -> TileReport {
-    TileReport { lease: LeaseId { job, tile, attempt }, rays: 16, samples: Ok(vec![fill; 48].into()), bad_scene: false }
+    let samples = Ok(vec![fill; 48].into());
+    TileReport { lease: LeaseId { job, tile, attempt }, cost: grid_cost(), samples, bad_scene: false }
 }
 
 fn result(tile: u32, attempt: u32, fill: u8) -> TileReport {
@@ -104,7 +111,8 @@ fn result(tile: u32, attempt: u32, fill: u8) -> TileReport {
 }
 
 fn failure(tile: u32, attempt: u32, reason: &str) -> TileReport {
-    TileReport { lease: LeaseId { job: 1, tile, attempt }, rays: 0, samples: Err(reason.to_owned()), bad_scene: false }
+    let samples = Err(reason.to_owned());
+    TileReport { lease: LeaseId { job: 1, tile, attempt }, cost: Reported::default(), samples, bad_scene: false }
 }
 
 async fn complete(farm: &Arc<Farm>, worker: WorkerId, results: Vec<TileReport>) {
@@ -255,6 +263,35 @@ async fn expired_leases_go_to_another_worker_and_a_late_result_still_counts() {
 }
 
 #[tokio::test]
+async fn an_adaptive_jobs_levels_and_primary_rays_add_up_and_levels_that_do_not_fit_are_refused() {
+    let farm = Farm::new(CoordinatorConfig::default());
+    let knobs = SamplingKnobs { kind: Some(SamplingKind::Adaptive), max_level: Some(2), ..SamplingKnobs::default() };
+    let adaptive =
+        JobOrder { overrides: RenderOverrides { spp: None, sampling: knobs, ..order().overrides }, ..order() };
+    let admission = farm.admit().unwrap_or_else(|error| panic!("admit: {error}"));
+    let submitted = farm
+        .submit(admission, adaptive, bundle(), |submitted| Ok(submitted.clone()))
+        .await
+        .unwrap_or_else(|error| panic!("submit: {error}"));
+    let ([a], _events) = join::<1>(&farm);
+    let grant = lease(&farm, a, 4);
+    let with = |tile, levels: Vec<u64>| TileReport {
+        cost: Reported { rays: 100, primary_rays: 40, levels },
+        ..result_of(submitted.id, tile, 1, 2)
+    };
+    let tiles: Vec<u32> = grant.leases.iter().map(|lease| lease.tile).collect();
+    assert!(refused(&farm, a, vec![with(tiles[0], vec![16, 0, 0, 0])]).await.contains("4 levels"));
+    assert!(refused(&farm, a, vec![with(tiles[0], vec![15])]).await.contains("15 pixels by level"));
+    assert!(refused(&farm, a, vec![with(tiles[0], Vec::new())]).await.contains("0 pixels by level"));
+    complete(&farm, a, vec![with(tiles[0], vec![12, 4]), with(tiles[1], vec![10, 2, 4])]).await;
+    let status = farm.status(submitted.id).unwrap_or_else(|error| panic!("{error}"));
+    assert_eq!(status.cost.levels.counts(), [22, 6, 4]);
+    assert_eq!((status.cost.primary_rays, status.cost.pixels, status.cost.rays_per_pixel()), (80, 32, Some(2.5)));
+    assert!(status.eta_s.is_some_and(|eta| eta > 0.0), "half the tiles left: {:?}", status.eta_s);
+    assert_eq!(farm.counters.results_rejected.load(Ordering::Relaxed), 3);
+}
+
+#[tokio::test]
 async fn a_departed_workers_tiles_are_handed_out_again_at_once() {
     let (farm, [a, b], _events) = farm(Duration::from_secs(10)).await;
     assert_eq!(farm.lease(a, 3).unwrap_or_else(|error| panic!("{error}")).leases.len(), 3);
@@ -272,7 +309,9 @@ async fn the_last_tile_encodes_the_image_and_cancel_stops_a_job() {
     finished(&farm, 1).await;
     let (file, _) = farm.result(1).unwrap_or_else(|error| panic!("{error}"));
     assert_eq!(&file[..8], b"\x89PNG\r\n\x1a\n");
-    assert_eq!(farm.status(1).map(|status| status.rays).ok(), Some(64));
+    let status = farm.status(1).unwrap_or_else(|error| panic!("{error}"));
+    assert_eq!((status.cost.rays, status.cost.primary_rays, status.cost.pixels), (64, 64, 64));
+    assert_eq!((status.cost.rays_per_pixel(), status.eta_s), (Some(1.0), None), "a done job has no time left");
     assert_eq!(farm.cancel(1).ok(), Some(JobState::Done), "a done job stays done");
     assert!(farm.cancel(2).is_err(), "no job 2");
 }
@@ -358,6 +397,9 @@ async fn a_restarted_farm_resumes_its_job_with_only_the_missing_tiles_and_serves
     let farm = open();
     assert_eq!(job(&farm, 1, Job::state), JobState::Done);
     assert_eq!(job(&farm, 2, Job::tiles_done), 1, "the acknowledged tile was committed");
+    let done = farm.status(1).unwrap_or_else(|error| panic!("{error}"));
+    assert_eq!((done.cost.rays, done.cost.primary_rays, done.cost.pixels), (64, 64, 64), "kept with the image");
+    assert_eq!(job(&farm, 2, |job| *job.cost()), Cost { rays: 16, primary_rays: 16, pixels: 16, ..Cost::default() });
     let (file, _) = farm.result(1).unwrap_or_else(|error| panic!("job 1 from the store: {error}"));
     assert!(file == first_file, "the stored file is the one served before");
     farm.resume();

@@ -10,7 +10,7 @@
 use std::sync::{Arc, Mutex, PoisonError};
 
 use farm_core::render::RenderOverrides;
-use farm_core::scene::SceneBundle;
+use farm_core::scene::{SamplingKnobs, SceneBundle};
 use farm_proto::pb::{submit_request::Part, JobSpec, SubmitRequest};
 use tokio_stream::{Stream, StreamExt};
 use tonic::{Code, Status};
@@ -169,6 +169,13 @@ async fn next_part(
 fn order(spec: &JobSpec) -> Result<JobOrder, FarmError> {
     let format = farm_proto::format::from_wire(spec.format)
         .ok_or_else(|| FarmError::Upload(format!("unknown output format {}", spec.format)))?;
+    let kind = spec
+        .sampling
+        .map(|sampling| {
+            farm_proto::sampling::from_wire(sampling)
+                .ok_or_else(|| FarmError::Upload(format!("unknown sampling {sampling}")))
+        })
+        .transpose()?;
     Ok(JobOrder {
         label: spec.label.clone(),
         priority: spec.priority,
@@ -177,7 +184,9 @@ fn order(spec: &JobSpec) -> Result<JobOrder, FarmError> {
             height: spec.height,
             spp: spec.spp,
             max_depth: spec.max_depth,
-            ..Default::default()
+            // The knobs as the client gave them: the renderer checks them against the scene's sampling, so a
+            // knob of the other sampling, a negative threshold or a depth past its own is its message.
+            sampling: SamplingKnobs { kind, threshold: spec.threshold, max_level: spec.max_level, object_edges: None },
         },
         tile_size: (spec.tile_size != 0).then_some(spec.tile_size),
         format,

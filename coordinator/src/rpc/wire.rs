@@ -9,6 +9,7 @@ use farm_proto::pb::{
 use prost::Message;
 use tonic::Status;
 
+use crate::cost::Reported;
 use crate::farm::dispatch::{Completed, Grant, TileReport};
 use crate::farm::leases::LeaseId;
 use crate::farm::submit::Submitted;
@@ -40,12 +41,18 @@ pub fn job_status(job: JobSummary) -> JobStatus {
         width: job.settings.map_or(0, |settings| settings.width),
         height: job.settings.map_or(0, |settings| settings.height),
         spp: job.settings.map_or(0, |settings| settings.spp),
+        sampling: job.settings.map_or(0, |settings| farm_proto::sampling::to_wire(settings.sampling.kind())),
+        sampling_label: job.settings.map_or_else(String::new, |settings| settings.sampling_label()),
+        primary_rays: job.cost.primary_rays,
+        pixels_done: job.cost.pixels,
+        levels: job.cost.levels.counts().to_vec(),
+        eta_s: job.eta_s.unwrap_or(0.0),
         tile_size: job.tile_size,
         priority: job.priority,
         tiles_done: job.tiles_done,
         tiles_total: job.tiles_total,
         workers_active: job.workers_active as u32,
-        rays: job.rays,
+        rays: job.cost.rays,
         queued_s: job.queued_s,
         running_s: job.running_s,
         error: job.error.unwrap_or_default(),
@@ -188,7 +195,8 @@ pub fn lease_response(grant: Grant) -> LeaseResponse {
 pub fn tile_report(result: TileResult) -> TileReport {
     let lease = LeaseId { job: result.job_id, tile: result.tile, attempt: result.attempt };
     let samples = if result.error.is_empty() { Ok(result.samples) } else { Err(result.error) };
-    TileReport { lease, rays: result.rays, samples, bad_scene: result.bad_scene }
+    let cost = Reported { rays: result.rays, primary_rays: result.primary_rays, levels: result.levels };
+    TileReport { lease, cost, samples, bad_scene: result.bad_scene }
 }
 
 /// A lease as a worker names it.

@@ -26,6 +26,7 @@ use bytes::Bytes;
 use farm_core::render::ImageFormat;
 use farm_core::scene::SceneBundle;
 
+use crate::cost::Reported;
 use crate::ids::{BundleHash, InstanceId, JobId, JobState};
 
 pub use committer::Committer;
@@ -106,8 +107,9 @@ pub struct JobRecord {
 pub struct TileRecord {
     /// The tile's index in the job's grid.
     pub tile: u32,
-    /// Rays traced for it, for the job's statistics.
-    pub rays: u64,
+    /// Its rays, primary rays and levels, as the worker reported them: a resumed job's statistics and time left
+    /// count them as a job that never stopped would.
+    pub cost: Reported,
     /// Its samples, exactly as the worker sent them.
     pub samples: Bytes,
 }
@@ -119,6 +121,9 @@ pub struct StoredJob {
     pub record: JobRecord,
     /// Its finished tiles (empty for a finished job: its image file replaced them).
     pub tiles: Vec<TileRecord>,
+    /// A done job's rays, primary rays and levels, kept with its image file when its tiles go (zero for other
+    /// jobs, and for a job done before the store kept them).
+    pub totals: Reported,
 }
 
 /// One change to the store; a commit applies a group of them in one transaction, in order.
@@ -158,6 +163,8 @@ pub enum Change {
         job: JobId,
         /// The encoded file.
         file: Bytes,
+        /// What its tiles cost together, which the job reports after a restart once its tiles are gone.
+        totals: Reported,
     },
     /// An unfinished job's priority or pause changed (`farm priority`, `farm pause`, `farm resume`).
     Control {

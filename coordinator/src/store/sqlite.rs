@@ -18,6 +18,7 @@ use rusqlite::{params, Connection, OptionalExtension};
 
 use super::outage::unwritable;
 use super::{new_instance_id, Change, JobRecord, JobStore, StoreError, StoredJob, TileRecord};
+use crate::cost::Reported;
 use crate::ids::{BundleHash, InstanceId, JobId, JobState};
 
 /// The database's file name inside the data directory.
@@ -26,10 +27,22 @@ pub const DATABASE_FILE: &str = "farm.sqlite";
 /// Version 2 records each job's renderer version; a version 1 database is migrated (its jobs get an empty
 /// renderer, "before versions were recorded"). Version 3 records who submitted each job and whether it is paused
 /// (the web monitor's and `farm pause`'s); older databases are migrated (their jobs have no submitter, and run).
-const SCHEMA_VERSION: i64 = 3;
+/// Version 4 records each tile's primary rays and pixels by level (adaptive sampling's), and a done job's rays,
+/// primary rays and levels, kept when its tiles go; older databases are migrated (their tiles and done jobs
+/// count no primary rays and no levels, which is right for their grid jobs' tiles, and their done jobs' rays
+/// were not kept).
+const SCHEMA_VERSION: i64 = 4;
 /// What version 3 added to version 2, run by a migration from either older layout.
 const ADD_VERSION_3: &str = "ALTER TABLE jobs ADD COLUMN submitter TEXT NOT NULL DEFAULT ''; \
                              ALTER TABLE jobs ADD COLUMN paused INTEGER NOT NULL DEFAULT 0;";
+/// What version 4 added to version 3, run by a migration from any older layout.
+const ADD_VERSION_4: &str = "ALTER TABLE tiles ADD COLUMN primary_rays INTEGER NOT NULL DEFAULT 0; \
+                             ALTER TABLE tiles ADD COLUMN levels BLOB NOT NULL DEFAULT x''; \
+                             ALTER TABLE jobs ADD COLUMN rays INTEGER NOT NULL DEFAULT 0; \
+                             ALTER TABLE jobs ADD COLUMN primary_rays INTEGER NOT NULL DEFAULT 0; \
+                             ALTER TABLE jobs ADD COLUMN levels BLOB NOT NULL DEFAULT x'';";
+/// The most levels a stored histogram holds: adaptive sampling's levels 0 to its deepest.
+const STORED_LEVELS: usize = farm_core::scene::Adaptive::MAX_LEVEL as usize + 1;
 /// How long a statement waits for a lock another connection holds.
 const BUSY_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(5);
 /// The largest piece of a bundle file in one row.
@@ -43,10 +56,11 @@ CREATE TABLE IF NOT EXISTS bundle_files (
 CREATE TABLE IF NOT EXISTS jobs (
     id INTEGER PRIMARY KEY, label TEXT NOT NULL, priority INTEGER NOT NULL, settings BLOB NOT NULL,
     tile_size INTEGER NOT NULL, format INTEGER NOT NULL, bundle BLOB NOT NULL, state TEXT NOT NULL, error TEXT,
-    renderer TEXT NOT NULL DEFAULT '', submitter TEXT NOT NULL DEFAULT '', paused INTEGER NOT NULL DEFAULT 0);
+    renderer TEXT NOT NULL DEFAULT '', submitter TEXT NOT NULL DEFAULT '', paused INTEGER NOT NULL DEFAULT 0,
+    rays INTEGER NOT NULL DEFAULT 0, primary_rays INTEGER NOT NULL DEFAULT 0, levels BLOB NOT NULL DEFAULT x'');
 CREATE TABLE IF NOT EXISTS tiles (
     job INTEGER NOT NULL, tile INTEGER NOT NULL, rays INTEGER NOT NULL, samples BLOB NOT NULL,
-    PRIMARY KEY (job, tile));
+    primary_rays INTEGER NOT NULL DEFAULT 0, levels BLOB NOT NULL DEFAULT x'', PRIMARY KEY (job, tile));
 CREATE TABLE IF NOT EXISTS results (job INTEGER PRIMARY KEY, file BLOB NOT NULL);
 ";
 
@@ -100,13 +114,20 @@ impl SqliteStore {
                 writer
                     .execute_batch(&format!(
                         "BEGIN; ALTER TABLE jobs ADD COLUMN renderer TEXT NOT NULL DEFAULT ''; {ADD_VERSION_3} \
-                         PRAGMA user_version = {SCHEMA_VERSION}; COMMIT;"
+                         {ADD_VERSION_4} PRAGMA user_version = {SCHEMA_VERSION}; COMMIT;"
                     ))
                     .map_err(open_error)?;
             }
             2 => {
                 writer
-                    .execute_batch(&format!("BEGIN; {ADD_VERSION_3} PRAGMA user_version = {SCHEMA_VERSION}; COMMIT;"))
+                    .execute_batch(&format!(
+                        "BEGIN; {ADD_VERSION_3} {ADD_VERSION_4} PRAGMA user_version = {SCHEMA_VERSION}; COMMIT;"
+                    ))
+                    .map_err(open_error)?;
+            }
+            3 => {
+                writer
+                    .execute_batch(&format!("BEGIN; {ADD_VERSION_4} PRAGMA user_version = {SCHEMA_VERSION}; COMMIT;"))
                     .map_err(open_error)?;
             }
             SCHEMA_VERSION => {}
@@ -191,9 +212,17 @@ impl SqliteStore {
                 Change::Tile { job, tile } => {
                     transaction
                         .prepare_cached(
-                            "INSERT OR IGNORE INTO tiles (job, tile, rays, samples) VALUES (?1, ?2, ?3, ?4)",
+                            "INSERT OR IGNORE INTO tiles (job, tile, rays, primary_rays, levels, samples) \
+                             VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
                         )?
-                        .execute(params![*job as i64, tile.tile, tile.rays as i64, &tile.samples[..]])?;
+                        .execute(params![
+                            *job as i64,
+                            tile.tile,
+                            tile.cost.rays as i64,
+                            tile.cost.primary_rays as i64,
+                            levels_blob(&tile.cost.levels),
+                            &tile.samples[..]
+                        ])?;
                 }
                 Change::State { job, state, error } => {
                     transaction
@@ -209,7 +238,7 @@ impl SqliteStore {
                         .execute(params![*job as i64, priority, paused])?;
                 }
                 Change::Delete { job } => delete_job(&transaction, *job)?,
-                Change::Result { job, file } => {
+                Change::Result { job, file, totals } => {
                     transaction
                         .prepare_cached("INSERT OR REPLACE INTO results (job, file) VALUES (?1, ?2)")?
                         .execute(params![*job as i64, &file[..]])?;
@@ -217,8 +246,17 @@ impl SqliteStore {
                         .prepare_cached("INSERT OR REPLACE INTO result_hashes (job, hash) VALUES (?1, ?2)")?
                         .execute(params![*job as i64, &blake3::hash(file).as_bytes()[..]])?;
                     transaction
-                        .prepare_cached("UPDATE jobs SET state = ?2, error = NULL WHERE id = ?1")?
-                        .execute(params![*job as i64, state_name(JobState::Done)])?;
+                        .prepare_cached(
+                            "UPDATE jobs SET state = ?2, error = NULL, rays = ?3, primary_rays = ?4, levels = ?5 \
+                             WHERE id = ?1",
+                        )?
+                        .execute(params![
+                            *job as i64,
+                            state_name(JobState::Done),
+                            totals.rays as i64,
+                            totals.primary_rays as i64,
+                            levels_blob(&totals.levels)
+                        ])?;
                     transaction.prepare_cached("DELETE FROM tiles WHERE job = ?1")?.execute([*job as i64])?;
                 }
             }
@@ -245,6 +283,40 @@ fn state_name(state: JobState) -> &'static str {
 /// A job state from its name in the database.
 fn parse_state(name: &str) -> Result<JobState, StoreError> {
     JobState::from_name(name).ok_or_else(|| StoreError::Corrupt(format!("a job in the unknown state {name:?}")))
+}
+
+/// A histogram's counts as stored: each a little-endian 64-bit integer, from level 0.
+fn levels_blob(levels: &[u64]) -> Vec<u8> {
+    levels.iter().flat_map(|count| count.to_le_bytes()).collect()
+}
+
+/// A histogram's counts from their column; `None` for bytes no histogram was stored as (a length that is not a
+/// whole number of counts, or more than [`STORED_LEVELS`] of them).
+fn parse_levels(bytes: &[u8]) -> Option<Vec<u64>> {
+    if bytes.len() % 8 != 0 || bytes.len() > 8 * STORED_LEVELS {
+        return None;
+    }
+    Some(bytes.chunks_exact(8).map(|count| u64::from_le_bytes(count.try_into().unwrap_or_default())).collect())
+}
+
+/// A done job's totals from its columns: the rays, primary rays and levels. They are statistics, so a damaged
+/// value reads as zero (logged) rather than failing the job.
+fn job_totals(id: JobId, columns: &[Value]) -> Reported {
+    let count = |index: usize| match columns.get(index) {
+        Some(Value::Integer(value)) => Some(*value as u64),
+        _ => None,
+    };
+    let levels = match columns.get(2) {
+        Some(Value::Blob(bytes)) => parse_levels(bytes),
+        _ => None,
+    };
+    match (count(0), count(1), levels) {
+        (Some(rays), Some(primary_rays), Some(levels)) => Reported { rays, primary_rays, levels },
+        _ => {
+            tracing::warn!(job = id, "a stored job's rays or levels are damaged; they read as none");
+            Reported::default()
+        }
+    }
 }
 
 /// A bundle hash from its column.
@@ -274,28 +346,49 @@ impl JobStore for SqliteStore {
         let connection = Self::locked(&self.reader);
         let mut select = connection.prepare(
             "SELECT id, label, priority, settings, tile_size, format, bundle, state, error, renderer, submitter, \
-             paused FROM jobs ORDER BY id",
+             paused, rays, primary_rays, levels FROM jobs ORDER BY id",
         )?;
         let mut rows = select.query([])?;
         let mut jobs = Vec::new();
         while let Some(row) = rows.next()? {
             // Each column as whatever it holds: a bad value fails its job, not the store.
-            let columns: Vec<Value> = (0..12).map(|column| row.get(column)).collect::<Result<_, _>>()?;
-            match job_record(&columns) {
-                Ok(record) => jobs.push(StoredJob { record, tiles: Vec::new() }),
+            let columns: Vec<Value> = (0..15).map(|column| row.get(column)).collect::<Result<_, _>>()?;
+            let (record, totals) = columns.split_at(12);
+            match job_record(record) {
+                Ok(record) => {
+                    let totals = if record.state == JobState::Done {
+                        job_totals(record.id, totals)
+                    } else {
+                        Reported::default()
+                    };
+                    jobs.push(StoredJob { record, tiles: Vec::new(), totals });
+                }
                 Err(reason) => tracing::error!(row = ?columns.first(), %reason, "a stored job row is skipped"),
             }
         }
-        let mut tiles = connection.prepare("SELECT tile, rays, samples FROM tiles WHERE job = ?1")?;
+        let mut tiles =
+            connection.prepare("SELECT tile, rays, primary_rays, levels, samples FROM tiles WHERE job = ?1")?;
         for job in jobs.iter_mut().filter(|job| !job.record.state.is_finished()) {
             let rows = tiles.query_map([job.record.id as i64], |row| {
-                Ok(TileRecord {
-                    tile: row.get(0)?,
-                    rays: row.get::<_, i64>(1)? as u64,
-                    samples: Bytes::from(row.get::<_, Vec<u8>>(2)?),
-                })
+                let tile: u32 = row.get(0)?;
+                let (rays, primary_rays) = (row.get::<_, i64>(1)? as u64, row.get::<_, i64>(2)? as u64);
+                let levels = parse_levels(&row.get::<_, Vec<u8>>(3)?);
+                let cost = levels.map(|levels| Reported { rays, primary_rays, levels });
+                Ok((tile, cost, row.get::<_, Vec<u8>>(4)?))
             })?;
-            job.tiles = rows.collect::<Result<_, _>>()?;
+            for row in rows {
+                let (tile, cost, samples) = row?;
+                match cost {
+                    Some(cost) => job.tiles.push(TileRecord { tile, cost, samples: Bytes::from(samples) }),
+                    None => {
+                        tracing::warn!(
+                            job = job.record.id,
+                            tile,
+                            "a stored tile's levels are damaged; it is rendered again"
+                        );
+                    }
+                }
+            }
         }
         Ok(jobs)
     }
@@ -501,6 +594,7 @@ mod tests {
     use farm_core::scene::SceneBundle;
 
     use super::SqliteStore;
+    use crate::cost::Reported;
     use crate::ids::JobState;
     use crate::store::{Change, JobRecord, JobStore, NullStore, TileRecord};
 
@@ -530,7 +624,9 @@ mod tests {
             error: None,
             renderer: "0.2.0".to_owned(),
         };
-        let tile = |tile| TileRecord { tile, rays: 99, samples: Bytes::from(vec![tile as u8; 6]) };
+        let cost = |tile| Reported { rays: 99, primary_rays: 9 + u64::from(tile), levels: vec![1, u64::from(tile)] };
+        let tile = |tile| TileRecord { tile, cost: cost(tile), samples: Bytes::from(vec![tile as u8; 6]) };
+        let totals = Reported { rays: 12_345, primary_rays: 678, levels: vec![9, 0, 0, 0, 0, 1] };
         {
             let store = SqliteStore::open(&dir).unwrap_or_else(|error| panic!("{error}"));
             let changes = [
@@ -542,7 +638,7 @@ mod tests {
                 Change::Tile { job: 1, tile: tile(3) },
                 Change::Tile { job: 1, tile: tile(5) },
                 Change::Tile { job: 2, tile: tile(0) },
-                Change::Result { job: 2, file: Bytes::from_static(b"PNG") },
+                Change::Result { job: 2, file: Bytes::from_static(b"PNG"), totals: totals.clone() },
                 Change::Control { job: 1, priority: 7, paused: true },
             ];
             store.apply(&changes.iter().collect::<Vec<_>>()).unwrap_or_else(|error| panic!("{error}"));
@@ -553,11 +649,13 @@ mod tests {
         assert_eq!(jobs[0].record.format, ImageFormat::Png16);
         assert_eq!(jobs[0].record.renderer, "0.2.0");
         assert_eq!(jobs[0].record.state, JobState::Queued);
-        let mut tiles: Vec<u32> = jobs[0].tiles.iter().map(|tile| tile.tile).collect();
-        tiles.sort_unstable();
-        assert_eq!(tiles, [3, 5], "a second copy of tile 3 is ignored");
+        let mut tiles: Vec<(u32, Reported)> = jobs[0].tiles.iter().map(|tile| (tile.tile, tile.cost.clone())).collect();
+        tiles.sort_unstable_by_key(|(tile, _)| *tile);
+        assert_eq!(tiles, [(3, cost(3)), (5, cost(5))], "a second copy of tile 3 is ignored; the figures come back");
+        assert_eq!(jobs[0].totals, Reported::default(), "an unfinished job's totals are its tiles'");
         assert_eq!(jobs[1].record.state, JobState::Done);
         assert!(jobs[1].tiles.is_empty(), "a done job's tiles are replaced by its file");
+        assert_eq!(jobs[1].totals, totals, "and its totals are kept with it");
         let controls: Vec<(&str, i32, bool)> =
             jobs.iter().map(|job| (job.record.submitter.as_str(), job.record.priority, job.record.paused)).collect();
         assert_eq!(controls, [("user1@host", 7, true), ("user2@host", -1, true)], "submitters and controls are kept");
@@ -596,7 +694,7 @@ mod tests {
             Change::Bundle { hash: [3; 32], bundle },
             Change::Job(record(1)),
             Change::Job(record(2)),
-            Change::Result { job: 1, file: Bytes::from_static(b"PNG") },
+            Change::Result { job: 1, file: Bytes::from_static(b"PNG"), totals: Reported::default() },
         ];
         store.apply(&changes.iter().collect::<Vec<_>>()).unwrap_or_else(|error| panic!("{error}"));
         let full = store.data_bytes().unwrap_or_else(|error| panic!("{error}"));
@@ -680,6 +778,84 @@ mod tests {
         assert_eq!((record.submitter.as_str(), record.paused), ("", false), "stored before submitters and pauses");
         drop(store);
         assert!(SqliteStore::open(&dir).is_ok(), "and opens again at the new layout");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_store_of_layout_3_is_migrated_and_its_tiles_and_done_jobs_count_no_primary_rays_or_levels() {
+        let dir = old_store(
+            "migrate-3",
+            "state TEXT NOT NULL, error TEXT, renderer TEXT NOT NULL DEFAULT '', \
+             submitter TEXT NOT NULL DEFAULT '', paused INTEGER NOT NULL DEFAULT 0",
+            "INSERT INTO jobs VALUES (1, 'running', 0, x'00', 16, 0, zeroblob(32), 'running', NULL, 'r', 'me', 1); \
+             INSERT INTO jobs VALUES (2, 'done', 0, x'00', 16, 0, zeroblob(32), 'done', NULL, 'r', 'me', 0); \
+             INSERT INTO tiles VALUES (1, 4, 77, x'010203'); \
+             CREATE TABLE results (job INTEGER PRIMARY KEY, file BLOB NOT NULL); \
+             PRAGMA user_version = 3;",
+        );
+        let store = SqliteStore::open(&dir).unwrap_or_else(|error| panic!("{error}"));
+        let jobs = store.jobs().unwrap_or_else(|error| panic!("{error}"));
+        assert_eq!(jobs.len(), 2);
+        let (record, tiles) = (&jobs[0].record, &jobs[0].tiles);
+        assert_eq!((record.submitter.as_str(), record.paused), ("me", true), "the old job is read as it was");
+        assert_eq!(tiles.len(), 1);
+        assert_eq!(tiles[0].cost, Reported { rays: 77, primary_rays: 0, levels: Vec::new() }, "a grid tile's figures");
+        assert_eq!(&tiles[0].samples[..], [1, 2, 3]);
+        assert_eq!(jobs[1].totals, Reported::default(), "a job done before totals were kept has none");
+        // The new columns take new rows.
+        let totals = Reported { rays: 5, primary_rays: 4, levels: vec![4] };
+        let tile = TileRecord { tile: 6, cost: totals.clone(), samples: Bytes::from_static(b"abc") };
+        let changes =
+            [Change::Tile { job: 1, tile }, Change::Result { job: 2, file: Bytes::new(), totals: totals.clone() }];
+        store.apply(&changes.iter().collect::<Vec<_>>()).unwrap_or_else(|error| panic!("{error}"));
+        drop(store);
+        let store =
+            SqliteStore::open(&dir).unwrap_or_else(|error| panic!("and opens again at the new layout: {error}"));
+        let jobs = store.jobs().unwrap_or_else(|error| panic!("{error}"));
+        assert!(jobs[0].tiles.iter().any(|tile| tile.tile == 6 && tile.cost == totals), "{:?}", jobs[0].tiles);
+        assert_eq!(jobs[1].totals, totals);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_damaged_level_column_renders_its_tile_again_and_zeroes_a_done_jobs_totals() {
+        let dir = temp_dir("damaged-levels");
+        let record = |id, state| JobRecord {
+            id,
+            submitter: String::new(),
+            paused: false,
+            label: String::new(),
+            priority: 0,
+            settings: Bytes::from_static(b"settings"),
+            tile_size: 16,
+            format: ImageFormat::Png8,
+            bundle: [1; 32],
+            state,
+            error: None,
+            renderer: "r".to_owned(),
+        };
+        let store = SqliteStore::open(&dir).unwrap_or_else(|error| panic!("{error}"));
+        let cost = Reported { rays: 3, primary_rays: 2, levels: vec![1] };
+        let tile = |tile| TileRecord { tile, cost: cost.clone(), samples: Bytes::from_static(b"abc") };
+        let changes = [
+            Change::Job(record(1, JobState::Running)),
+            Change::Job(record(2, JobState::Queued)),
+            Change::Tile { job: 1, tile: tile(0) },
+            Change::Tile { job: 1, tile: tile(1) },
+            Change::Result { job: 2, file: Bytes::new(), totals: cost.clone() },
+        ];
+        store.apply(&changes.iter().collect::<Vec<_>>()).unwrap_or_else(|error| panic!("{error}"));
+        drop(store);
+        let raw = rusqlite::Connection::open(dir.join(super::DATABASE_FILE)).unwrap_or_else(|error| panic!("{error}"));
+        raw.execute_batch("UPDATE tiles SET levels = x'0102' WHERE tile = 1; UPDATE jobs SET levels = 7 WHERE id = 2;")
+            .unwrap_or_else(|error| panic!("{error}"));
+        drop(raw);
+        let store = SqliteStore::open(&dir).unwrap_or_else(|error| panic!("{error}"));
+        let jobs = store.jobs().unwrap_or_else(|error| panic!("{error}"));
+        let tiles: Vec<u32> = jobs[0].tiles.iter().map(|tile| tile.tile).collect();
+        assert_eq!(tiles, [0], "the damaged tile is left out, so it is rendered again");
+        assert_eq!(jobs[1].totals, Reported::default(), "damaged totals read as none; the job stays done");
+        assert_eq!(jobs[1].record.state, JobState::Done);
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -35,10 +35,6 @@ fn format_name(format: ImageFormat) -> &'static str {
 pub fn job(summary: &JobSummary, points: Option<&[Point]>) -> Value {
     let settings = summary.settings;
     let (width, height) = settings.map_or((0, 0), |settings| (settings.width, settings.height));
-    // Time left at the rate so far: the tiles left at the seconds per tile of the running time.
-    let left = summary.tiles_total.saturating_sub(summary.tiles_done);
-    let eta_s = (summary.tiles_done > 0 && left > 0 && !summary.state.is_finished())
-        .then(|| summary.running_s / f64::from(summary.tiles_done) * f64::from(left));
     let (preview_width, preview_height) = preview::size(width, height);
     let mut value = json!({
         "id": summary.id,
@@ -50,17 +46,23 @@ pub fn job(summary: &JobSummary, points: Option<&[Point]>) -> Value {
         "width": width,
         "height": height,
         "spp": settings.map_or(0, |settings| settings.spp),
+        "sampling": settings.map(|settings| settings.sampling_label()),
         "max_depth": settings.map_or(0, |settings| settings.max_depth),
         "tile_size": summary.tile_size,
         "format": format_name(summary.format),
         "tiles_done": summary.tiles_done,
         "tiles_total": summary.tiles_total,
         "workers_active": summary.workers_active,
-        "rays": summary.rays,
+        "rays": summary.cost.rays,
+        "primary_rays": summary.cost.primary_rays,
+        "pixels_done": summary.cost.pixels,
+        "rays_per_pixel": summary.cost.rays_per_pixel(),
+        "levels": summary.cost.levels.counts(),
         "queued_s": summary.queued_s,
         "running_s": summary.running_s,
         "render_s": summary.render_s,
-        "eta_s": eta_s,
+        // The coordinator's prediction from the work left (see `TimeLeft`), null while unknown.
+        "eta_s": summary.eta_s,
         "error": summary.error,
         "result_bytes": summary.result_bytes,
         "scene": {
