@@ -10,6 +10,7 @@ use farm_cli::remote::fetch::{self, FetchArgs};
 use farm_cli::remote::job_ref::JobRef;
 use farm_cli::remote::jobs::{self, state_name};
 use farm_cli::remote::progress::require_done;
+use farm_cli::remote::shown;
 use farm_cli::remote::submit::{self, SubmitArgs, SubmitOutcome};
 use farm_cli::render::{self, RenderArgs};
 use farm_cli::trace_rays::{self, TraceRaysArgs};
@@ -157,8 +158,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Jobs { farm } => print!("{}", jobs::format_listing(&block_on(jobs::list(&farm.dial()?))?)),
         Command::Watch { id, farm } => {
             let status = block_on(jobs::watch(&farm.dial()?, id))?;
-            let id = id.id;
-            println!("job {id}: {}, {}/{} tiles", state_name(status.state()), status.tiles_done, status.tiles_total);
+            let (id, state, sampling) = (id.id, state_name(status.state()), shown::sampling_and_rays(&status));
+            println!("job {id}: {state}, {}/{} tiles, {sampling}", status.tiles_done, status.tiles_total);
             require_done(&status)?;
         }
         Command::Fetch { id, output, partial, farm } => {

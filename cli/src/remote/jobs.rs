@@ -6,6 +6,7 @@ use farm_proto::pb::{CancelRequest, DeleteJobRequest, JobState, JobStatus, ListJ
 use super::connect::{connect, status_error};
 use super::job_ref::JobRef;
 use super::progress::follow;
+use super::shown;
 
 /// The coordinator's jobs, every page of them, with the workers and counters of the last page.
 pub async fn list(coordinator: &Dial) -> anyhow::Result<ListJobsResponse> {
@@ -25,7 +26,8 @@ pub async fn list(coordinator: &Dial) -> anyhow::Result<ListJobsResponse> {
     }
 }
 
-/// The listing as `farm jobs` prints it: a table, then the counters on one line.
+/// The listing as `farm jobs` prints it: a table (under an adaptive or running job, a line with its sampling,
+/// where its rays went and its time left), then the counters on one line.
 pub fn format_listing(listing: &ListJobsResponse) -> String {
     let mut text = format!(
         "coordinator instance {:016x}: jobs {}\n",
@@ -37,12 +39,12 @@ pub fn format_listing(listing: &ListJobsResponse) -> String {
         }
     );
     text += &format!(
-        "{:>5}  {:<10} {:>15} {:>8} {:>12} {:>5} {:>8}  {}\n",
-        "ID", "STATE", "TILES", "WORKERS", "SIZE", "SPP", "PRIORITY", "SCENE"
+        "{:>5}  {:<10} {:>15} {:>8} {:>12} {:<10} {:>8}  {}\n",
+        "ID", "STATE", "TILES", "WORKERS", "SIZE", "SAMPLING", "PRIORITY", "SCENE"
     );
     for job in &listing.jobs {
         text.push_str(&format!(
-            "{:>5}  {:<10} {:>15} {:>8} {:>12} {:>5} {:>8}  {}{}\n",
+            "{:>5}  {:<10} {:>15} {:>8} {:>12} {:<10} {:>8}  {}{}\n",
             job.job_id,
             if job.paused && matches!(job.state(), JobState::Queued | JobState::Running) {
                 "paused"
@@ -52,11 +54,18 @@ pub fn format_listing(listing: &ListJobsResponse) -> String {
             format!("{}/{}", job.tiles_done, job.tiles_total),
             job.workers_active,
             format!("{}x{}", job.width, job.height),
-            job.spp,
+            if shown::is_adaptive(job) { "adaptive".to_owned() } else { format!("spp {}", job.spp) },
             job.priority,
             job.label,
             if job.error.is_empty() { String::new() } else { format!(" ({})", job.error) },
         ));
+        // The knobs, where the rays went and the time left do not fit a column: a line of their own, indented
+        // under the job, that no table reader takes for a job.
+        let time_left = shown::time_left(job);
+        if shown::is_adaptive(job) || time_left.is_some() {
+            let left = time_left.map_or_else(String::new, |left| format!("; {left}"));
+            text.push_str(&format!("{:>7}{}{left}\n", "", shown::sampling_and_rays(job)));
+        }
     }
     for worker in &listing.workers {
         text.push_str(&format!(

@@ -1,6 +1,10 @@
 //! Following a job: the coordinator's `Watch` stream shown on stderr. At a terminal it is a progress bar
-//! (tiles done, workers active, time left); otherwise (a log file, a CI job, a pipe) a line every
-//! [`PROGRESS_EVERY`], e.g. `farm: job 3: 120/480 tiles, 25%, 2 workers`, so a long job shows it is moving.
+//! (tiles done, workers active, for an adaptive job its rays a pixel, and the time left); otherwise (a log file,
+//! a CI job, a pipe) a line every [`PROGRESS_EVERY`], e.g. `farm: job 3: 120/480 tiles, 25%, 2 workers, about
+//! 40 s left`, so a long job shows it is moving.
+//!
+//! The time left is the coordinator's (`JobStatus.eta_s`), predicted from the work left rather than the tiles
+//! left: tiles of one job differ in cost by ten times or more, which a bar's own rate of tiles cannot know.
 
 use std::io::IsTerminal;
 use std::time::Duration;
@@ -11,6 +15,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use super::connect::{status_error, Client};
 use super::job_ref::JobRef;
+use super::shown;
 
 /// How often a progress line is printed when stderr is not a terminal.
 pub const PROGRESS_EVERY: Duration = Duration::from_secs(5);
@@ -24,7 +29,7 @@ pub async fn follow(client: &mut Client, job: JobRef) -> anyhow::Result<JobStatu
     if terminal {
         bar.set_draw_target(indicatif::ProgressDrawTarget::stderr());
         bar.set_style(
-            ProgressStyle::with_template("{bar:40} {pos}/{len} tiles, {msg}, {elapsed} elapsed, ETA {eta}")
+            ProgressStyle::with_template("{bar:40} {pos}/{len} tiles, {msg}, {elapsed} elapsed")
                 .unwrap_or_else(|_| ProgressStyle::default_bar()),
         );
         bar.enable_steady_tick(Duration::from_millis(200));
@@ -60,17 +65,25 @@ pub async fn follow(client: &mut Client, job: JobRef) -> anyhow::Result<JobStatu
     }
 }
 
-/// What the job is doing, in words: queued, the workers on it, or encoding.
+/// What the job is doing, in words: queued, the workers on it, or encoding; for an adaptive job the rays a pixel
+/// so far, and the coordinator's time left when it has one.
 fn doing(status: &JobStatus) -> String {
     let workers = match status.workers_active {
         1 => "1 worker".to_owned(),
         n => format!("{n} workers"),
     };
-    match status.state() {
+    let mut doing = match status.state() {
         JobState::Queued => format!("queued, {workers}"),
-        JobState::Encoding => "encoding the image".to_owned(),
+        JobState::Encoding => return "encoding the image".to_owned(),
         _ => workers,
+    };
+    if shown::is_adaptive(status) && status.pixels_done > 0 {
+        doing += &format!(", {:.2} rays a pixel", status.primary_rays as f64 / status.pixels_done as f64);
     }
+    if let Some(left) = shown::time_left(status) {
+        doing += &format!(", {left}");
+    }
+    doing
 }
 
 /// One line of progress, e.g. `job 3: 120/480 tiles, 25%, 2 workers`.

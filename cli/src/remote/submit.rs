@@ -11,13 +11,14 @@ use bytes::Bytes;
 use farm_core::render::default_scene_bundle;
 use farm_core::scene::SceneBundle;
 use farm_proto::dial::Dial;
-use farm_proto::pb::{submit_request::Part, FileChunk, FileEntry, JobSpec, SubmitRequest};
+use farm_proto::pb::{submit_request::Part, FileChunk, FileEntry, JobSpec, JobStatus, SubmitRequest};
 use farm_proto::CHUNK_BYTES;
 
 use super::connect::{connect, status_error};
 use super::fetch::{download, follow_reconnecting};
 use super::job_ref::JobRef;
 use super::progress::require_done;
+use super::shown;
 use super::upload_root::{files_under_root, listing};
 use crate::image_args::ImageArgs;
 
@@ -130,10 +131,10 @@ pub async fn run(args: &SubmitArgs) -> anyhow::Result<SubmitOutcome> {
     let job = JobRef::new(id, response.coordinator_instance);
     if let Some(status) = &response.status {
         eprintln!(
-            "farm: job {id} queued: {}x{} at {} spp, {} tiles of {} px; scene {} ({upload_bytes} bytes uploaded)",
+            "farm: job {id} queued: {}x{} at {}, {} tiles of {} px; scene {} ({upload_bytes} bytes uploaded)",
             status.width,
             status.height,
-            status.spp,
+            sampled_at(status),
             status.tiles_total,
             status.tile_size,
             if response.scene_cached { "already prepared" } else { "prepared" },
@@ -152,12 +153,13 @@ pub async fn run(args: &SubmitArgs) -> anyhow::Result<SubmitOutcome> {
     require_done(&followed)?;
     let bytes = download(&mut client, job, &args.image.output, false).await?;
     let seconds = followed.render_s.max(1e-9);
+    let spent = shown::rays_spent(&followed).map_or_else(String::new, |spent| format!("{spent}; "));
     let summary = format!(
-        "job {id}: {}x{} at {} spp, {} tiles; {:.1} Mrays rendered in {:.3} s = {:.2} Mrays/s; job {:.3} s \
+        "job {id}: {}x{} at {}, {} tiles; {spent}{:.1} Mrays rendered in {:.3} s = {:.2} Mrays/s; job {:.3} s \
          (encoding included); wall {:.3} s; wrote {} ({bytes} bytes)",
         followed.width,
         followed.height,
-        followed.spp,
+        sampled_at(&followed),
         followed.tiles_total,
         followed.rays as f64 / 1e6,
         followed.render_s,
@@ -167,6 +169,16 @@ pub async fn run(args: &SubmitArgs) -> anyhow::Result<SubmitOutcome> {
         args.image.output.display(),
     );
     Ok(SubmitOutcome::Written { job, summary })
+}
+
+/// How the summary lines name the sampling: `16 spp` for the grid (the words scripts have read these lines by),
+/// else adaptive with its knobs.
+fn sampled_at(status: &JobStatus) -> String {
+    if shown::is_adaptive(status) {
+        shown::sampling(status)
+    } else {
+        format!("{} spp", status.spp)
+    }
 }
 
 /// The upload stream: the spec, then every file in the spec's order in chunks of at most [`CHUNK_BYTES`].
