@@ -287,6 +287,12 @@ async function loadJob(fresh) {
   drawPlot(job.history || []);
 }
 
+// The pixels that reached each level, as farm render and farm jobs say it: "0: 91.2%, 1: 3.0%".
+function describeLevels(levels) {
+  const total = Math.max(1, levels.reduce((sum, count) => sum + count, 0));
+  return levels.map((count, level) => `${level}: ${(100 * count / total).toFixed(1)}%`).join(", ");
+}
+
 function isFinished(job) {
   return job.state === "done" || job.state === "failed" || job.state === "cancelled";
 }
@@ -301,11 +307,15 @@ function showJob(job) {
     ["Scene", `${job.scene.name || job.label}` + (job.scene.triangles ? ` · ${job.scene.triangles} triangles` : "")],
     ["Label", job.label],
     ["Submitted", `${submitted.toLocaleString()} by ${job.submitter || "unknown"}`],
-    ["Settings", `${job.width}×${job.height}, ${job.spp} spp, depth ${job.max_depth}, tiles of ${job.tile_size}, ${job.format}`],
+    ["Settings", `${job.width}×${job.height}, ${job.sampling || job.spp + " spp"}, depth ${job.max_depth}, tiles of ${job.tile_size}, ${job.format}`],
     ["Progress", `${job.tiles_done} of ${job.tiles_total} tiles · ${job.workers_active} workers · ${(job.rays / 1e6).toFixed(2)} Mrays`],
     ["Elapsed", `${seconds(job.running_s)} rendering (${seconds(job.queued_s)} since submitted)`],
     ["Time left", isFinished(job) ? "–" : seconds(job.eta_s)],
   ];
+  // Where an adaptive job's rays went: the grid's are its spp, said in the settings already.
+  if (job.levels.length && job.rays_per_pixel !== null) {
+    facts.push(["Samples", `${job.rays_per_pixel.toFixed(2)} rays a pixel · levels ${describeLevels(job.levels)}`]);
+  }
   if (job.scene.warnings.length) facts.push(["Warnings", job.scene.warnings.join("; ")]);
   if (job.error) facts.push(["Error", job.error]);
   const list = $("job-facts");
