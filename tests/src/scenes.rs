@@ -1,4 +1,4 @@
-//! The scenes the tests render, and `farm render`'s image of each, made once per test run.
+//! The scenes the tests render, and `farm render`'s image of each (made once per test run) and its statistics.
 //!
 //! The built-in Cornell box is what users render first, so one test renders it; its caustic pass makes
 //! preparing it take seconds, though, so the other tests render [`quick_scene`]: the same room, blocks and
@@ -92,6 +92,25 @@ fn write_atomically(path: &Path, bytes: &[u8]) {
     if let Err(error) = written {
         panic!("writing {}: {error}", path.display());
     }
+}
+
+/// `farm render`'s PNG of `scene` (`None`: the default scene) with `args`, and its `--stats-json` (the rays by
+/// kind, the sampling, the levels), to compare a farm job's figures with.
+pub fn reference_render(scene: Option<&Path>, args: &[&str]) -> (Vec<u8>, serde_json::Value) {
+    static NEXT: AtomicUsize = AtomicUsize::new(0);
+    let dir = crate::temp::TempDir::new(&format!("reference-stats-{}", NEXT.fetch_add(1, Ordering::Relaxed)));
+    let (output_path, stats_path) = (dir.join("reference.png"), dir.join("stats.json"));
+    let mut command = Command::new(binary("farm"));
+    command.arg("render");
+    if let Some(scene) = scene {
+        command.arg(scene);
+    }
+    command.arg("-o").arg(&output_path).arg("--stats-json").arg(&stats_path).args(args);
+    let output = command.output().unwrap_or_else(|error| panic!("running farm render: {error}"));
+    assert_success(&output, "farm render --stats-json");
+    let read = |path: &Path| std::fs::read(path).unwrap_or_else(|error| panic!("reading {}: {error}", path.display()));
+    let stats = serde_json::from_slice(&read(&stats_path)).unwrap_or_else(|error| panic!("the statistics: {error}"));
+    (read(&output_path), stats)
 }
 
 /// `farm render`'s PNG of `scene` (`None`: the default scene) with `args`, made once per distinct request.

@@ -5,10 +5,10 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use farm_proto::pb::{JobState, ListJobsResponse};
+use farm_proto::pb::{JobState, ListJobsResponse, Sampling};
 use farm_tests::farm::{assert_success, TestFarm};
 use farm_tests::rpc::{list, wait_for};
-use farm_tests::scenes::{quick_scene, reference_png};
+use farm_tests::scenes::{quick_scene, reference_png, reference_render};
 
 /// Long enough for any of these jobs on a loaded two-core machine.
 const JOB_TIMEOUT: Duration = Duration::from_secs(120);
@@ -65,6 +65,43 @@ fn the_default_scene_through_two_workers_is_farm_renders_png() {
     assert_same_png(&read(&output), &reference_png(None, &size), "default scene");
     let stdout = String::from_utf8_lossy(&run.stdout);
     assert!(stdout.starts_with("job 1: 160x120 at 4 spp"), "summary line: {stdout}");
+}
+
+#[test]
+fn an_adaptive_job_of_the_default_scene_through_two_workers_is_farm_renders_png_rays_and_levels() {
+    let mut farm = TestFarm::start("adaptive", 10_000);
+    farm.add_worker(1);
+    farm.add_worker(1);
+    let output = farm.dir.join("adaptive.png");
+    // The same tiles as farm render's (16 px): a tile's border corners are traced by both tiles beside it, so the
+    // primary rays, unlike the image and the levels, depend on the tiling.
+    let args = ["--width", "160", "--height", "120", "--sampling", "adaptive", "--max-level", "3", "--tile", "16"];
+    let run = farm.farm(&strs(&submit_args(None, &output, &args)));
+    assert_success(&run, "farm submit --sampling adaptive");
+    let (reference, stats) = reference_render(None, &args);
+    assert_same_png(&read(&output), &reference, "adaptive default scene");
+    let listing = list(&farm.url);
+    let job = &listing.jobs[0];
+    assert_eq!(job.state(), JobState::Done);
+    assert_eq!(job.sampling(), Sampling::Adaptive);
+    assert_eq!(job.sampling_label, stats["sampling"].as_str().unwrap_or_default(), "farm render's label");
+    assert_eq!(Some(job.primary_rays), stats["rays"]["primary"].as_u64(), "the same primary rays");
+    let levels: Vec<u64> =
+        stats["levels"].as_array().into_iter().flatten().filter_map(|count| count.as_u64()).collect();
+    assert!(levels.len() > 1, "some pixels were split: {stats}");
+    assert_eq!(job.levels, levels, "the same level histogram");
+    assert_eq!((job.pixels_done, job.rays), (160 * 120, stats["rays_total"].as_u64().unwrap_or_default()));
+    assert_eq!(job.eta_s, 0.0, "a done job has no time left");
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    let label = format!("job 1: 160x120 at {}, 80 tiles; ", job.sampling_label);
+    let spent = format!("{:.2} rays a pixel; levels 0: ", stats["rays_per_pixel"].as_f64().unwrap_or_default());
+    assert!(stdout.starts_with(&label) && stdout.contains(&spent), "summary line: {stdout}");
+    let jobs = farm.farm(&["jobs"]);
+    let jobs = String::from_utf8_lossy(&jobs.stdout);
+    assert!(jobs.contains(&format!("{}: {spent}", job.sampling_label)), "farm jobs shows where the rays went: {jobs}");
+    let watched = farm.farm(&["watch", "1"]);
+    let watched = String::from_utf8_lossy(&watched.stdout);
+    assert!(watched.starts_with("job 1: done, 80/80 tiles, adaptive (") && watched.contains(&spent), "{watched}");
 }
 
 #[test]

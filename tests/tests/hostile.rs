@@ -10,7 +10,7 @@ use farm_proto::pb::farm_client::FarmClient;
 use farm_proto::pb::worker_client::WorkerClient;
 use farm_proto::pb::{
     submit_request::Part, worker_event, CancelRequest, CompleteRequest, FetchRequest, FetchSceneRequest, FileChunk,
-    FileEntry, JobSpec, JoinRequest, LeaseRequest, SubmitRequest, SubmitResponse, TileResult, WatchRequest,
+    FileEntry, JobSpec, JoinRequest, LeaseRequest, Sampling, SubmitRequest, SubmitResponse, TileResult, WatchRequest,
 };
 use farm_tests::farm::{assert_success, TestFarm};
 use farm_tests::rpc::{assert_status, block_on, channel, list, wait_for};
@@ -204,7 +204,23 @@ fn malformed_uploads_get_clear_statuses_and_the_coordinator_still_renders() {
     );
     let depth = refused_early(|job| job.max_depth = Some(9));
     assert_status(depth, Code::InvalidArgument, &["max_depth: 9", "the coordinator's --max-depth (8)"]);
+    // Adaptive sampling's depth is its samples: (2^3 + 1)^2 = 81 a pixel at most, more than --max-spp allows.
+    let deep = refused_early(|job| (job.sampling, job.max_level) = (Some(Sampling::Adaptive as i32), Some(3)));
+    assert_status(
+        deep,
+        Code::InvalidArgument,
+        &["max_level: 3 takes up to 81 samples", "the coordinator's --max-spp (64)"],
+    );
+    let unknown = refused_early(|job| job.sampling = Some(9));
+    assert_status(unknown, Code::InvalidArgument, &["unknown sampling 9"]);
     let quick = quick_files();
+    let nan = submit(
+        &url,
+        upload("scene.toml", &quick, |job| {
+            (job.sampling, job.threshold) = (Some(Sampling::Adaptive as i32), Some(f32::NAN));
+        }),
+    );
+    assert_status(nan, Code::InvalidArgument, &["threshold: NaN is not a finite number >= 0"]);
     let wide = submit(&url, upload("scene.toml", &quick, |job| job.width = Some(10_000)));
     assert_status(wide, Code::ResourceExhausted, &["10000x120", "the coordinator's --max-pixels (1000000)"]);
     let from_file = scene_toml("tri.obj", "max_depth = 20").replace("width = 32", "width = 1000");

@@ -1,6 +1,7 @@
 //! What an operator reads (issue 19, points 4 and 5), end to end with real processes: log lines that neither
-//! alarm nor contradict each other, progress that shows without a terminal, messages that name the fix, and a
-//! cancelled job's finished tiles fetched as a partial image.
+//! alarm nor contradict each other, progress that shows without a terminal, messages that name the fix (an
+//! adaptive job too deep for `--max-spp`, a bad sampling knob), and a cancelled job's finished tiles fetched as
+//! a partial image.
 
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -97,6 +98,7 @@ fn farm_watch_without_a_terminal_prints_a_progress_line_every_few_seconds() {
     let lines: Vec<&str> = log.lines().filter(|line| is_progress(line)).collect();
     assert!(!lines.is_empty(), "a progress line within 30 s while the job runs: {log:?}");
     assert!(elapsed >= Duration::from_secs(4), "the first line after about 5 s, not at once: {lines:?}");
+    assert!(lines[0].contains(" s left"), "with the coordinator's time left: {lines:?}");
     let running = farm.list();
     assert!(job_one(&running).is_some_and(|job| job.state() == JobState::Running), "still running: {running:?}");
     assert_success(&farm.farm(&["cancel", "1"]), "farm cancel");
@@ -160,4 +162,43 @@ fn a_cancelled_jobs_finished_tiles_are_fetched_with_partial_and_a_wrong_extensio
         same >= done && same_and_not_black <= done,
         "{same} tiles as rendered ({same_and_not_black} not black), {done} done"
     );
+}
+
+#[test]
+fn an_adaptive_job_too_deep_for_max_spp_or_with_a_bad_knob_is_refused_in_one_line_naming_it() {
+    let farm = TestFarm::start_with_args("adaptive-refusals", 10_000, &["--max-spp", "1024"]);
+    let scene = quick_scene().display().to_string();
+    let output = farm.dir.join("refused.png").display().to_string();
+    let refused = |knobs: &[&str]| {
+        let mut args = vec!["submit", scene.as_str(), "-o", output.as_str()];
+        args.extend_from_slice(knobs);
+        let run = farm.farm(&args);
+        let stderr = String::from_utf8_lossy(&run.stderr).into_owned();
+        assert_eq!(run.status.code(), Some(1), "{knobs:?}: {stderr}");
+        assert_eq!(stderr.lines().count(), 1, "one line: {stderr:?}");
+        assert!(stderr.starts_with("farm: ") && stderr.ends_with(" (invalid argument)\n"), "{stderr:?}");
+        stderr
+    };
+    // (2^5 + 1)^2 = 1089 samples a pixel at most: more than the coordinator allows, refused from the spec alone.
+    let deep = refused(&["--sampling", "adaptive", "--max-level", "5"]);
+    assert!(deep.starts_with("farm: max_level: 5 takes up to 1089 samples a pixel"), "{deep}");
+    assert!(deep.contains("the coordinator's --max-spp (1024)"), "names the limit: {deep}");
+    // The renderer's own messages, as farm render gives them.
+    let negative = refused(&["--sampling", "adaptive", "--threshold=-1"]);
+    assert!(negative.contains("threshold: -1 is not a finite number >= 0"), "{negative}");
+    let six = refused(&["--sampling", "adaptive", "--max-level", "6"]);
+    assert!(six.contains("max_level: 6 is more than 5"), "{six}");
+    let spp = refused(&["--sampling", "adaptive", "--spp", "4"]);
+    assert!(spp.contains("spp: applies to grid sampling; adaptive sampling takes threshold and max_level"), "{spp}");
+    let stray = refused(&["--max-level", "2"]);
+    assert!(stray.contains("max_level: applies to adaptive sampling; this render samples a grid"), "{stray}");
+    assert!(farm.list().jobs.is_empty(), "nothing refused was queued");
+    // One level less is within the limit.
+    let taken = farm.farm(&["submit", &scene, "--detach", "--sampling", "adaptive", "--max-level", "4"]);
+    assert_success(&taken, "farm submit --max-level 4");
+    let listing = farm.list();
+    let queued = job_one(&listing).unwrap_or_else(|| panic!("no job 1: {listing:?}"));
+    assert_eq!(queued.sampling_label, "adaptive (threshold 0.03, max level 4)");
+    let jobs = String::from_utf8_lossy(&farm.farm(&["jobs"]).stdout).into_owned();
+    assert!(jobs.contains(" adaptive ") && jobs.contains("       adaptive (threshold 0.03, max level 4)"), "{jobs}");
 }

@@ -16,7 +16,7 @@ use farm_proto::pb::{
 use farm_proto::version::RENDERER_VERSION;
 use farm_tests::farm::{assert_success, free_port, Security, TestFarm};
 use farm_tests::rpc::{block_on, channel, list, wait_for};
-use farm_tests::scenes::{quick_scene, reference_png};
+use farm_tests::scenes::{quick_scene, reference_png, reference_render};
 use farm_tests::temp::TempDir;
 use tonic::Code;
 
@@ -109,6 +109,64 @@ fn a_coordinator_killed_mid_job_resumes_it_from_its_data_dir() {
 #[test]
 fn a_coordinator_stopped_with_sigterm_exits_zero_and_resumes_the_job() {
     recovers_after(Stop::Terminate, "recover-term");
+}
+
+#[test]
+fn an_adaptive_jobs_primary_rays_and_levels_survive_restarts_mid_job_and_once_done() {
+    let data = TempDir::new("adaptive-data");
+    let listen = format!("127.0.0.1:{}", free_port());
+    let data_dir = data.path().display().to_string();
+    let mut farm =
+        TestFarm::start_on("adaptive-restart", 10_000, &listen, Security::default(), &["--data-dir", &data_dir]);
+    farm.add_worker(1);
+    farm.add_worker(1);
+    // 1200 tiles split wherever corners differ at all: long enough to kill the coordinator in the middle.
+    let job = ["--width", "640", "--height", "480", "--tile", "16", "--sampling", "adaptive", "--threshold", "0"];
+    let job = [&job[..], &["--max-level", "2"]].concat();
+    let output = farm.dir.join("adaptive.png");
+    let scene = quick_scene().display().to_string();
+    let mut args = vec!["submit", scene.as_str(), "-o"];
+    let output_arg = output.display().to_string();
+    args.push(&output_arg);
+    args.extend_from_slice(&job);
+    let mut submit = farm.spawn_farm("submit", &args);
+    wait_for(&farm.url, "a fifth of the tiles", JOB_TIMEOUT, |listing| {
+        let (done, total) = progress(listing);
+        done * 5 >= total
+    });
+    farm.kill_coordinator();
+    farm.restart_coordinator();
+    // The restored tiles bring their figures back: every restored pixel is counted at some level.
+    let after = list(&farm.url);
+    let restored = after.jobs.first().cloned().unwrap_or_else(|| panic!("no job after the restart: {after:?}"));
+    assert!(restored.tiles_done > 0 && restored.pixels_done > 0, "{restored:?}");
+    assert_eq!(restored.levels.iter().sum::<u64>(), restored.pixels_done, "{restored:?}");
+    assert!(restored.primary_rays >= restored.pixels_done, "at least a corner a pixel: {restored:?}");
+    let status = submit.wait_timeout(JOB_TIMEOUT).unwrap_or_else(|| panic!("farm submit did not finish"));
+    assert!(status.success(), "farm submit across the restart: {status:?}\n{}", submit.log());
+    let (reference, stats) = reference_render(Some(quick_scene()), &job);
+    let image = std::fs::read(&output).unwrap_or_else(|error| panic!("reading {}: {error}", output.display()));
+    assert!(image == reference, "the resumed adaptive job's PNG ({} bytes) differs from farm render's", image.len());
+    let levels: Vec<u64> =
+        stats["levels"].as_array().into_iter().flatten().filter_map(|count| count.as_u64()).collect();
+    let expected = (stats["rays"]["primary"].as_u64(), levels, stats["rays_total"].as_u64());
+    let figures = |listing: &ListJobsResponse| {
+        let job = listing.jobs.first().cloned().unwrap_or_default();
+        (Some(job.primary_rays), job.levels, Some(job.rays))
+    };
+    let done = wait_for(&farm.url, "the job to be done", JOB_TIMEOUT, |listing| {
+        listing.jobs.first().is_some_and(|job| job.state() == JobState::Done)
+    });
+    assert_eq!(figures(&done), expected, "the stored tiles' figures and the new ones add up to farm render's");
+    // Done, its tiles are gone from the store; the figures are kept with its image (a graceful stop commits
+    // the image file, which a kill could come before: the job would be encoded again from its tiles).
+    let stopped = farm.terminate_coordinator(Duration::from_secs(30));
+    assert!(stopped.is_some_and(|status| status.success()), "SIGTERM: {stopped:?}");
+    farm.restart_coordinator();
+    let again = list(&farm.url);
+    assert_eq!(again.jobs[0].state(), JobState::Done, "read back done, its tiles gone: {again:?}");
+    assert_eq!(figures(&again), expected, "a done job's figures survive a restart: {again:?}");
+    assert_eq!(again.jobs[0].pixels_done, 640 * 480);
 }
 
 #[test]

@@ -1,7 +1,8 @@
 //! The web monitor's JSON API and event stream against a real coordinator and real workers over TCP
 //! (`farm-coordinator --web-listen`): the token check, pagination, unknown ids, pause, resume and priority (from
 //! the API and from `farm`), the event stream naming every finished tile, the preview against the finished PNG,
-//! the bounds, a worker lost mid-job, and a restart seen by the stream. The page in a browser is
+//! the bounds, an adaptive job's sampling, rays a pixel, levels and time left, a worker lost mid-job, and a
+//! restart seen by the stream. The page in a browser is
 //! tests/web/run.py's.
 
 use std::time::{Duration, Instant};
@@ -179,10 +180,44 @@ fn pause_resume_and_priority_work_from_the_api_and_from_farm() {
     let later = get(&farm, &format!("/api/jobs/{second}"), 200);
     assert_eq!(later["tiles_done"].as_u64(), at_pause, "nothing more is rendered while paused: {later}");
     assert_eq!(later["workers_active"], 0, "its leases were taken back");
+    assert!(later["eta_s"].is_null(), "no time left is claimed while paused: {later}");
     let cancelled = post(&farm, &format!("/api/jobs/{second}/cancel"), 200);
     assert_eq!(cancelled["state"], "cancelled");
     assert_eq!(call(&web(&farm), "DELETE", &format!("/api/jobs/{second}"), Some(TOKEN)).status, 200);
     assert_eq!(call(&web(&farm), "GET", &format!("/api/jobs/{second}"), Some(TOKEN)).status, 404, "deleted");
+}
+
+#[test]
+fn an_adaptive_jobs_sampling_rays_a_pixel_levels_and_time_left_are_in_the_api() {
+    let mut farm = monitored("web-adaptive", &[]);
+    farm.add_worker(1);
+    let output = farm.dir.join("out.png");
+    // Split wherever corners differ at all: seconds on one thread, so it is seen running.
+    let knobs = ["--sampling", "adaptive", "--threshold", "0", "--max-level", "3"];
+    let id =
+        farm.submit_detached(&output, &[&["--width", "320", "--height", "240", "--tile", "16"][..], &knobs].concat());
+    let levels = |job: &Value| -> Vec<u64> {
+        job["levels"].as_array().into_iter().flatten().filter_map(Value::as_u64).collect()
+    };
+    let running = wait_job(&farm, id, "started", |job| job["tiles_done"].as_u64() > Some(0));
+    assert_eq!(running["sampling"], "adaptive (threshold 0, max level 3)", "{running}");
+    assert_eq!(Some(levels(&running).iter().sum::<u64>()), running["pixels_done"].as_u64(), "{running}");
+    let (primary, pixels) = (running["primary_rays"].as_f64(), running["pixels_done"].as_f64());
+    let per_pixel = running["rays_per_pixel"].as_f64().unwrap_or_default();
+    assert!((per_pixel - primary.unwrap_or_default() / pixels.unwrap_or(1.0)).abs() < 1e-9, "{running}");
+    if running["state"] == "running" {
+        assert!(running["eta_s"].as_f64().is_some_and(|eta| eta > 0.0), "the coordinator's time left: {running}");
+    }
+    let done = wait_job(&farm, id, "finished", |job| job["state"] == "done");
+    assert!(done["eta_s"].is_null(), "nothing left: {done}");
+    assert_eq!(done["pixels_done"], 320 * 240);
+    let status = farm.list().jobs.into_iter().find(|job| job.job_id == id).unwrap_or_default();
+    assert_eq!(done["primary_rays"].as_u64(), Some(status.primary_rays), "the API and farm jobs agree");
+    assert_eq!(levels(&done), status.levels);
+    let grid = farm.submit_detached(&output, &["--width", "32", "--height", "32", "--spp", "4"]);
+    let grid = wait_job(&farm, grid, "finished", |job| job["state"] == "done");
+    assert_eq!((grid["sampling"].as_str(), grid["rays_per_pixel"].as_f64()), (Some("spp 4"), Some(4.0)), "{grid}");
+    assert_eq!(levels(&grid), Vec::<u64>::new(), "no levels on the grid");
 }
 
 /// `png`'s pixels reduced by `factor` with the box filter the monitor documents (Pillow's `reduce`).
