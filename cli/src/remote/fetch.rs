@@ -57,8 +57,8 @@ pub async fn run(args: &FetchArgs) -> anyhow::Result<u64> {
 
 /// What asking the coordinator about a job says about whether to try again.
 enum Probe {
-    /// The job has finished: its last status.
-    Finished(JobStatus),
+    /// The job has finished: its last status (boxed: a status is large beside the other answers).
+    Finished(Box<JobStatus>),
     /// The coordinator answers and the job goes on.
     Answering,
     /// The coordinator is not there (yet): try again.
@@ -89,7 +89,7 @@ async fn probe(client: &mut Client, job: JobRef) -> Probe {
     };
     match stream.message().await {
         Ok(Some(status)) if matches!(status.state(), JobState::Done | JobState::Failed | JobState::Cancelled) => {
-            Probe::Finished(status)
+            Probe::Finished(Box::new(status))
         }
         Ok(_) => Probe::Answering,
         Err(status) => classify(status),
@@ -146,7 +146,7 @@ pub async fn follow_reconnecting(client: &mut Client, job: JobRef) -> anyhow::Re
         // The error's text does not carry the status code: ask again, and look at the code.
         loop {
             match probe(client, job).await {
-                Probe::Finished(status) => return Ok(status),
+                Probe::Finished(status) => return Ok(*status),
                 Probe::Answering => {
                     outage.over();
                     break;

@@ -293,7 +293,7 @@ fn levels_blob(levels: &[u64]) -> Vec<u8> {
 /// A histogram's counts from their column; `None` for bytes no histogram was stored as (a length that is not a
 /// whole number of counts, or more than [`STORED_LEVELS`] of them).
 fn parse_levels(bytes: &[u8]) -> Option<Vec<u64>> {
-    if bytes.len() % 8 != 0 || bytes.len() > 8 * STORED_LEVELS {
+    if !bytes.len().is_multiple_of(8) || bytes.len() > 8 * STORED_LEVELS {
         return None;
     }
     Some(bytes.chunks_exact(8).map(|count| u64::from_le_bytes(count.try_into().unwrap_or_default())).collect())
