@@ -251,7 +251,7 @@ fn a_damaged_store_fails_the_damaged_jobs_alone_and_checks_what_it_reads_back() 
             "UPDATE jobs SET format = 99 WHERE id = {bad_format}; UPDATE jobs SET settings = x'ff' WHERE id = {bad_settings}; \
              UPDATE results SET file = x'89504e47' WHERE job = 1; \
              INSERT INTO jobs SELECT -1, label, priority, settings, tile_size, format, bundle, 'queued', error, renderer, \
-             submitter, paused FROM jobs WHERE id = {good};"
+             submitter, paused, rays, primary_rays, levels FROM jobs WHERE id = {good};"
         ),
     );
 
