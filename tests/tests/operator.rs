@@ -198,7 +198,7 @@ fn an_adaptive_job_too_deep_for_max_spp_or_with_a_bad_knob_is_refused_in_one_lin
     assert_success(&taken, "farm submit --max-level 4");
     let listing = farm.list();
     let queued = job_one(&listing).unwrap_or_else(|| panic!("no job 1: {listing:?}"));
-    assert_eq!(queued.sampling_label, "adaptive (threshold 0.03, max level 4)");
+    assert_eq!(queued.sampling_label, "adaptive (threshold 0.1, max level 4)");
     let jobs = String::from_utf8_lossy(&farm.farm(&["jobs"]).stdout).into_owned();
-    assert!(jobs.contains(" adaptive ") && jobs.contains("       adaptive (threshold 0.03, max level 4)"), "{jobs}");
+    assert!(jobs.contains(" adaptive ") && jobs.contains("       adaptive (threshold 0.1, max level 4)"), "{jobs}");
 }

@@ -1,6 +1,6 @@
 //! How the farm commands show what a job's status says about its sampling and its time left, so `farm submit`,
 //! `farm watch` and `farm jobs` say it alike and in `farm render`'s words: `spp 16`, or
-//! `adaptive (threshold 0.03, max level 3)` and where its rays went, `2.41 rays a pixel; levels 0: 91.2%, ...`.
+//! `adaptive (threshold 0.1, max level 4)` and where its rays went, `2.41 rays a pixel; levels 0: 91.2%, ...`.
 
 use farm_core::render::LevelHistogram;
 use farm_proto::pb::{JobStatus, Sampling};
@@ -67,14 +67,14 @@ mod tests {
         assert_eq!(sampling(&older), "spp 4", "a coordinator without the label");
         let mut adaptive = JobStatus {
             sampling: Sampling::Adaptive.into(),
-            sampling_label: "adaptive (threshold 0.03, max level 3)".into(),
+            sampling_label: "adaptive (threshold 0.1, max level 4)".into(),
             ..JobStatus::default()
         };
-        assert_eq!(sampling_and_rays(&adaptive), "adaptive (threshold 0.03, max level 3)", "nothing done yet");
+        assert_eq!(sampling_and_rays(&adaptive), "adaptive (threshold 0.1, max level 4)", "nothing done yet");
         (adaptive.primary_rays, adaptive.pixels_done, adaptive.levels) = (241, 100, vec![90, 0, 10]);
         assert_eq!(
             sampling_and_rays(&adaptive),
-            "adaptive (threshold 0.03, max level 3): 2.41 rays a pixel; levels 0: 90.0%, 1: 0.0%, 2: 10.0%"
+            "adaptive (threshold 0.1, max level 4): 2.41 rays a pixel; levels 0: 90.0%, 1: 0.0%, 2: 10.0%"
         );
     }
 

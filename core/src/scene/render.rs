@@ -197,7 +197,7 @@ pub(crate) const SPP_WITH_ADAPTIVE: &str =
 
 impl RenderSettings {
     /// A one-line description of the sampling, for summaries and job lists: `spp 16` or
-    /// `adaptive (threshold 0.03, max level 3)`.
+    /// `adaptive (threshold 0.1, max level 4)`.
     pub fn sampling_label(&self) -> String {
         match self.sampling {
             Sampling::Grid => format!("spp {}", self.spp),
