@@ -1,7 +1,7 @@
 //! [`Image`]: a whole image in linear RGB, assembled from tiles.
 
 use super::error::RenderError;
-use super::tile::{Tile, TilePixels};
+use super::tile::TilePixels;
 
 /// A `width` x `height` image, linear RGB `f32` per pixel, row by row from the top-left.
 #[derive(Debug, Clone, PartialEq)]
@@ -64,20 +64,9 @@ impl Image {
     /// Copies a rendered tile into place. A tile from elsewhere (a worker) is checked: it must lie inside the
     /// image and hold exactly its pixels.
     pub fn insert(&mut self, tile: &TilePixels) -> Result<(), RenderError> {
-        let Tile { x, y, width, .. } = tile.tile;
         if !tile.tile.fits(self.width, self.height) {
             return Err(RenderError::TileOutside { tile: tile.tile, width: self.width, height: self.height });
         }
-        if tile.pixels.len() != tile.tile.pixel_count() {
-            return Err(RenderError::TilePixelCount { tile: tile.tile, pixels: tile.pixels.len() });
-        }
-        let stride = self.width as usize;
-        for (row, source) in tile.pixels.chunks_exact(width as usize).enumerate() {
-            let start = (y as usize + row) * stride + x as usize;
-            if let Some(target) = self.pixels.get_mut(start..start + width as usize) {
-                target.copy_from_slice(source);
-            }
-        }
-        Ok(())
+        tile.tile.place(&tile.pixels, &mut self.pixels, self.width)
     }
 }

@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use super::encode::ImageFormat;
 use super::error::RenderError;
-use super::tile::{Tile, TilePixels};
+use super::tile::TilePixels;
 use crate::scene::Adaptive;
 
 /// How many pixels reached each level: entry `k` counts the pixels whose deepest square is at level `k`.
@@ -93,21 +93,10 @@ impl SamplingMap {
 
     /// Copies a tile's levels into place; a tile without levels (grid sampling) or outside the map is refused.
     pub fn insert(&mut self, tile: &TilePixels) -> Result<(), RenderError> {
-        let Tile { x, y, width, .. } = tile.tile;
         if !tile.tile.fits(self.width, self.height) {
             return Err(RenderError::TileOutside { tile: tile.tile, width: self.width, height: self.height });
         }
-        if tile.levels.len() != tile.tile.pixel_count() {
-            return Err(RenderError::TilePixelCount { tile: tile.tile, pixels: tile.levels.len() });
-        }
-        let stride = self.width as usize;
-        for (row, source) in tile.levels.chunks_exact(width as usize).enumerate() {
-            let start = (y as usize + row) * stride + x as usize;
-            if let Some(target) = self.levels.get_mut(start..start + width as usize) {
-                target.copy_from_slice(source);
-            }
-        }
-        Ok(())
+        tile.tile.place(&tile.levels, &mut self.levels, self.width)
     }
 
     /// The level of the pixel in column `x`, row `y`, if it is inside the map.

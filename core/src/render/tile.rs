@@ -66,6 +66,23 @@ impl Tile {
         self.width as usize * self.height as usize
     }
 
+    /// Copies `values`, one per pixel of this tile row by row, into `image`, one per pixel of an image
+    /// `image_width` wide: what assembling an image and a sampling map share. The caller checks that the tile
+    /// fits and that `values` holds exactly its pixels, and gets an error to report where they do not.
+    pub(super) fn place<T: Copy>(&self, values: &[T], image: &mut [T], image_width: u32) -> Result<(), RenderError> {
+        if values.len() != self.pixel_count() {
+            return Err(RenderError::TilePixelCount { tile: *self, pixels: values.len() });
+        }
+        let (stride, width) = (image_width as usize, self.width as usize);
+        for (row, source) in values.chunks_exact(width).enumerate() {
+            let start = (self.y as usize + row) * stride + self.x as usize;
+            if let Some(target) = image.get_mut(start..start + width) {
+                target.copy_from_slice(source);
+            }
+        }
+        Ok(())
+    }
+
     /// Whether the tile is not empty and lies inside a `width` x `height` image.
     pub fn fits(&self, width: u32, height: u32) -> bool {
         let inside = |start: u32, length: u32, limit: u32| {
