@@ -139,7 +139,7 @@ impl RenderReport {
             return String::new();
         }
         let histogram = LevelHistogram::from_counts(&self.levels);
-        format!(" ({:.2} rays a pixel; levels {})", self.rays_per_pixel, histogram.describe())
+        format!(" ({})", histogram.summary(self.rays_per_pixel))
     }
 }
 

@@ -77,8 +77,8 @@ fn doing(status: &JobStatus) -> String {
         JobState::Encoding => return "encoding the image".to_owned(),
         _ => workers,
     };
-    if shown::is_adaptive(status) && status.pixels_done > 0 {
-        doing += &format!(", {:.2} rays a pixel", status.primary_rays as f64 / status.pixels_done as f64);
+    if let Some(per_pixel) = shown::rays_per_pixel(status) {
+        doing += &format!(", {per_pixel:.2} rays a pixel");
     }
     if let Some(left) = shown::time_left(status) {
         doing += &format!(", {left}");

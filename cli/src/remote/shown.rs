@@ -20,14 +20,14 @@ pub fn sampling(status: &JobStatus) -> String {
     }
 }
 
+/// With adaptive sampling and some pixels done, the primary rays a pixel so far.
+pub fn rays_per_pixel(status: &JobStatus) -> Option<f64> {
+    (is_adaptive(status) && status.pixels_done > 0).then(|| status.primary_rays as f64 / status.pixels_done as f64)
+}
+
 /// With adaptive sampling and some pixels done, where the rays went: `2.41 rays a pixel; levels 0: 91.2%, 1: 3.0%`.
 pub fn rays_spent(status: &JobStatus) -> Option<String> {
-    if !is_adaptive(status) || status.pixels_done == 0 {
-        return None;
-    }
-    let per_pixel = status.primary_rays as f64 / status.pixels_done as f64;
-    let levels = LevelHistogram::from_counts(&status.levels).describe();
-    Some(format!("{per_pixel:.2} rays a pixel; levels {levels}"))
+    rays_per_pixel(status).map(|per_pixel| LevelHistogram::from_counts(&status.levels).summary(per_pixel))
 }
 
 /// The sampling, and for an adaptive job where its rays went: `adaptive (...): 2.41 rays a pixel; levels ...`.

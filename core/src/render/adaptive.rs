@@ -62,10 +62,10 @@ struct Sampler<'a, 'b> {
     /// The rays traced, by kind.
     rays: &'b mut RayCounts,
     /// The current pixel's samples on the finest grid, `(2^max_level + 1)^2` of them; an entry is the
-    /// current pixel's when its stamp is [`Sampler::pixel`].
+    /// current pixel's when its stamp is [`Sampler::stamp`].
     fine: Vec<(u32, Sample)>,
     /// The number of the current pixel (from 1), so that entries of earlier pixels read as empty.
-    pixel: u32,
+    stamp: u32,
     /// The finest grid's side in squares: `2^max_level`.
     cells: u32,
 }
@@ -85,7 +85,7 @@ pub(super) fn render_adaptive(
     let side = cells as usize + 1;
     let empty = Sample { radiance: Vec3::ZERO, first_hit: FirstHit::Background };
     let mut sampler =
-        Sampler { camera, shader, adaptive, scratch, rays, fine: vec![(0, empty); side * side], pixel: 0, cells };
+        Sampler { camera, shader, adaptive, scratch, rays, fine: vec![(0, empty); side * side], stamp: 0, cells };
     let columns = tile.width as usize + 1;
     let mut corners = Vec::with_capacity(columns * (tile.height as usize + 1));
     for y in tile.y..=tile.y + tile.height {
@@ -119,11 +119,11 @@ impl Sampler<'_, '_> {
     /// Pixel `(x, y)`'s mean radiance and deepest level, from its level-0 corners (top-left, top-right,
     /// bottom-left, bottom-right).
     fn pixel(&mut self, (x, y): (u32, u32), corners: [Sample; 4]) -> (Vec3, u32) {
-        self.pixel += 1;
+        self.stamp += 1;
         let last = self.cells;
         for ((i, j), sample) in [(0, 0), (last, 0), (0, last), (last, last)].into_iter().zip(corners) {
             let index = self.index(i, j);
-            self.fine[index] = (self.pixel, sample);
+            self.fine[index] = (self.stamp, sample);
         }
         self.square((x, y), (0, 0), last, 0)
     }
@@ -151,13 +151,13 @@ impl Sampler<'_, '_> {
     fn sample(&mut self, (x, y): (u32, u32), (i, j): (u32, u32)) -> Sample {
         let index = self.index(i, j);
         let (stamp, sample) = self.fine[index];
-        if stamp == self.pixel {
+        if stamp == self.stamp {
             return sample;
         }
         // Exact: x < 2^16 and i <= 2^5, so x + i / 2^k has at most 22 significant bits.
         let cells = self.cells as f32;
         let sample = self.trace(x as f32 + i as f32 / cells, y as f32 + j as f32 / cells);
-        self.fine[index] = (self.pixel, sample);
+        self.fine[index] = (self.stamp, sample);
         sample
     }
 

@@ -55,6 +55,11 @@ impl LevelHistogram {
         self.pixels.iter().sum()
     }
 
+    /// Where an adaptive render's rays went, as every summary says it: `2.41 rays a pixel; levels 0: 91.2%, ...`.
+    pub fn summary(&self, rays_per_pixel: f64) -> String {
+        format!("{rays_per_pixel:.2} rays a pixel; levels {}", self.describe())
+    }
+
     /// `level k: p%` for each level, for a summary line.
     pub fn describe(&self) -> String {
         let total = self.total().max(1) as f64;
