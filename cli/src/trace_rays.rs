@@ -97,7 +97,7 @@ pub fn run(args: &TraceRaysArgs) -> anyhow::Result<TraceRaysReport> {
         let workers: Vec<_> = (0..threads)
             .map(|_| {
                 scope.spawn(|| {
-                    let mut scratch = RayScratch::new(&octree);
+                    let mut scratch = RayScratch::new();
                     loop {
                         let next = match work.lock() {
                             Ok(mut queue) => queue.next(),

@@ -257,7 +257,7 @@ fn check_scene(light: Vec3, materials: Vec<Material>, triangles: Vec<Triangle>) 
 
 /// The caustic irradiance on the floor z = 0 at `(x, y)`, looked up as the shader does.
 fn floor_caustic(prepared: &PreparedScene, x: f32, y: f32) -> f64 {
-    let mut scratch = RayScratch::new(prepared.octree());
+    let mut scratch = RayScratch::new();
     let ray = Ray::new(Vec3::new(x, y, 1e-3), Vec3::NEG_Z);
     let Some(hit) = prepared.octree().nearest_robust(&ray, f32::INFINITY, &mut scratch) else { return f64::NAN };
     let Some(triangle) = prepared.scene().triangles.get(hit.triangle as usize) else { return f64::NAN };

@@ -142,7 +142,7 @@ fn run() -> Result<(), String> {
     let triangles = bench_rays::load_moved(&model, Vec3::splat(offset))?;
     let rays = bench_rays::random_rays(&triangles, n, seed);
     let octree = Octree::build(&triangles, OctreeParams::default());
-    let mut scratch = RayScratch::new(&octree);
+    let mut scratch = RayScratch::new();
     let started = Instant::now();
     let hits: Vec<(Ray, Hit)> =
         rays.iter().filter_map(|ray| Some((*ray, octree.nearest_robust(ray, f32::INFINITY, &mut scratch)?))).collect();

@@ -90,7 +90,7 @@ fn run() -> Result<(), String> {
     };
     let octree = Octree::build(&triangles, params);
     let brute = BruteForce::new(&triangles, TriangleTest::Watertight);
-    let mut scratch = RayScratch::new(&octree);
+    let mut scratch = RayScratch::new();
 
     let (robust, robust_s) = trace(&rays, |ray| octree.nearest(ray, f32::INFINITY, Traversal::Robust, &mut scratch));
     let (seed_hits, seed_s) = trace(&rays, |ray| octree.nearest(ray, f32::INFINITY, Traversal::Seed, &mut scratch));

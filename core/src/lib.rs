@@ -16,10 +16,11 @@
 //!   lights, camera, the sampling (grid or adaptive), the loading warnings (deduplicated and capped), and the
 //!   anchor the scene is stored relative to.
 //! - [`geometry`]: rays, boxes, the two ray-triangle tests (the seed's Glassner/Badouel projection test and
-//!   the watertight Woop-Benthin-Wald test) with their error margins, the exact triangle-box overlap test the
+//!   the watertight Woop-Benthin-Wald test, also four triangles at a time) with their error margins, the exact triangle-box overlap test the
 //!   octree builds with, and hit points with their error bounds and the offsets of the rays leaving them.
 //! - [`octree`]: the seed's octree: build, its packing into 64-byte nodes with each child's tight box, the
-//!   robust traversal (8 child boxes tested at once, on the SIMD path the CPU has), and the seed's stepping
+//!   robust traversal (8 child boxes tested at once and a leaf's triangles four at a time, on the SIMD path the
+//!   CPU has), and the seed's stepping
 //!   traversal kept for comparison.
 //! - [`shading`]: the Whitted shading model: normals, reflection and refraction directions, Fresnel, and the
 //!   recursive shader.

@@ -20,7 +20,7 @@ fn local(prepared: &PreparedScene, world: Vec3) -> Vec3 {
 
 /// The caustic irradiance (red channel) at a point of a surface, seen from the side `towards` points to.
 fn caustic_at(prepared: &PreparedScene, point: Vec3, towards: Vec3) -> f32 {
-    let mut scratch = RayScratch::new(prepared.octree());
+    let mut scratch = RayScratch::new();
     let ray = Ray::new(point + towards, -towards.normalize());
     let Some(hit) = prepared.octree().nearest_robust(&ray, f32::INFINITY, &mut scratch) else { panic!("no hit") };
     let Some(triangle) = prepared.scene().triangles.get(hit.triangle as usize) else { panic!("no triangle") };
@@ -67,7 +67,7 @@ fn the_default_scene_has_caustics_and_they_show_under_the_glass_ball() {
     let with = render(&prepared, &settings);
     let without = render(&prepared, &RenderSettings { caustics: CausticsMode::Off, ..settings });
     let camera = PrimaryRays::new(&settings.camera, settings.width, settings.height);
-    let mut scratch = RayScratch::new(prepared.octree());
+    let mut scratch = RayScratch::new();
     let mut near = 0;
     let mut brighter = 0;
     for y in 0..settings.height {

@@ -97,7 +97,7 @@ fn exactness_table() {
         let triangles: Vec<[Vec3; 3]> = load_model(model).into_iter().map(|t| t.map(|p| p + offset)).collect();
         let octree = Octree::build(&triangles, OctreeParams::default());
         let brute = BruteForce::new(&triangles, TriangleTest::Watertight);
-        let mut scratch = RayScratch::new(&octree);
+        let mut scratch = RayScratch::new();
         let (mut robust_wrong, mut seed_wrong) = (0, 0);
         for ray in random_rays(&triangles, n, 1) {
             let expected = brute.nearest(&ray, f32::INFINITY).map(|h| (h.triangle, h.t.to_bits()));

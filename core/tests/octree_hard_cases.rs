@@ -132,7 +132,7 @@ fn a_nearer_triangle_in_the_next_voxel_wins_over_a_hit_beyond_this_voxels_exit()
     let params = OctreeParams { leaf_threshold: 2, max_depth: Some(9), ..Default::default() };
     let octree = Octree::build(&triangles, params);
     let brute = BruteForce::new(&triangles, TriangleTest::Watertight);
-    let mut scratch = RayScratch::new(&octree);
+    let mut scratch = RayScratch::new();
     let mut rng = Rng::new(4);
     for _ in 0..5000 {
         let origin = Vec3::new(-0.05, 0.43 + rng.unit() * 0.02, 0.35);
@@ -152,18 +152,22 @@ fn a_nearer_triangle_in_the_next_voxel_wins_over_a_hit_beyond_this_voxels_exit()
 }
 
 #[test]
-fn a_triangle_stored_in_many_voxels_is_tested_once_per_ray() {
+fn a_triangle_stored_in_many_voxels_is_tested_at_most_once_per_leaf_and_found_as_brute_force_finds_it() {
     // One large slanted triangle and a threshold of 0: every voxel it touches splits to the deepest level, so
-    // it sits in hundreds of leaves. Rays skimming just above it, parallel to it, cross many of those leaves.
+    // it sits in hundreds of leaves. Rays skimming just above it, parallel to it, cross many of those leaves;
+    // the traversal has no mailbox, so it may test the triangle in each, but no more than once in each, and
+    // rays coming down onto it at a shallow angle across many of its leaves find brute force's hit to the bit.
     let big = [Vec3::new(-0.1, -0.5, 0.2 - 0.06), Vec3::new(1.1, -0.5, 0.2 + 0.66), Vec3::new(0.5, 1.5, 0.5)];
     let normal = (big[1] - big[0]).cross(big[2] - big[0]).normalize();
     // A speck far off makes the root box lopsided, so the big triangle does not pass through its center (a
     // split that leaves a triangle in all 8 children is not made).
     let speck = [Vec3::splat(2.0), Vec3::new(2.01, 2.0, 2.0), Vec3::new(2.0, 2.01, 2.0)];
+    let triangles = [big, speck];
     let octree =
-        Octree::build(&[big, speck], OctreeParams { leaf_threshold: 0, max_depth: Some(5), ..Default::default() });
+        Octree::build(&triangles, OctreeParams { leaf_threshold: 0, max_depth: Some(5), ..Default::default() });
     assert!(octree.stats().references > 100, "the triangle must sit in many voxels: {:?}", octree.stats());
-    let mut scratch = RayScratch::new(&octree);
+    let brute = BruteForce::new(&triangles, TriangleTest::Watertight);
+    let mut scratch = RayScratch::new();
     let along = (big[1] - big[0]).normalize();
     for i in 0..50 {
         let start = big[0] + (big[2] - big[0]) * (0.1 + 0.01 * i as f32) + normal * 1e-3;
@@ -174,7 +178,11 @@ fn a_triangle_stored_in_many_voxels_is_tested_once_per_ray() {
         let tests = scratch.stats.triangle_tests - before.triangle_tests;
         let voxels = scratch.stats.voxels_visited - before.voxels_visited;
         assert!(voxels > 10, "the ray should cross many voxels ({voxels})");
-        assert_eq!(tests, 1, "one triangle, tested once, however many of its voxels the ray crosses");
+        assert!(tests > 0 && tests < voxels, "{tests} tests in {voxels} voxels: at most one a leaf");
+        let descending = Ray::new(start - along * 0.05, along - normal * 2e-3);
+        let got = octree.nearest(&descending, f32::INFINITY, Traversal::Robust, &mut scratch);
+        assert_eq!(got.map(|h| h.triangle), Some(0), "{descending:?} comes down onto the triangle");
+        assert_eq!(key(got), key(brute.nearest(&descending, f32::INFINITY)), "{descending:?}");
     }
 }
 
@@ -252,7 +260,7 @@ fn tiny_and_huge_scenes() {
 fn nan_and_infinite_rays_miss_at_once() {
     let triangles = load_model("suzanne");
     let octree = Octree::build(&triangles, OctreeParams::default());
-    let mut scratch = RayScratch::new(&octree);
+    let mut scratch = RayScratch::new();
     let bad = [f32::NAN, f32::INFINITY, f32::NEG_INFINITY];
     for value in bad {
         for axis in 0..6 {
@@ -281,7 +289,7 @@ fn the_seed_traversal_mostly_agrees_and_its_misses_are_counted_not_hidden() {
     let triangles = load_model("cow");
     let octree = Octree::build(&triangles, OctreeParams::default());
     let brute = BruteForce::new(&triangles, TriangleTest::Watertight);
-    let mut scratch = RayScratch::new(&octree);
+    let mut scratch = RayScratch::new();
     let rays = random_rays(&triangles, 20000, 10);
     let wrong = rays
         .iter()
@@ -298,7 +306,7 @@ fn the_seed_traversal_mostly_agrees_and_its_misses_are_counted_not_hidden() {
 fn shadow_queries_agree_with_nearest_hits() {
     let triangles = load_model("teapot");
     let octree = Octree::build(&triangles, OctreeParams::default());
-    let mut scratch = RayScratch::new(&octree);
+    let mut scratch = RayScratch::new();
     for ray in random_rays(&triangles, 20000, 12) {
         let nearest = octree.nearest(&ray, f32::INFINITY, Traversal::Robust, &mut scratch);
         for t_max in [0.5f32, 2.0, f32::INFINITY] {

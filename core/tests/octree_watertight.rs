@@ -52,7 +52,7 @@ fn cracks(name: &str, test: TriangleTest, n: usize) -> usize {
     let octree = Octree::build(&triangles, OctreeParams { test, ..OctreeParams::default() });
     let rays = rays_at_edges(&triangles, n, 21);
     let misses = |path: SimdPath| {
-        let mut scratch = RayScratch::with_simd(&octree, path).unwrap_or_else(|error| panic!("{error}"));
+        let mut scratch = RayScratch::with_simd(path).unwrap_or_else(|error| panic!("{error}"));
         rays.iter().filter(|ray| octree.nearest(ray, f32::INFINITY, Traversal::Robust, &mut scratch).is_none()).count()
     };
     SimdPath::available().into_iter().map(misses).max().unwrap_or(0)

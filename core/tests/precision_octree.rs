@@ -41,7 +41,7 @@ fn moved_model(name: &str, offset: DVec3) -> Vec<[Vec3; 3]> {
 /// The triangle tests per ray of the default octree over `triangles` on `rays`.
 fn tests_per_ray(triangles: &[[Vec3; 3]], rays: &[Ray]) -> f64 {
     let octree = Octree::build(triangles, OctreeParams::default());
-    let mut scratch = RayScratch::new(&octree);
+    let mut scratch = RayScratch::new();
     for ray in rays {
         octree.nearest_robust(ray, f32::INFINITY, &mut scratch);
     }

@@ -23,7 +23,7 @@ fn shadow_ray(prepared: &PreparedScene, ray: &Ray, triangle: u32, u: f32, v: f32
     let towards = light - origin;
     let distance = towards.length();
     let shadow = Ray::new(origin, towards / distance);
-    let mut scratch = RayScratch::new(prepared.octree());
+    let mut scratch = RayScratch::new();
     let hit = prepared.octree().nearest_robust(&shadow, distance, &mut scratch);
     let own_plane = hit.is_some_and(|hit| {
         let other = scene.triangles[hit.triangle as usize].positions;
@@ -39,7 +39,7 @@ fn shadow_ray(prepared: &PreparedScene, ray: &Ray, triangle: u32, u: f32, v: f32
 fn assert_no_acne(prepared: &PreparedScene, width: u32, height: u32, material: &str, what: &str) -> (usize, usize) {
     let scene = prepared.scene();
     let camera = PrimaryRays::new(&scene.render.camera, width, height);
-    let mut scratch = RayScratch::new(prepared.octree());
+    let mut scratch = RayScratch::new();
     let (mut on_material, mut checked, mut acne) = (0, 0, Vec::new());
     for y in 0..height {
         for x in 0..width {

@@ -10,7 +10,7 @@ pub const RENDERER_VERSION: &str = env!("CARGO_PKG_VERSION");
 
 /// The layout of the prepared-scene blob ([`blob`](crate::blob)) this build writes and reads, also compared
 /// at join.
-pub const BLOB_FORMAT: u32 = 3;
+pub const BLOB_FORMAT: u32 = 4;
 
 /// Why a worker may not join, in words for both ends' logs; `None` when it may.
 pub fn join_refusal(worker_version: &str, worker_blob_format: u32) -> Option<String> {

@@ -53,7 +53,7 @@ fn render(assignment: &Assignment, scratch: &mut Option<(SceneHash, RayScratch)>
     let lease = &assignment.lease;
     let scratch = match scratch {
         Some((hash, scratch)) if *hash == job.scene_hash => scratch,
-        _ => &mut scratch.insert((job.scene_hash, RayScratch::new(job.scene.octree()))).1,
+        _ => &mut scratch.insert((job.scene_hash, RayScratch::new())).1,
     };
     let tile = Tile { x: lease.x, y: lease.y, width: lease.width, height: lease.height };
     let mut result =

@@ -130,7 +130,7 @@ fn sources(scene: &Scene, surfaces: &Surfaces, params: &CausticParams) -> Vec<So
 fn trace_all(tracer: &Tracer, sources: &[Source], threads: usize, meter: &Meter) -> Vec<SourceOutput> {
     let next = AtomicUsize::new(0);
     let worker = || -> Vec<(usize, SourceOutput)> {
-        let mut scratch = RayScratch::new(tracer.scenery.octree);
+        let mut scratch = RayScratch::new();
         let mut done = Vec::new();
         while meter.crossed().is_none() {
             let index = next.fetch_add(1, Ordering::Relaxed);

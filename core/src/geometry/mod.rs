@@ -8,6 +8,9 @@
 //!   shared by two triangles are computed from the same two vertices and so agree exactly in sign: a ray that
 //!   meets an edge or a vertex cannot slip between the triangles that share it.
 //!
+//! [`triangle_packet`] holds four triangles side by side for the watertight test's edge functions on all four at
+//! once, lane for lane the scalar test's operations.
+//!
 //! [`overlap`] is the exact triangle-box test the octree is built with; [`surface_point`] is a hit point with a
 //! bound on its rounding error, and where rays leaving it start.
 
@@ -15,6 +18,7 @@ pub mod aabb;
 pub mod glassner;
 pub mod overlap;
 pub mod surface_point;
+pub mod triangle_packet;
 pub mod watertight;
 
 use glam::Vec3;

@@ -33,11 +33,11 @@ use super::{Margin, Ray};
 #[derive(Debug, Clone, Copy)]
 pub struct WatertightRay {
     /// The axes the sheared x, y and z are taken from: kz is the axis of the direction's largest component.
-    axes: [usize; 3],
+    pub(super) axes: [usize; 3],
     /// The ray's origin, permuted, subtracted from each vertex before shearing (exactly, in f64).
-    origin: [f64; 3],
+    pub(super) origin: [f64; 3],
     /// The shear: `d[kx] / d[kz]` and `d[ky] / d[kz]`.
-    shear: [f64; 2],
+    pub(super) shear: [f64; 2],
     /// The ray's origin, for the plane crossing.
     start: DVec3,
     /// The ray's direction, for the plane crossing.
@@ -80,38 +80,30 @@ impl WatertightRay {
     /// `u` and `v` are the barycentric weights of the second and third corner.
     #[inline(always)]
     pub fn intersect(&self, corners: &[Vec3; 3], t_max: f32) -> Option<(f32, f32, f32)> {
+        let [a, b, c] = corners.map(|p| self.sheared(p.to_array()));
+        let edges = edge_functions(a, b, c);
+        if !passes_edge_tests(edges) {
+            return None;
+        }
+        self.finish(corners, edges, t_max)
+    }
+
+    /// A corner in the ray's sheared frame, `(x - sx z, y - sy z)` after the permutation and the translation,
+    /// all in f64 and rounded to f32 once. [`super::triangle_packet`] computes the same operations lane by lane.
+    #[inline(always)]
+    pub(super) fn sheared(&self, p: [f32; 3]) -> (f32, f32) {
         let [kx, ky, kz] = self.axes;
         let [ox, oy, oz] = self.origin;
         let [sx, sy] = self.shear;
-        let shear = |p: &Vec3| {
-            let p = p.to_array();
-            let (x, y, z) = (f64::from(p[kx]) - ox, f64::from(p[ky]) - oy, f64::from(p[kz]) - oz);
-            ((x - sx * z) as f32, (y - sy * z) as f32)
-        };
-        let (ax, ay) = shear(&corners[0]);
-        let (bx, by) = shear(&corners[1]);
-        let (cx, cy) = shear(&corners[2]);
-        let mut u = cx * by - cy * bx;
-        let mut v = ax * cy - ay * cx;
-        let mut w = bx * ay - by * ax;
-        // Non-short-circuit `|`: one well-predicted branch instead of three.
-        if (u == 0.0) | (v == 0.0) | (w == 0.0) {
-            // An f32 product of two f32 values is exact in f64, so the difference below is correctly rounded
-            // and its sign is the true sign of the edge function for the sheared points.
-            let (ax, ay, bx, by, cx, cy) = (ax as f64, ay as f64, bx as f64, by as f64, cx as f64, cy as f64);
-            u = (cx * by - cy * bx) as f32;
-            v = (ax * cy - ay * cx) as f32;
-            w = (bx * ay - by * ax) as f32;
-        }
-        let any_negative = (u < 0.0) | (v < 0.0) | (w < 0.0);
-        let any_positive = (u > 0.0) | (v > 0.0) | (w > 0.0);
-        if any_negative & any_positive {
-            return None;
-        }
+        let (x, y, z) = (f64::from(p[kx]) - ox, f64::from(p[ky]) - oy, f64::from(p[kz]) - oz);
+        ((x - sx * z) as f32, (y - sy * z) as f32)
+    }
+
+    /// The rest of the test once the edge functions `[u, v, w]` have passed [`passes_edge_tests`]: the plane
+    /// crossing in f64, its range, and the barycentric weights. The scalar and the packet tests share it.
+    #[inline(always)]
+    pub fn finish(&self, corners: &[Vec3; 3], [u, v, w]: [f32; 3], t_max: f32) -> Option<(f32, f32, f32)> {
         let det = u + v + w;
-        if det == 0.0 {
-            return None;
-        }
         let t = self.plane_distance(corners)?;
         let t32 = t as f32;
         if !(t32 > 0.0 && t32 < t_max) {
@@ -142,6 +134,40 @@ impl WatertightRay {
             CROSSING_ERROR * (dot(scale, to_corner.abs()) + t.abs() * dot(scale, self.direction.abs())) * inverse.abs();
         (t > bound).then_some(t)
     }
+}
+
+/// The three edge functions of a sheared triangle, `[u, v, w]` (each twice the area of the triangle the ray
+/// makes with one edge): f32, and recomputed in f64 when any is exactly zero, so that two triangles sharing an
+/// edge decide a ray through it the same way.
+#[inline(always)]
+pub(super) fn edge_functions((ax, ay): (f32, f32), (bx, by): (f32, f32), (cx, cy): (f32, f32)) -> [f32; 3] {
+    let u = cx * by - cy * bx;
+    let v = ax * cy - ay * cx;
+    let w = bx * ay - by * ax;
+    // Non-short-circuit `|`: one well-predicted branch instead of three.
+    if (u == 0.0) | (v == 0.0) | (w == 0.0) {
+        exact_edge_functions((ax, ay), (bx, by), (cx, cy))
+    } else {
+        [u, v, w]
+    }
+}
+
+/// The edge functions with the products in f64: an f32 product of two f32 values is exact in f64, so each
+/// difference is correctly rounded and its sign is the true sign of the edge function for the sheared points.
+#[inline(always)]
+pub(super) fn exact_edge_functions((ax, ay): (f32, f32), (bx, by): (f32, f32), (cx, cy): (f32, f32)) -> [f32; 3] {
+    let (ax, ay, bx, by, cx, cy) = (ax as f64, ay as f64, bx as f64, by as f64, cx as f64, cy as f64);
+    [(cx * by - cy * bx) as f32, (ax * cy - ay * cx) as f32, (bx * ay - by * ax) as f32]
+}
+
+/// Whether the ray passes inside (or on) the triangle: the edge functions do not have both signs, and the
+/// triangle is not seen edge-on (their sum, the determinant, is not zero; a NaN passes, as it fails no
+/// comparison, and the plane crossing then rejects it).
+#[inline(always)]
+pub(super) fn passes_edge_tests([u, v, w]: [f32; 3]) -> bool {
+    let any_negative = (u < 0.0) | (v < 0.0) | (w < 0.0);
+    let any_positive = (u > 0.0) | (v > 0.0) | (w > 0.0);
+    !(any_negative & any_positive) & (u + v + w != 0.0)
 }
 
 /// How far from a triangle a hit the watertight test reports can lie. Beside it, in its plane: rounding a

@@ -33,6 +33,7 @@ use super::wide::{InnerNode, Leaf};
 use super::{LeafTriangle, Octree, CHILD_SIDE};
 use crate::geometry::glassner::ProjectedTriangle;
 use crate::geometry::overlap::triangle_overlaps_box;
+use crate::geometry::triangle_packet::{TrianglePacket, LANES};
 use crate::geometry::{is_degenerate, Aabb, Margin, TriangleTest};
 
 /// The two knobs of the seed's octree, and the triangle test its leaves are prepared for.
@@ -227,17 +228,9 @@ impl Octree {
             margins: &builder.margins,
         });
 
-        mark_shared_references(&mut builder.triangle_of_ref, triangles.len());
-        let triangle_of = |reference: u32| triangles[(reference & REFERENCE_TRIANGLE) as usize];
-        let (corners, projected) = match params.test {
-            TriangleTest::Watertight => (
-                builder
-                    .triangle_of_ref
-                    .iter()
-                    .map(|&reference| LeafTriangle { shape: triangle_of(reference), reference })
-                    .collect(),
-                Vec::new(),
-            ),
+        let mut leaves = packed.leaves;
+        let (packets, projected) = match params.test {
+            TriangleTest::Watertight => (packets_by_leaf(&mut leaves, &builder.triangle_of_ref, triangles), Vec::new()),
             TriangleTest::Glassner => (
                 Vec::new(),
                 builder
@@ -245,7 +238,8 @@ impl Octree {
                     .iter()
                     .map(|&reference| LeafTriangle {
                         // Only triangles with area are stored, and those always have a plane.
-                        shape: ProjectedTriangle::new(&triangle_of(reference)).unwrap_or(ProjectedTriangle::MISS),
+                        shape: ProjectedTriangle::new(&triangles[reference as usize])
+                            .unwrap_or(ProjectedTriangle::MISS),
                         reference,
                     })
                     .collect(),
@@ -260,8 +254,8 @@ impl Octree {
             depth: builder.depth,
             depth_limit,
             memory_bytes: (packed.inner.len() * std::mem::size_of::<InnerNode>()
-                + packed.leaves.len() * std::mem::size_of::<Leaf>()
-                + corners.len() * std::mem::size_of::<LeafTriangle<[Vec3; 3]>>()
+                + leaves.len() * std::mem::size_of::<Leaf>()
+                + packets.len() * std::mem::size_of::<TrianglePacket>()
                 + projected.len() * std::mem::size_of::<LeafTriangle<ProjectedTriangle>>())
                 as u64,
         };
@@ -270,8 +264,8 @@ impl Octree {
             root: packed.root,
             root_box: packed.root_box,
             inner: packed.inner,
-            leaves: packed.leaves,
-            corners,
+            leaves,
+            packets,
             projected,
             test: params.test,
             triangle_count: triangles.len() as u32,
@@ -316,25 +310,21 @@ pub(super) fn round_up(value: DVec3) -> Vec3 {
     Vec3::select(rounded.as_dvec3().cmplt(value), rounded.map(f32::next_up), rounded)
 }
 
-/// In a reference: the triangle's index in the scene.
-pub(super) const REFERENCE_TRIANGLE: u32 = (1 << 31) - 1;
-/// In a reference: set when the triangle sits in more than one leaf, so only those go through the mailbox.
-pub(super) const REFERENCE_SHARED: u32 = 1 << 31;
-
-/// Flags the references of triangles that sit in several leaves: a triangle in one leaf cannot be met twice by
-/// one ray, so its test needs no mailbox look-up.
-fn mark_shared_references(references: &mut [u32], triangle_count: usize) {
-    let mut leaves = vec![0u8; triangle_count];
-    for &triangle in references.iter() {
-        if let Some(count) = leaves.get_mut(triangle as usize) {
-            *count = count.saturating_add(1);
+/// Each leaf's triangles as packets of four, the last one padded ([`TrianglePacket::new`]), with the leaves'
+/// ranges changed from references to packets.
+fn packets_by_leaf(leaves: &mut [Leaf], references: &[u32], triangles: &[[Vec3; 3]]) -> Vec<TrianglePacket> {
+    let mut packets = Vec::with_capacity(references.len().div_ceil(LANES));
+    let mut lanes = Vec::with_capacity(LANES);
+    for leaf in leaves.iter_mut() {
+        let first = packets.len() as u32;
+        for chunk in references.get(leaf.references()).unwrap_or_default().chunks(LANES) {
+            lanes.clear();
+            lanes.extend(chunk.iter().map(|&reference| (triangles[reference as usize], reference)));
+            packets.push(TrianglePacket::new(&lanes));
         }
+        *leaf = Leaf { first, count: packets.len() as u32 - first };
     }
-    for reference in references.iter_mut() {
-        if leaves.get(*reference as usize).is_some_and(|&count| count > 1) {
-            *reference |= REFERENCE_SHARED;
-        }
-    }
+    packets
 }
 
 impl Builder<'_> {

@@ -22,9 +22,13 @@
 //! the ray's own parameter `t` (a crossing `(plane - o) / d` is off by a few ulps of itself), so the traversal
 //! widens each box's interval along the ray by that bound ([`robust`]). A computed hit then always lies in a box
 //! the ray visits and that holds the triangle, wherever the scene sits. The traversal keeps the nearest hit so
-//! far (ties go to the lower triangle index, as in brute force), tests a triangle stored in several leaves once
-//! per ray (a mailbox), and skips every box whose widened entry lies beyond that hit by more than the hit's own
-//! rounding.
+//! far (ties go to the lower triangle index, as in brute force) and skips every box whose widened entry lies
+//! beyond that hit by more than the hit's own rounding. A triangle stored in several leaves may be tested once
+//! in each: the test gives the same `t` for the same triangle each time, so the nearest hit does not change,
+//! and testing a leaf's triangles four at a time ([`crate::geometry::triangle_packet`]) costs less than a
+//! per-ray mailbox's look-up for each. A triangle stored in several leaves may be tested once in each: the test gives the same `t` and
+//! triangle each time, so the nearest hit does not change, and testing a leaf's triangles four at a time
+//! ([`crate::geometry::triangle_packet`]) costs less than looking each one up in a per-ray mailbox.
 
 pub mod brute;
 pub mod build;
@@ -34,10 +38,11 @@ pub mod seed;
 pub mod simd;
 pub mod wide;
 
-use glam::{Vec3, Vec3A};
+use glam::Vec3A;
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::glassner::ProjectedTriangle;
+use crate::geometry::triangle_packet::TrianglePacket;
 use crate::geometry::{Aabb, Hit, Ray, TriangleTest};
 
 pub use brute::BruteForce;
@@ -84,13 +89,15 @@ pub struct Octree {
     inner: Vec<InnerNode>,
     /// The leaves' runs of triangle references.
     leaves: Vec<Leaf>,
-    /// Per triangle reference (leaf order), the corners, when the octree answers with the watertight test.
-    corners: Vec<LeafTriangle<[Vec3; 3]>>,
-    /// Per reference, the precomputed plane and edges, when it answers with the seed's projection test.
+    /// The leaves' triangles four at a time (each leaf's run padded to whole packets), when the octree answers
+    /// with the watertight test; a leaf's range then counts packets.
+    packets: Vec<TrianglePacket>,
+    /// Per reference, the precomputed plane and edges, when it answers with the seed's projection test; a
+    /// leaf's range then counts references.
     projected: Vec<LeafTriangle<ProjectedTriangle>>,
     /// The test this octree's leaves are prepared for.
     test: TriangleTest,
-    /// How many triangles the scene has (including degenerate ones), the size of a query's mailbox.
+    /// How many triangles the scene has (including degenerate ones).
     triangle_count: u32,
     /// The largest coordinate of the triangles: the Glassner test's error, and so its margin and slack, grow
     /// with it (the watertight test's do not).
@@ -120,15 +127,13 @@ const CHILD_SIDE: [Vec3A; 8] = [
 pub struct LeafTriangle<T> {
     /// What the triangle test reads.
     shape: T,
-    /// The triangle's index in the scene (the low 31 bits), and whether it sits in other leaves too.
+    /// The triangle's index in the scene.
     reference: u32,
 }
 
 /// Per-thread state of the queries: reused from ray to ray, so tracing allocates nothing once it is warm.
 #[derive(Debug, Clone)]
 pub struct RayScratch {
-    /// Which triangles the current ray has tested.
-    mailbox: Mailbox,
     /// The robust traversal's stack of voxels still to visit, kept between rays for its capacity.
     stack: Vec<robust::Pending>,
     /// The instruction-set path the traversal runs on: the process's unless a test or benchmark sets another.
@@ -137,29 +142,25 @@ pub struct RayScratch {
     pub stats: TraversalStats,
 }
 
-/// Per triangle, the number of the last ray that tested it: a triangle stored in several voxels is tested once
-/// per ray.
-#[derive(Debug, Clone)]
-struct Mailbox {
-    /// The last ray number that tested each triangle.
-    stamps: Vec<u32>,
-    /// The current ray's number; 0 is never a ray's, so a fresh mailbox holds no triangle.
-    ray_stamp: u32,
-}
-
 /// Work done by queries, summed over rays: what the tests assert bounds on, and what benchmarks report.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct TraversalStats {
     /// Voxels entered (inner nodes and leaves).
     pub voxels_visited: u64,
-    /// Ray-triangle tests run.
+    /// Ray-triangle tests run (a packet counts its triangles, not its padding).
     pub triangle_tests: u64,
 }
 
+impl Default for RayScratch {
+    fn default() -> Self {
+        RayScratch::new()
+    }
+}
+
 impl RayScratch {
-    pub fn new(octree: &Octree) -> RayScratch {
+    /// A scratch for queries on any octree (its stack fits every tree the build makes).
+    pub fn new() -> RayScratch {
         RayScratch {
-            mailbox: Mailbox { stamps: vec![0; octree.triangle_count as usize], ray_stamp: 0 },
             stack: Vec::with_capacity(robust::STACK_SIZE),
             simd: SimdPath::current(),
             stats: TraversalStats::default(),
@@ -168,41 +169,17 @@ impl RayScratch {
 
     /// A scratch whose queries run on `path` (which must be available: [`SimdPath::is_available`]), whatever
     /// the process's path.
-    pub fn with_simd(octree: &Octree, path: SimdPath) -> Result<RayScratch, SimdError> {
+    pub fn with_simd(path: SimdPath) -> Result<RayScratch, SimdError> {
         if !path.is_available() {
             let names: Vec<&str> = SimdPath::available().into_iter().map(SimdPath::name).collect();
             return Err(SimdError::Unavailable(path.name(), names.join(", ")));
         }
-        Ok(RayScratch { simd: path, ..RayScratch::new(octree) })
+        Ok(RayScratch { simd: path, ..RayScratch::new() })
     }
 
     /// The path this scratch's queries run on.
     pub fn simd(&self) -> SimdPath {
         self.simd
-    }
-}
-
-impl Mailbox {
-    /// Starts a new ray: every triangle is untested again.
-    #[inline(always)]
-    fn next_ray(&mut self) {
-        self.ray_stamp = self.ray_stamp.wrapping_add(1);
-        if self.ray_stamp == 0 {
-            self.stamps.fill(0);
-            self.ray_stamp = 1;
-        }
-    }
-
-    /// Marks a triangle tested by this ray; false if it already was.
-    #[inline(always)]
-    fn first_visit(&mut self, triangle: u32) -> bool {
-        match self.stamps.get_mut(triangle as usize) {
-            Some(stamp) if *stamp != self.ray_stamp => {
-                *stamp = self.ray_stamp;
-                true
-            }
-            _ => false,
-        }
     }
 }
 

@@ -19,11 +19,10 @@
 
 use glam::{Vec3, Vec3A};
 
-use super::build::{REFERENCE_SHARED, REFERENCE_TRIANGLE};
 use super::simd::SimdPath;
-use super::wide::{step, InnerNode, NodeRef, LEAF};
-use super::{LeafTriangle, Octree, RayScratch};
-use crate::geometry::glassner::{GlassnerRay, ProjectedTriangle};
+use super::wide::{step, InnerNode, Leaf, NodeRef, LEAF};
+use super::{LeafTriangle, Octree, RayScratch, TraversalStats};
+use crate::geometry::glassner::GlassnerRay;
 use crate::geometry::watertight::WatertightRay;
 use crate::geometry::{Hit, Ray, TriangleTest};
 
@@ -44,36 +43,105 @@ pub(super) struct Pending {
 /// being visited, and the build caps the depth at [`super::build::DEPTH_LIMIT`].
 pub(super) const STACK_SIZE: usize = 8 * (super::build::DEPTH_LIMIT as usize + 1);
 
-/// The per-ray form of a triangle test, and the leaf data it reads.
+/// The nearest hit a query has found so far, as its leaves' tests update it.
+pub(super) struct Nearest {
+    /// The best hit so far (meaningful once `found`).
+    pub(super) best: Hit,
+    /// Whether any hit was found.
+    pub(super) found: bool,
+    /// Tests accept `t < limit`: one ulp above the best hit, so that a tie at the same `t` with a lower triangle
+    /// index still reaches the tie-break.
+    pub(super) limit: f32,
+}
+
+impl Nearest {
+    pub(super) fn new(t_max: f32) -> Nearest {
+        Nearest { best: Hit { t: t_max, triangle: u32::MAX, u: 0.0, v: 0.0 }, found: false, limit: t_max }
+    }
+
+    /// Keeps a hit if it comes before the best so far (nearer, or as near with a lower index); whether it did.
+    #[inline(always)]
+    fn offer(&mut self, triangle: u32, (t, u, v): (f32, f32, f32)) -> bool {
+        if self.found && !self.best.is_before(t, triangle) {
+            return false;
+        }
+        self.best = Hit { t, triangle, u, v };
+        self.found = true;
+        self.limit = t.next_up();
+        true
+    }
+}
+
+/// The per-ray form of a triangle test, and how it tests a leaf's triangles.
 pub(super) trait LeafTest {
-    /// A triangle as this test stores it in the leaves.
-    type Primitive;
-    /// The leaves' primitives, in reference order.
-    fn primitives(octree: &Octree) -> &[LeafTriangle<Self::Primitive>];
-    fn test(&self, primitive: &Self::Primitive, t_max: f32) -> Option<(f32, f32, f32)>;
+    /// Tests the triangles of `leaf` against the ray, keeping the nearest hit in `nearest`; true when `any_hit`
+    /// and a hit was found (the query can stop). `AVX2` says the caller runs with AVX2 enabled.
+    fn test_leaf<const AVX2: bool>(
+        &self,
+        octree: &Octree,
+        leaf: Leaf,
+        nearest: &mut Nearest,
+        any_hit: bool,
+        stats: &mut TraversalStats,
+    ) -> bool;
 }
 
 impl LeafTest for WatertightRay {
-    type Primitive = [Vec3; 3];
+    /// Four triangles at a time: the edge tests of a packet at once, then the plane crossing for the lanes that
+    /// pass, in lane (reference) order.
     #[inline(always)]
-    fn primitives(octree: &Octree) -> &[LeafTriangle<[Vec3; 3]>] {
-        &octree.corners
-    }
-    #[inline(always)]
-    fn test(&self, corners: &[Vec3; 3], t_max: f32) -> Option<(f32, f32, f32)> {
-        self.intersect(corners, t_max)
+    fn test_leaf<const AVX2: bool>(
+        &self,
+        octree: &Octree,
+        leaf: Leaf,
+        nearest: &mut Nearest,
+        any_hit: bool,
+        stats: &mut TraversalStats,
+    ) -> bool {
+        let Some(packets) = octree.packets.get(leaf.references()) else { return false };
+        for packet in packets {
+            #[cfg(target_arch = "x86_64")]
+            // Safety: `AVX2` is only set on the traversal's AVX2 path, which runs where the CPU has it.
+            let edges = if AVX2 { unsafe { self.packet_edges_avx(packet) } } else { self.packet_edges(packet) };
+            #[cfg(not(target_arch = "x86_64"))]
+            let edges = self.packet_edges(packet);
+            stats.triangle_tests += u64::from(packet.occupied().count_ones());
+            let mut passed = edges.passed;
+            while passed != 0 {
+                let lane = passed.trailing_zeros() as usize;
+                passed &= passed - 1;
+                let Some(hit) = self.finish(&packet.corners(lane), edges.functions(lane), nearest.limit) else {
+                    continue;
+                };
+                if nearest.offer(packet.reference(lane), hit) && any_hit {
+                    return true;
+                }
+            }
+        }
+        false
     }
 }
 
 impl LeafTest for GlassnerRay {
-    type Primitive = ProjectedTriangle;
     #[inline(always)]
-    fn primitives(octree: &Octree) -> &[LeafTriangle<ProjectedTriangle>] {
-        &octree.projected
-    }
-    #[inline(always)]
-    fn test(&self, triangle: &ProjectedTriangle, t_max: f32) -> Option<(f32, f32, f32)> {
-        triangle.intersect(self, t_max)
+    fn test_leaf<const AVX2: bool>(
+        &self,
+        octree: &Octree,
+        leaf: Leaf,
+        nearest: &mut Nearest,
+        any_hit: bool,
+        stats: &mut TraversalStats,
+    ) -> bool {
+        let Some(triangles) = octree.projected.get(leaf.references()) else { return false };
+        for &LeafTriangle { ref shape, reference } in triangles {
+            stats.triangle_tests += 1;
+            if let Some(hit) = shape.intersect(self, nearest.limit) {
+                if nearest.offer(reference, hit) && any_hit {
+                    return true;
+                }
+            }
+        }
+        false
     }
 }
 
@@ -209,7 +277,6 @@ impl Octree {
         }
         let inv_dir = Vec3A::from(ray.direction.recip());
         let (t_enter, _) = clip_widened(ray, inv_dir, self.root_box.min.into(), self.root_box.max.into(), t_max)?;
-        scratch.mailbox.next_ray();
         let slack = hit_slack(self, ray);
         let negative = ray.direction.cmplt(Vec3::ZERO);
         let slab =
@@ -218,13 +285,8 @@ impl Octree {
         // Children are visited in increasing `child ^ octant`: for boxes inside the octants of a split, front to
         // back along this ray's direction.
         let octant = negative.bitmask();
-        let primitives = T::primitives(self);
 
-        let mut best = Hit { t: t_max, triangle: u32::MAX, u: 0.0, v: 0.0 };
-        // Tests accept `t < limit`; the limit sits one ulp above the best hit so that a tie at the same `t`
-        // with a lower triangle index still reaches the tie-break.
-        let mut limit = t_max;
-        let mut found = false;
+        let mut nearest = Nearest::new(t_max);
         // A box entered beyond this cannot hold a hit before the best one.
         let mut beyond = f32::INFINITY;
 
@@ -242,25 +304,13 @@ impl Octree {
             }
             scratch.stats.voxels_visited += 1;
             if pending.node & LEAF != 0 {
-                let Some(leaf) = self.leaves.get((pending.node & !LEAF) as usize) else { continue };
-                let Some(leaf) = primitives.get(leaf.references()) else { continue };
-                for &LeafTriangle { ref shape, reference } in leaf {
-                    let triangle = reference & REFERENCE_TRIANGLE;
-                    if reference & REFERENCE_SHARED != 0 && !scratch.mailbox.first_visit(triangle) {
-                        continue;
-                    }
-                    scratch.stats.triangle_tests += 1;
-                    if let Some((t, u, v)) = leaf_test.test(shape, limit) {
-                        if !found || best.is_before(t, triangle) {
-                            best = Hit { t, triangle, u, v };
-                            found = true;
-                            if any_hit {
-                                return Some(best);
-                            }
-                            limit = t.next_up();
-                            beyond = t + t * HIT_RELATIVE + slack;
-                        }
-                    }
+                let Some(&leaf) = self.leaves.get((pending.node & !LEAF) as usize) else { continue };
+                if leaf_test.test_leaf::<AVX2>(self, leaf, &mut nearest, any_hit, &mut scratch.stats) {
+                    return Some(nearest.best);
+                }
+                if nearest.found {
+                    let t = nearest.best.t;
+                    beyond = t + t * HIT_RELATIVE + slack;
                 }
                 continue;
             }
@@ -296,7 +346,7 @@ impl Octree {
             }
             next = Some(pending_child(nearest));
         }
-        found.then_some(best)
+        nearest.found.then_some(nearest.best)
     }
 }
 

@@ -10,10 +10,9 @@
 
 use glam::Vec3;
 
-use super::build::{REFERENCE_SHARED, REFERENCE_TRIANGLE};
-use super::robust::{clip_to_box, LeafTest};
+use super::robust::{clip_to_box, LeafTest, Nearest};
 use super::wide::{Leaf, LEAF};
-use super::{LeafTriangle, Octree, RayScratch, CHILD_SIDE};
+use super::{Octree, RayScratch, CHILD_SIDE};
 use crate::geometry::glassner::GlassnerRay;
 use crate::geometry::watertight::WatertightRay;
 use crate::geometry::{Hit, Ray, TriangleTest};
@@ -36,9 +35,8 @@ impl Octree {
     fn step_through<T: LeafTest>(&self, ray: &Ray, t_max: f32, scratch: &mut RayScratch, leaf_test: &T) -> Option<Hit> {
         let inv_dir = ray.direction.recip();
         let (t_enter, t_exit) = clip_to_box(ray, inv_dir, self.bounds.min, self.bounds.max, t_max)?;
-        scratch.mailbox.next_ray();
         let step = self.seed_step / ray.direction.length();
-        let mut best: Option<Hit> = None;
+        let mut nearest = Nearest::new(t_max);
         let mut t = t_enter;
         for _ in 0..MAX_STEPS {
             if t > t_exit {
@@ -47,22 +45,11 @@ impl Octree {
             let point = ray.at(t);
             let (leaf, min, max) = self.locate(point);
             scratch.stats.voxels_visited += 1;
-            let leaf = leaf.and_then(|leaf| T::primitives(self).get(leaf.references())).unwrap_or_default();
-            for &LeafTriangle { ref shape, reference } in leaf {
-                let triangle = reference & REFERENCE_TRIANGLE;
-                if reference & REFERENCE_SHARED != 0 && !scratch.mailbox.first_visit(triangle) {
-                    continue;
-                }
-                scratch.stats.triangle_tests += 1;
-                let limit = best.map_or(t_max, |b| b.t.next_up());
-                if let Some((hit_t, u, v)) = leaf_test.test(shape, limit) {
-                    if best.is_none_or(|b| b.is_before(hit_t, triangle)) {
-                        best = Some(Hit { t: hit_t, triangle, u, v });
-                    }
-                }
+            if let Some(leaf) = leaf {
+                leaf_test.test_leaf::<false>(self, leaf, &mut nearest, false, &mut scratch.stats);
             }
             let voxel_exit = exit_distance(ray, inv_dir, min, max);
-            if best.is_some_and(|b| b.t <= voxel_exit) {
+            if nearest.found && nearest.best.t <= voxel_exit {
                 break;
             }
             let next = voxel_exit.max(t) + step;
@@ -71,7 +58,7 @@ impl Octree {
             }
             t = next;
         }
-        best
+        nearest.found.then_some(nearest.best)
     }
 
     /// The leaf holding `point` (none for an empty voxel), with its voxel: descend from the root choosing the

@@ -66,7 +66,7 @@ pub fn render_image(
     let adaptive = matches!(settings.sampling, Sampling::Adaptive(_));
     let sampling_map = Mutex::new(adaptive.then(|| SamplingMap::new(settings.width, settings.height)));
     let worker = || -> Result<RayCounts, RenderError> {
-        let mut scratch = RayScratch::new(prepared.octree());
+        let mut scratch = RayScratch::new();
         let mut rays = RayCounts::default();
         while let Some(&tile) = tiles.get(next.fetch_add(1, Ordering::Relaxed)) {
             let pixels = render_tile_with(prepared, settings, tile, &mut scratch)?;

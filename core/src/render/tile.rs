@@ -95,7 +95,7 @@ impl Tile {
 /// Renders one tile of the image that `settings` describes, with a fresh [`RayScratch`]. A render of many
 /// tiles on one thread should keep one scratch and call [`render_tile_with`] instead.
 pub fn render_tile(prepared: &PreparedScene, settings: &RenderSettings, tile: Tile) -> Result<TilePixels, RenderError> {
-    let mut scratch = RayScratch::new(prepared.octree());
+    let mut scratch = RayScratch::new();
     render_tile_with(prepared, settings, tile, &mut scratch)
 }
 

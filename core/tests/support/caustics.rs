@@ -118,7 +118,7 @@ pub fn params(irradiance: IrradianceMode, subdivision_limit: u32) -> CausticPara
 /// Where a ray from just above `point` straight down (along `-up`) hits, as the shader would see it: the
 /// triangle, its barycentrics and the viewer's side.
 pub fn hit_below(prepared: &PreparedScene, point: Vec3, up: Vec3) -> Option<(u32, f32, f32, bool)> {
-    let mut scratch = RayScratch::new(prepared.octree());
+    let mut scratch = RayScratch::new();
     let ray = Ray::new(point + up * 1e-3, -up);
     let hit = prepared.octree().nearest_robust(&ray, f32::INFINITY, &mut scratch)?;
     let triangle = prepared.scene().triangles.get(hit.triangle as usize)?;

@@ -22,8 +22,8 @@ pub fn assert_exact(what: &str, triangles: &[[Vec3; 3]], rays: &[Ray], params: O
     let key = |hit: Option<Hit>| hit.map(|h| (h.triangle, h.t.to_bits()));
     let mut tests_per_ray = 0.0;
     for path in SimdPath::available() {
-        let mut scratch = RayScratch::with_simd(&octree, path).unwrap_or_else(|error| panic!("{error}"));
-        let mut shadow_scratch = RayScratch::with_simd(&octree, path).unwrap_or_else(|error| panic!("{error}"));
+        let mut scratch = RayScratch::with_simd(path).unwrap_or_else(|error| panic!("{error}"));
+        let mut shadow_scratch = RayScratch::with_simd(path).unwrap_or_else(|error| panic!("{error}"));
         let mut wrong = Vec::new();
         for (ray, &expected) in rays.iter().zip(&expected) {
             let got = octree.nearest(ray, f32::INFINITY, Traversal::Robust, &mut scratch);
