@@ -38,6 +38,9 @@ pub struct TraceRaysArgs {
     /// against its triangles' size, at least 10.
     #[arg(long)]
     pub max_depth: Option<u32>,
+    /// Trace consecutive rays of the file as packets of 8 (robust traversal only): the same hits, to the bit.
+    #[arg(long)]
+    pub packets: bool,
 }
 
 /// The JSON line printed last.
@@ -57,6 +60,8 @@ pub struct TraceRaysReport {
     pub traversal: &'static str,
     /// The traversal's SIMD path (`TILEFARM_SIMD`; every path gives the same hits).
     pub simd: &'static str,
+    /// Whether consecutive rays were traced as packets of 8.
+    pub packets: bool,
     /// Reading the mesh and the rays, seconds.
     pub load_s: f64,
     /// Building the octree, seconds.
@@ -84,6 +89,9 @@ pub fn run(args: &TraceRaysArgs) -> anyhow::Result<TraceRaysReport> {
     let loading = Instant::now();
     let mesh = farm_core::scene::load_obj_triangles(&args.mesh)?;
     let rays = read_rays(&args.rays)?;
+    if args.packets && args.traversal != Traversal::Robust {
+        anyhow::bail!("--packets needs the robust traversal (the seed's steps one ray at a time)");
+    }
     let load_s = loading.elapsed().as_secs_f64();
 
     let params = OctreeParams { leaf_threshold: args.leaf_threshold, max_depth: args.max_depth, test: args.test };
@@ -104,6 +112,10 @@ pub fn run(args: &TraceRaysArgs) -> anyhow::Result<TraceRaysReport> {
                             Err(_) => None,
                         };
                         let Some((ray_chunk, hit_chunk)) = next else { break };
+                        if args.packets {
+                            octree.nearest_packet(ray_chunk, f32::INFINITY, &mut scratch, hit_chunk);
+                            continue;
+                        }
                         for (ray, hit) in ray_chunk.iter().zip(hit_chunk.iter_mut()) {
                             *hit = octree.nearest(ray, f32::INFINITY, args.traversal, &mut scratch);
                         }
@@ -133,6 +145,7 @@ pub fn run(args: &TraceRaysArgs) -> anyhow::Result<TraceRaysReport> {
             Traversal::Seed => "seed",
         },
         simd: SimdPath::current().name(),
+        packets: args.packets,
         load_s,
         build_s: build.build_seconds,
         trace_s,

@@ -61,11 +61,15 @@ fn bad_input_is_one_clear_line() {
     std::fs::write(&obj, "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
     std::fs::write(dir.join("short.rays"), [0u8; 30]).unwrap();
     std::fs::write(dir.join("bad.obj"), "v 0 0 0\nv 1 0 0\nf 1 2 9\n").unwrap();
-    let cases: [(Vec<String>, &str); 4] = [
+    std::fs::write(dir.join("one.rays"), [0.2f32, 0.2, 1.0, 0.0, 0.0, -1.0].map(f32::to_le_bytes).concat()).unwrap();
+    let packets_alone = [obj.display().to_string(), dir.join("one.rays").display().to_string()];
+    let packets_alone = [&packets_alone[..], &["--packets".into(), "--traversal".into(), "seed".into()]].concat();
+    let cases: [(Vec<String>, &str); 5] = [
         (vec![dir.join("missing.obj").display().to_string(), "x.rays".into()], "missing.obj"),
         (vec![obj.display().to_string(), dir.join("short.rays").display().to_string()], "24-byte"),
         (vec![dir.join("bad.obj").display().to_string(), dir.join("short.rays").display().to_string()], "line 3"),
         (vec![obj.display().to_string(), dir.join("nope.rays").display().to_string()], "nope.rays"),
+        (packets_alone, "--packets needs the robust traversal"),
     ];
     for (args, expected) in cases {
         let out = farm().arg("trace-rays").args(&args).arg(dir.join("o.hits")).output().unwrap();
@@ -78,7 +82,7 @@ fn bad_input_is_one_clear_line() {
 }
 
 #[test]
-fn every_simd_path_writes_the_same_hits_and_names_itself() {
+fn every_simd_path_with_and_without_packets_writes_the_same_hits_and_names_itself() {
     let dir = scratch_dir("simd");
     let obj = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/scenes/models/suzanne.obj");
     // Rays from a shell around the model towards points near its vertices: hits, misses and grazing rays.
@@ -98,31 +102,42 @@ fn every_simd_path_writes_the_same_hits_and_names_itself() {
         state ^= state << 17;
         (state >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
     };
-    let rays: Vec<Ray> = (0..20_000)
+    let mut rays: Vec<Ray> = (0..20_000)
         .map(|i| {
             let origin = Vec3::new(unit(), unit(), unit()).normalize_or(Vec3::X) * 4.0;
             let target = vertices[i * 7919 % vertices.len()] + Vec3::new(unit(), unit(), unit()) * 0.05;
             Ray::new(origin, target - origin)
         })
         .collect();
+    // And coherent rays, a camera's rows, which `--packets` traces 8 at a time.
+    let eye = Vec3::new(0.3, 0.2, 4.0);
+    rays.extend((0..20_000).map(|i| {
+        let (x, y) = ((i % 200) as f32 / 200.0 - 0.5, (i / 200) as f32 / 100.0 - 0.5);
+        Ray::new(eye, Vec3::new(x * 1.5, y * 1.5, -4.0))
+    }));
     farm_core::rays::write_rays(&dir.join("in.rays"), &rays).unwrap();
     let mut outputs = Vec::new();
     for path in farm_core::octree::SimdPath::available() {
-        let hits = dir.join(format!("{}.hits", path.name()));
-        let out = farm()
-            .env("TILEFARM_SIMD", path.name())
-            .args(["trace-rays", obj.to_str().unwrap(), dir.join("in.rays").to_str().unwrap()])
-            .arg(&hits)
-            .output()
-            .unwrap();
-        assert!(out.status.success(), "{}: {}", path.name(), String::from_utf8_lossy(&out.stderr));
-        let stdout = String::from_utf8_lossy(&out.stdout);
-        let report: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
-        assert_eq!(report["simd"], path.name());
-        assert!(report["hits"].as_u64().unwrap() > 10_000, "{report}");
-        outputs.push((path.name(), std::fs::read(&hits).unwrap()));
+        for packets in [false, true] {
+            let name = format!("{}{}", path.name(), if packets { " --packets" } else { "" });
+            let hits = dir.join(format!("{}-{packets}.hits", path.name()));
+            let out = farm()
+                .env("TILEFARM_SIMD", path.name())
+                .args(["trace-rays", obj.to_str().unwrap(), dir.join("in.rays").to_str().unwrap()])
+                .arg(&hits)
+                .args(packets.then_some("--packets"))
+                .output()
+                .unwrap();
+            assert!(out.status.success(), "{name}: {}", String::from_utf8_lossy(&out.stderr));
+            let stdout = String::from_utf8_lossy(&out.stdout);
+            let report: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+            assert_eq!(report["simd"], path.name());
+            assert_eq!(report["packets"], packets);
+            assert!(report["hits"].as_u64().unwrap() > 15_000, "{report}");
+            outputs.push((name, std::fs::read(&hits).unwrap()));
+        }
     }
     for (name, bytes) in &outputs[1..] {
-        assert!(*bytes == outputs[0].1, "the {name} path's hits differ from the {} path's", outputs[0].0);
+        assert!(*bytes == outputs[0].1, "the hits of {name} differ from those of {}", outputs[0].0);
     }
 }

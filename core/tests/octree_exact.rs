@@ -4,7 +4,7 @@
 use crate::support::exact::{assert_exact, default_octree};
 use crate::support::models::{load_model, primary_rays, random_rays};
 use farm_core::geometry::TriangleTest;
-use farm_core::octree::{BruteForce, Octree, OctreeParams, RayScratch, Traversal};
+use farm_core::octree::{BruteForce, Octree, OctreeParams, RayScratch, SimdPath, Traversal};
 use glam::Vec3;
 
 fn exact_on_random_rays(name: &str) {
@@ -107,5 +107,46 @@ fn exactness_table() {
             seed_wrong += (seed.map(|h| (h.triangle, h.t.to_bits())) != expected) as usize;
         }
         println!("| {name} | {n} | {robust_wrong} | {seed_wrong} |");
+    }
+}
+
+/// Packets of 8 consecutive primary rays with, mixed in, rays the packet cannot take (another octant, an axis
+/// the ray does not move along, NaN, a zero direction) and a finite `t_max`: every ray gets what it gets alone,
+/// to the bit, on every SIMD path.
+#[test]
+fn packets_with_odd_rays_mixed_in_give_each_ray_its_own_hit() {
+    let triangles = load_model("cow");
+    let mut rays = primary_rays(&triangles, 64, 64);
+    for (i, ray) in rays.iter_mut().enumerate() {
+        match i % 11 {
+            3 => ray.direction = -ray.direction,
+            5 => ray.direction.x = 0.0,
+            7 if i % 2 == 0 => ray.origin.y = f32::NAN,
+            9 if i % 3 == 0 => ray.direction = Vec3::ZERO,
+            _ => {}
+        }
+    }
+    let octree = Octree::build(&triangles, OctreeParams::default());
+    let bits =
+        |hit: Option<farm_core::geometry::Hit>| hit.map(|h| (h.triangle, h.t.to_bits(), h.u.to_bits(), h.v.to_bits()));
+    // A `t_max` that cuts off about half of the hits.
+    let mut distances: Vec<f32> = {
+        let mut scratch = RayScratch::new();
+        rays.iter().filter_map(|ray| octree.nearest_robust(ray, f32::INFINITY, &mut scratch)).map(|h| h.t).collect()
+    };
+    distances.sort_by(f32::total_cmp);
+    let median = distances[distances.len() / 2];
+    for path in SimdPath::available() {
+        for t_max in [f32::INFINITY, median] {
+            let mut scratch = RayScratch::with_simd(path).unwrap_or_else(|error| panic!("{error}"));
+            let alone: Vec<_> = rays.iter().map(|ray| octree.nearest_robust(ray, t_max, &mut scratch)).collect();
+            let mut packed = vec![None; rays.len()];
+            octree.nearest_packet(&rays, t_max, &mut scratch, &mut packed);
+            let hits = alone.iter().filter(|h| h.is_some()).count();
+            assert!(hits > 300, "{} rays hit with t_max {t_max}: the test would prove little", hits);
+            for (i, (a, p)) in alone.iter().zip(&packed).enumerate() {
+                assert_eq!(bits(*a), bits(*p), "ray {i} ({:?}) on {}, t_max {t_max}", rays[i], path.name());
+            }
+        }
     }
 }

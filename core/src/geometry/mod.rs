@@ -28,7 +28,7 @@ pub use aabb::Aabb;
 pub use surface_point::SurfacePoint;
 
 /// A ray `origin + t * direction`, `t > 0`. The direction need not be unit length; `t` is in its units.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Ray {
     /// Where the ray starts (the camera, or a surface point offset off its surface).
     pub origin: Vec3,

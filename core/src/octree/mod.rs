@@ -32,7 +32,9 @@
 
 pub mod brute;
 pub mod build;
+mod child_boxes;
 mod pack;
+pub mod packet;
 pub mod robust;
 pub mod seed;
 pub mod simd;
@@ -47,6 +49,7 @@ use crate::geometry::{Aabb, Hit, Ray, TriangleTest};
 
 pub use brute::BruteForce;
 pub use build::{BuildStats, OctreeParams};
+pub use packet::PACKET_RAYS;
 pub use simd::{SimdError, SimdPath};
 pub use wide::{InnerNode, Leaf};
 
@@ -136,6 +139,8 @@ pub struct LeafTriangle<T> {
 pub struct RayScratch {
     /// The robust traversal's stack of voxels still to visit, kept between rays for its capacity.
     stack: Vec<robust::Pending>,
+    /// The same for packets of rays ([`packet`]).
+    packet_stack: Vec<packet::PacketPending>,
     /// The instruction-set path the traversal runs on: the process's unless a test or benchmark sets another.
     simd: SimdPath,
     /// Counters of the work the queries did.
@@ -162,6 +167,7 @@ impl RayScratch {
     pub fn new() -> RayScratch {
         RayScratch {
             stack: Vec::with_capacity(robust::STACK_SIZE),
+            packet_stack: Vec::with_capacity(robust::STACK_SIZE),
             simd: SimdPath::current(),
             stats: TraversalStats::default(),
         }

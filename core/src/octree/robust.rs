@@ -1,7 +1,7 @@
 //! The robust traversal: down the tree through the children whose tight boxes the ray meets, nearest octant
 //! first, with no epsilon step.
 //!
-//! Each inner node's 8 child boxes are decoded and tested against the ray at once ([`children_hit`], a slab
+//! Each inner node's 8 child boxes are decoded and tested against the ray at once ([`super::child_boxes`], a slab
 //! test over arrays of 8), giving the children the ray meets and where it enters each. They go on the stack in
 //! the order of the octants along the ray's direction (`child ^ octant`), farthest first, so the nearest is
 //! popped next; a popped box entered beyond the nearest hit so far is skipped. Boxes of different octants may
@@ -19,8 +19,9 @@
 
 use glam::{Vec3, Vec3A};
 
+use super::child_boxes::{permute_by_octant, ChildBoxes, SlabRay};
 use super::simd::SimdPath;
-use super::wide::{step, InnerNode, Leaf, NodeRef, LEAF};
+use super::wide::{Leaf, NodeRef, LEAF};
 use super::{LeafTriangle, Octree, RayScratch, TraversalStats};
 use crate::geometry::glassner::GlassnerRay;
 use crate::geometry::watertight::WatertightRay;
@@ -168,12 +169,12 @@ pub(super) fn clip_to_box(ray: &Ray, inv_dir: Vec3, min: Vec3, max: Vec3, t_max:
 /// The widening of an interval against a crossing, relative: 2^-20. A crossing's three roundings (`mid - o`,
 /// `1 / d` and the product) make at most 1.5 ulps of itself, and an interval's ends are crossings too, so this
 /// covers both with room.
-const WIDEN: f32 = 1.0 / 1_048_576.0;
+pub(super) const WIDEN: f32 = 1.0 / 1_048_576.0;
 
 /// The ray's interval inside a box as [`clip_to_box`] computes it, widened by its crossings' error bound (and
 /// `t_max` by its own), so it contains the exact interval; `None` when even that is empty. The entry and exit
 /// are each one of the crossings, so widening them by [`WIDEN`] covers their error.
-fn clip_widened(ray: &Ray, inv_dir: Vec3A, min: Vec3A, max: Vec3A, t_max: f32) -> Option<(f32, f32)> {
+pub(super) fn clip_widened(ray: &Ray, inv_dir: Vec3A, min: Vec3A, max: Vec3A, t_max: f32) -> Option<(f32, f32)> {
     let origin = Vec3A::from(ray.origin);
     let zero = Vec3A::from(ray.direction).cmpeq(Vec3A::ZERO);
     if (zero & (origin.cmplt(min) | origin.cmpgt(max))).any() {
@@ -205,7 +206,7 @@ fn hit_slack(octree: &Octree, ray: &Ray) -> f32 {
 
 /// The relative part of the skip condition: a voxel's entry's own error, the rounding of a hit's `t` to f32 and
 /// the f64 crossing's error, for rays not within about 2^-26 radians of the triangle's plane.
-const HIT_RELATIVE: f32 = 1.0 / 524_288.0;
+pub(super) const HIT_RELATIVE: f32 = 1.0 / 524_288.0;
 
 impl Octree {
     /// The nearest hit with `0 < t < t_max`, exactly as brute force would find it.
@@ -296,6 +297,7 @@ impl Octree {
         let mut next =
             Some(Pending { lo: self.root_box.min.into(), hi: self.root_box.max.into(), node: self.root, t_enter });
         let mut boxes = ChildBoxes::default();
+        let mut t_enters = [0.0f32; 8];
         while let Some(pending) = next.take().or_else(|| stack.pop()) {
             // The stack is in order along the ray only roughly (boxes overlap the octants' order), so every
             // popped entry is checked, none ends the traversal.
@@ -316,11 +318,14 @@ impl Octree {
             }
             let Some(node) = self.inner.get(pending.node as usize) else { continue };
             let hits = if parallel {
-                children_hit::<true>(node, pending.lo, pending.hi, &slab, beyond, &mut boxes)
+                boxes.decode(node, pending.lo, pending.hi);
+                boxes.entered::<true>(&slab, beyond, node.occupied(), &mut t_enters)
             } else if AVX2 {
-                children_hit_avx2(node, pending.lo, pending.hi, &slab, beyond, &mut boxes)
+                boxes.decode_avx2(node, pending.lo, pending.hi);
+                boxes.entered_avx2(&slab, beyond, node.occupied(), &mut t_enters)
             } else {
-                children_hit::<false>(node, pending.lo, pending.hi, &slab, beyond, &mut boxes)
+                boxes.decode(node, pending.lo, pending.hi);
+                boxes.entered::<false>(&slab, beyond, node.occupied(), &mut t_enters)
             };
             // The later children are pushed farthest first, the nearest is visited next.
             let order = permute_by_octant(hits, octant);
@@ -329,13 +334,8 @@ impl Octree {
             }
             let pending_child = |rank: u32| {
                 let child = rank ^ octant;
-                let c = child as usize;
-                Pending {
-                    lo: Vec3A::new(boxes.lo[0][c], boxes.lo[1][c], boxes.lo[2][c]),
-                    hi: Vec3A::new(boxes.hi[0][c], boxes.hi[1][c], boxes.hi[2][c]),
-                    node: node.child(child),
-                    t_enter: boxes.t_enter[c],
-                }
+                let (lo, hi) = boxes.child(child as usize);
+                Pending { lo, hi, node: node.child(child), t_enter: t_enters[child as usize] }
             };
             let nearest = order.trailing_zeros();
             let mut later = order ^ (1 << nearest);
@@ -348,153 +348,4 @@ impl Octree {
         }
         nearest.found.then_some(nearest.best)
     }
-}
-
-/// The ray as the 8-wide box test reads it.
-struct SlabRay {
-    origin: [f32; 3],
-    /// `1 / d` per axis (infinite for an axis the ray does not move along).
-    inv_dir: [f32; 3],
-    /// Per axis, whether the ray runs towards lower coordinates: the upper plane is then the near one.
-    negative: [bool; 3],
-    /// The ray's far end.
-    t_max: f32,
-}
-
-/// The 8-wide box test's results for one node's children, kept between nodes so nothing is allocated.
-#[derive(Default)]
-struct ChildBoxes {
-    /// Per axis, each child's decoded lower plane: the frame its own children are decoded against.
-    lo: [[f32; 8]; 3],
-    /// Per axis, each child's decoded upper plane.
-    hi: [[f32; 8]; 3],
-    /// Each child's widened entry distance.
-    t_enter: [f32; 8],
-}
-
-/// Which of `node`'s children the ray meets within `[0, t_max]` and no later than `beyond` (a bit per child),
-/// with their decoded boxes and widened entries in `out`. Written lane by lane over arrays of 8 with
-/// compare-and-select only, so the compiler makes it 8-wide where the path allows, with the same IEEE operations
-/// in every lane as the scalar code: every path computes the same bits.
-///
-/// `PARALLEL` is for rays with an infinite `1 / d` (a direction component zero or subnormal): there a plane
-/// through the origin gives `0 * inf`, NaN, which excludes nothing. Other rays never make a NaN, and take the
-/// near and far plane of each axis from the direction's sign alone.
-#[inline(always)]
-fn children_hit<const PARALLEL: bool>(
-    node: &InnerNode,
-    frame_lo: Vec3A,
-    frame_hi: Vec3A,
-    ray: &SlabRay,
-    beyond: f32,
-    out: &mut ChildBoxes,
-) -> u32 {
-    let planes = node.planes();
-    let mut enter = [f32::NEG_INFINITY; 8];
-    let mut exit = [ray.t_max; 8];
-    for axis in 0..3 {
-        let (lo, hi) = (frame_lo[axis], frame_hi[axis]);
-        let step = step(lo, hi);
-        let (o, inv) = (ray.origin[axis], ray.inv_dir[axis]);
-        let (lows, highs) = (&planes[2 * axis], &planes[2 * axis + 1]);
-        for c in 0..8 {
-            // `dequantize`, spelled out so the step is computed once per axis.
-            let low = lo + f32::from(lows[c]) * step;
-            let high = if highs[c] == 255 { hi } else { lo + f32::from(highs[c]) * step };
-            out.lo[axis][c] = low;
-            out.hi[axis][c] = high;
-            let t0 = (low - o) * inv;
-            let t1 = (high - o) * inv;
-            let (near, far) = if PARALLEL {
-                let (near0, far0) = if t0.is_nan() { (f32::NEG_INFINITY, f32::INFINITY) } else { (t0, t0) };
-                let (near1, far1) = if t1.is_nan() { (f32::NEG_INFINITY, f32::INFINITY) } else { (t1, t1) };
-                (if near0 < near1 { near0 } else { near1 }, if far0 > far1 { far0 } else { far1 })
-            } else if ray.negative[axis] {
-                (t1, t0)
-            } else {
-                (t0, t1)
-            };
-            enter[c] = if near > enter[c] { near } else { enter[c] };
-            exit[c] = if far < exit[c] { far } else { exit[c] };
-        }
-    }
-    let mut hits = 0u32;
-    for c in 0..8 {
-        // Widened like `clip_widened`: each end is one crossing, off by at most 1.5 ulps of itself.
-        let first = enter[c] * (1.0 - WIDEN) - f32::MIN_POSITIVE;
-        let first = if first > 0.0 { first } else { 0.0 };
-        let last = exit[c] * (1.0 + WIDEN) + f32::MIN_POSITIVE;
-        let last = if last < beyond { last } else { beyond };
-        out.t_enter[c] = first;
-        hits |= u32::from(first <= last) << c;
-    }
-    hits & u32::from(node.occupied())
-}
-
-/// [`children_hit`] for rays without an infinite `1 / d`, in AVX2 instructions: the same operations in the same
-/// order on each lane (`max_ps(a, b)` is `if a > b { a } else { b }`, `min_ps` likewise, so even the zeros'
-/// signs agree), hence the same bits as the portable code. Only called where AVX2 is enabled; off x86-64 (which
-/// has no AVX2 path) it is the portable code.
-#[inline(always)]
-fn children_hit_avx2(
-    node: &InnerNode,
-    frame_lo: Vec3A,
-    frame_hi: Vec3A,
-    ray: &SlabRay,
-    beyond: f32,
-    out: &mut ChildBoxes,
-) -> u32 {
-    #[cfg(not(target_arch = "x86_64"))]
-    return children_hit::<false>(node, frame_lo, frame_hi, ray, beyond, out);
-    #[cfg(target_arch = "x86_64")]
-    // Safety: only reached from `traverse_avx2`, which runs where the CPU has AVX2; every load and store is of
-    // an array of exactly the width it moves (8 bytes of planes, 8 floats).
-    unsafe {
-        use std::arch::x86_64::*;
-        let planes = node.planes();
-        let mut enter = _mm256_set1_ps(f32::NEG_INFINITY);
-        let mut exit = _mm256_set1_ps(ray.t_max);
-        let full = _mm256_set1_epi32(255);
-        for axis in 0..3 {
-            let (lo, hi) = (frame_lo[axis], frame_hi[axis]);
-            let step = _mm256_set1_ps(step(lo, hi));
-            let (lo, hi) = (_mm256_set1_ps(lo), _mm256_set1_ps(hi));
-            let origin = _mm256_set1_ps(ray.origin[axis]);
-            let inv = _mm256_set1_ps(ray.inv_dir[axis]);
-            let lows = _mm256_cvtepu8_epi32(_mm_loadl_epi64(planes[2 * axis].as_ptr().cast()));
-            let highs = _mm256_cvtepu8_epi32(_mm_loadl_epi64(planes[2 * axis + 1].as_ptr().cast()));
-            let low = _mm256_add_ps(lo, _mm256_mul_ps(_mm256_cvtepi32_ps(lows), step));
-            let high = _mm256_add_ps(lo, _mm256_mul_ps(_mm256_cvtepi32_ps(highs), step));
-            let high = _mm256_blendv_ps(high, hi, _mm256_castsi256_ps(_mm256_cmpeq_epi32(highs, full)));
-            _mm256_storeu_ps(out.lo[axis].as_mut_ptr(), low);
-            _mm256_storeu_ps(out.hi[axis].as_mut_ptr(), high);
-            let t0 = _mm256_mul_ps(_mm256_sub_ps(low, origin), inv);
-            let t1 = _mm256_mul_ps(_mm256_sub_ps(high, origin), inv);
-            let (near, far) = if ray.negative[axis] { (t1, t0) } else { (t0, t1) };
-            enter = _mm256_max_ps(near, enter);
-            exit = _mm256_min_ps(far, exit);
-        }
-        let first = _mm256_sub_ps(_mm256_mul_ps(enter, _mm256_set1_ps(1.0 - WIDEN)), _mm256_set1_ps(f32::MIN_POSITIVE));
-        let first = _mm256_max_ps(first, _mm256_setzero_ps());
-        let last = _mm256_add_ps(_mm256_mul_ps(exit, _mm256_set1_ps(1.0 + WIDEN)), _mm256_set1_ps(f32::MIN_POSITIVE));
-        let last = _mm256_min_ps(last, _mm256_set1_ps(beyond));
-        _mm256_storeu_ps(out.t_enter.as_mut_ptr(), first);
-        let hits = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(first, last)) as u32;
-        hits & u32::from(node.occupied())
-    }
-}
-
-/// `mask` with bit `k` moved to bit `k ^ octant`: the children in the order this ray meets them.
-#[inline(always)]
-fn permute_by_octant(mut mask: u32, octant: u32) -> u32 {
-    if octant & 1 != 0 {
-        mask = ((mask & 0x55) << 1) | ((mask >> 1) & 0x55);
-    }
-    if octant & 2 != 0 {
-        mask = ((mask & 0x33) << 2) | ((mask >> 2) & 0x33);
-    }
-    if octant & 4 != 0 {
-        mask = ((mask & 0x0f) << 4) | (mask >> 4);
-    }
-    mask
 }

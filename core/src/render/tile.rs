@@ -10,7 +10,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::octree::RayScratch;
+use glam::Vec3;
+
+use crate::geometry::Ray;
+use crate::octree::{RayScratch, PACKET_RAYS};
 use crate::scene::{RenderSettings, Sampling};
 use crate::shading::{RayCounts, Whitted};
 
@@ -121,21 +124,72 @@ pub fn render_tile_with(
     }
     let side = settings.samples_per_side();
     let (n, spp) = (side as f32, settings.spp as f32);
-    let mut pixels = Vec::with_capacity(tile.pixel_count());
+    // Per pixel the sum of its samples, in sample order, then its mean.
+    let mut pixels = vec![[0.0f32; 3]; tile.pixel_count()];
+    let mut batch = PrimaryBatch::default();
+    let mut index = 0;
     for y in tile.y..tile.y + tile.height {
         for x in tile.x..tile.x + tile.width {
-            let mut sum = glam::Vec3::ZERO;
             for j in 0..side {
                 let py = y as f32 + (j as f32 + 0.5) / n;
                 for i in 0..side {
                     let px = x as f32 + (i as f32 + 0.5) / n;
-                    let ray = camera.ray(px, py);
                     rays.primary += 1;
-                    sum += shader.radiance(&ray, 0, scratch, &mut rays);
+                    if batch.push(camera.ray(px, py), index) {
+                        batch.shade(prepared, &shader, scratch, &mut rays, &mut pixels);
+                    }
                 }
             }
-            pixels.push((sum / spp).to_array());
+            index += 1;
         }
     }
+    batch.shade(prepared, &shader, scratch, &mut rays, &mut pixels);
+    for pixel in &mut pixels {
+        *pixel = (Vec3::from_array(*pixel) / spp).to_array();
+    }
     Ok(TilePixels { tile, pixels, rays, levels: Vec::new() })
+}
+
+/// Consecutive primary rays (in sample order, across pixels) waiting to be traced as one packet, and the pixel
+/// each belongs to. A packet's hits are the single rays' hits to the bit, and each pixel still sums its own
+/// samples in their order, so the image is the same bytes as when every ray is traced alone.
+#[derive(Default)]
+struct PrimaryBatch {
+    /// The rays, `len` of them.
+    rays: [Ray; PACKET_RAYS],
+    /// The index in the tile of the pixel each ray samples.
+    pixels: [usize; PACKET_RAYS],
+    /// How many are waiting.
+    len: usize,
+}
+
+impl PrimaryBatch {
+    /// Adds a ray for pixel `pixel`; true when the batch is full and must be shaded.
+    fn push(&mut self, ray: Ray, pixel: usize) -> bool {
+        self.rays[self.len] = ray;
+        self.pixels[self.len] = pixel;
+        self.len += 1;
+        self.len == PACKET_RAYS
+    }
+
+    /// Traces the waiting rays as one packet, shades each from its hit and adds its colour to its pixel's sum.
+    fn shade(
+        &mut self,
+        prepared: &PreparedScene,
+        shader: &Whitted,
+        scratch: &mut RayScratch,
+        rays: &mut RayCounts,
+        sums: &mut [[f32; 3]],
+    ) {
+        let mut hits = [None; PACKET_RAYS];
+        let waiting = &self.rays[..self.len];
+        prepared.octree().nearest_packet(waiting, f32::INFINITY, scratch, &mut hits[..self.len]);
+        for ((ray, &hit), &pixel) in waiting.iter().zip(&hits).zip(&self.pixels) {
+            let (colour, _) = shader.radiance_at(ray, hit, 0, scratch, rays);
+            if let Some(sum) = sums.get_mut(pixel) {
+                *sum = (Vec3::from_array(*sum) + colour).to_array();
+            }
+        }
+        self.len = 0;
+    }
 }

@@ -34,7 +34,7 @@ use super::directions::{reflect, refract};
 use super::fresnel;
 use super::normal::SurfaceNormals;
 use crate::caustics::CausticMap;
-use crate::geometry::{Ray, SurfacePoint};
+use crate::geometry::{Hit, Ray, SurfacePoint};
 use crate::octree::{Octree, RayScratch};
 use crate::scene::{CausticsMode, Falloff, Material, RenderSettings, Scene};
 
@@ -110,8 +110,22 @@ impl<'a> Whitted<'a> {
         scratch: &mut RayScratch,
         rays: &mut RayCounts,
     ) -> (Vec3, FirstHit) {
+        let hit = self.octree.nearest_robust(ray, f32::INFINITY, scratch);
+        self.radiance_at(ray, hit, depth, scratch, rays)
+    }
+
+    /// [`Whitted::radiance_and_first_hit`] for a ray whose nearest hit is already known (`hit`, as
+    /// [`Octree::nearest_robust`] gives it), as when primary rays are traced in packets.
+    pub fn radiance_at(
+        &self,
+        ray: &Ray,
+        hit: Option<Hit>,
+        depth: u32,
+        scratch: &mut RayScratch,
+        rays: &mut RayCounts,
+    ) -> (Vec3, FirstHit) {
         let background = (self.settings.background, FirstHit::Background);
-        let Some(hit) = self.octree.nearest_robust(ray, f32::INFINITY, scratch) else {
+        let Some(hit) = hit else {
             return background;
         };
         // A prepared scene arrives over the network; indices that do not fit it are shown as a miss rather

@@ -1,6 +1,7 @@
 //! The octree's exactness check, which every octree test makes: each ray traced by the robust traversal returns
 //! what testing every triangle returns, the same triangle at the same `t` bits, on every SIMD path this machine
-//! has, and its shadow query agrees.
+//! has, its shadow query agrees, and the same rays traced as packets of 8 consecutive rays get the single
+//! rays' hits to the bit (`t`, `u` and `v`).
 
 use farm_core::geometry::{Hit, Ray, TriangleTest};
 use farm_core::octree::{BruteForce, Octree, OctreeParams, RayScratch, SimdPath, Traversal};
@@ -43,6 +44,26 @@ pub fn assert_exact(what: &str, triangles: &[[Vec3; 3]], rays: &[Ray], params: O
             &wrong[..wrong.len().min(3)]
         );
         tests_per_ray = scratch.stats.triangle_tests as f64 / rays.len().max(1) as f64;
+        let mut packet_scratch = RayScratch::with_simd(path).unwrap_or_else(|error| panic!("{error}"));
+        let mut packet_hits = vec![None; rays.len()];
+        octree.nearest_packet(rays, f32::INFINITY, &mut packet_scratch, &mut packet_hits);
+        let bits = |hit: Option<Hit>| hit.map(|h| (h.triangle, h.t.to_bits(), h.u.to_bits(), h.v.to_bits()));
+        let differing: Vec<_> = rays
+            .iter()
+            .zip(&packet_hits)
+            .filter(|&(ray, &packet)| {
+                bits(packet) != bits(octree.nearest(ray, f32::INFINITY, Traversal::Robust, &mut scratch))
+            })
+            .collect();
+        assert!(
+            differing.is_empty(),
+            "{what} ({:?}, SIMD path {}): {} of {} rays traced in packets differ from the same rays alone, first: {:?}",
+            params.test,
+            path.name(),
+            differing.len(),
+            rays.len(),
+            &differing[..differing.len().min(3)]
+        );
     }
     (hits, tests_per_ray)
 }

@@ -1,0 +1,210 @@
+//! Ray packets: up to 8 coherent rays (neighbouring pixels, consecutive rays of a file) traced down the tree
+//! together, each getting exactly the hit [`Octree::nearest_robust`] gives it alone.
+//!
+//! The packet walks one stack. At an inner node the 8 child boxes are decoded once ([`ChildBoxes::decode`])
+//! and each ray still active is tested against them; a child goes on the stack with the rays that meet it
+//! (a lane mask) and each one's entry distance, so a ray that has found a hit nearer than a box's entry drops
+//! out of that box when it is popped, exactly as the single-ray traversal skips it. Leaves are tested for each
+//! ray in the box's mask with the single-ray leaf test.
+//!
+//! # Why each ray gets its own hit, bit for bit
+//! A ray of the packet visits every box the single traversal would not skip: it takes part in a child when its
+//! own widened interval meets the child's decoded box (the same bits, since decoding does not depend on the
+//! ray) and drops out only when its own entry lies beyond its own nearest hit by the same bound. The packet
+//! visits boxes in its own order, which may differ from a ray's, but the nearest hit of the triangles a ray
+//! tests does not depend on the order (ties go to the lower triangle index), and every box that could hold a
+//! nearer hit is visited: so each lane returns what brute force returns, as the single ray does.
+//!
+//! Rays that do not share the first ray's octant (the signs of the direction) or that have an infinite `1/d`
+//! are traced alone: the packet's front-to-back order and its box test assume the common octant and no NaN.
+
+use glam::{Vec3, Vec3A};
+
+use super::child_boxes::{permute_by_octant, ChildBoxes, SlabRay};
+use super::robust::{clip_widened, LeafTest, Nearest, HIT_RELATIVE};
+use super::simd::SimdPath;
+use super::wide::{NodeRef, LEAF};
+use super::{Octree, RayScratch};
+use crate::geometry::watertight::WatertightRay;
+use crate::geometry::{Hit, Ray, TriangleTest};
+
+/// The most rays a packet holds.
+pub const PACKET_RAYS: usize = 8;
+
+/// A box waiting on the packet's stack, with the rays that meet it.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct PacketPending {
+    /// The box's lower corner as decoded: the frame its children's planes are decoded against.
+    lo: Vec3A,
+    /// Its upper corner.
+    hi: Vec3A,
+    /// The node (or leaf) the box bounds.
+    node: NodeRef,
+    /// A bit per ray of the packet that meets the box.
+    lanes: u32,
+    /// Where each of those rays enters the box, widened.
+    t_enter: [f32; PACKET_RAYS],
+}
+
+impl Octree {
+    /// The nearest hit with `0 < t < t_max` of each ray in `rays` (at most [`PACKET_RAYS`]; more are traced a
+    /// packet at a time), into `hits`: for each ray exactly what [`Octree::nearest_robust`] returns.
+    pub fn nearest_packet(&self, rays: &[Ray], t_max: f32, scratch: &mut RayScratch, hits: &mut [Option<Hit>]) {
+        for (rays, hits) in rays.chunks(PACKET_RAYS).zip(hits.chunks_mut(PACKET_RAYS)) {
+            if self.test != TriangleTest::Watertight {
+                for (ray, hit) in rays.iter().zip(hits.iter_mut()) {
+                    *hit = self.nearest_robust(ray, t_max, scratch);
+                }
+                continue;
+            }
+            match scratch.simd {
+                #[cfg(target_arch = "x86_64")]
+                // Safety: a scratch is only given the AVX2 path where the CPU has it (`SimdPath::is_available`).
+                SimdPath::Avx2 => unsafe { self.packet_avx2(rays, t_max, scratch, hits) },
+                _ => self.packet_on_path::<false>(rays, t_max, scratch, hits),
+            }
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn packet_avx2(&self, rays: &[Ray], t_max: f32, scratch: &mut RayScratch, hits: &mut [Option<Hit>]) {
+        self.packet_on_path::<true>(rays, t_max, scratch, hits)
+    }
+
+    /// One packet of at most [`PACKET_RAYS`] rays; `AVX2` says the caller runs with AVX2 enabled.
+    #[inline(always)]
+    fn packet_on_path<const AVX2: bool>(
+        &self,
+        rays: &[Ray],
+        t_max: f32,
+        scratch: &mut RayScratch,
+        hits: &mut [Option<Hit>],
+    ) {
+        let count = rays.len().min(PACKET_RAYS).min(hits.len());
+        let octant = rays.first().map_or(0, |ray| ray.direction.cmplt(Vec3::ZERO).bitmask());
+        let mut lanes = 0u32;
+        let mut t_enter = [0.0f32; PACKET_RAYS];
+        let mut slabs: [SlabRay; PACKET_RAYS] = std::array::from_fn(|_| SlabRay::default());
+        let mut tests: [WatertightRay; PACKET_RAYS] = [WatertightRay::new(&Ray::new(Vec3::ZERO, Vec3::X)); PACKET_RAYS];
+        for lane in 0..count {
+            let ray = &rays[lane];
+            hits[lane] = None;
+            let negative = ray.direction.cmplt(Vec3::ZERO);
+            let inv_dir = Vec3A::from(ray.direction.recip());
+            let alone = !ray.is_traceable() || negative.bitmask() != octant || !inv_dir.is_finite();
+            if alone {
+                hits[lane] = self.nearest_robust(ray, t_max, scratch);
+                continue;
+            }
+            let Some((enter, _)) =
+                clip_widened(ray, inv_dir, self.root_box.min.into(), self.root_box.max.into(), t_max)
+            else {
+                continue;
+            };
+            t_enter[lane] = enter;
+            slabs[lane] = SlabRay {
+                origin: ray.origin.to_array(),
+                inv_dir: inv_dir.to_array(),
+                negative: negative.into(),
+                t_max,
+            };
+            tests[lane] = WatertightRay::new(ray);
+            lanes |= 1 << lane;
+        }
+        if lanes == 0 || self.root_box.is_empty() {
+            return;
+        }
+
+        let mut nearest: [Nearest; PACKET_RAYS] = std::array::from_fn(|_| Nearest::new(t_max));
+        // Per ray: a box entered beyond this cannot hold a hit before its best one (the watertight test's `t`
+        // needs no slack beyond the relative bound).
+        let mut beyond = [f32::INFINITY; PACKET_RAYS];
+        let stack = &mut scratch.packet_stack;
+        stack.clear();
+        let mut next = Some(PacketPending {
+            lo: self.root_box.min.into(),
+            hi: self.root_box.max.into(),
+            node: self.root,
+            lanes,
+            t_enter,
+        });
+        let mut boxes = ChildBoxes::default();
+        let mut child_enter = [[0.0f32; PACKET_RAYS]; 8];
+        let mut entered = [0.0f32; 8];
+        while let Some(pending) = next.take().or_else(|| stack.pop()) {
+            let mut active = 0u32;
+            let mut remaining = pending.lanes;
+            while remaining != 0 {
+                let lane = remaining.trailing_zeros() as usize;
+                remaining &= remaining - 1;
+                active |= u32::from(pending.t_enter[lane] <= beyond[lane]) << lane;
+            }
+            if active == 0 {
+                continue;
+            }
+            scratch.stats.voxels_visited += u64::from(active.count_ones());
+            if pending.node & LEAF != 0 {
+                let Some(&leaf) = self.leaves.get((pending.node & !LEAF) as usize) else { continue };
+                while active != 0 {
+                    let lane = active.trailing_zeros() as usize;
+                    active &= active - 1;
+                    tests[lane].test_leaf::<AVX2>(self, leaf, &mut nearest[lane], false, &mut scratch.stats);
+                    if nearest[lane].found {
+                        let t = nearest[lane].best.t;
+                        beyond[lane] = t + t * HIT_RELATIVE;
+                    }
+                }
+                continue;
+            }
+            let Some(node) = self.inner.get(pending.node as usize) else { continue };
+            if AVX2 {
+                boxes.decode_avx2(node, pending.lo, pending.hi);
+            } else {
+                boxes.decode(node, pending.lo, pending.hi);
+            }
+            let mut child_lanes = [0u32; 8];
+            let mut met = 0u32;
+            while active != 0 {
+                let lane = active.trailing_zeros() as usize;
+                active &= active - 1;
+                let hit = if AVX2 {
+                    boxes.entered_avx2(&slabs[lane], beyond[lane], node.occupied(), &mut entered)
+                } else {
+                    boxes.entered::<false>(&slabs[lane], beyond[lane], node.occupied(), &mut entered)
+                };
+                met |= hit;
+                let mut children = hit;
+                while children != 0 {
+                    let c = children.trailing_zeros() as usize;
+                    children &= children - 1;
+                    child_lanes[c] |= 1 << lane;
+                    child_enter[c][lane] = entered[c];
+                }
+            }
+            let order = permute_by_octant(met, octant);
+            if order == 0 {
+                continue;
+            }
+            let pending_child = |rank: u32| {
+                let child = rank ^ octant;
+                let c = child as usize;
+                let (lo, hi) = boxes.child(c);
+                PacketPending { lo, hi, node: node.child(child), lanes: child_lanes[c], t_enter: child_enter[c] }
+            };
+            let first = order.trailing_zeros();
+            let mut later = order ^ (1 << first);
+            while later != 0 {
+                let rank = 31 - later.leading_zeros();
+                later ^= 1 << rank;
+                stack.push(pending_child(rank));
+            }
+            next = Some(pending_child(first));
+        }
+        for lane in 0..count {
+            if lanes & (1 << lane) != 0 && nearest[lane].found {
+                hits[lane] = Some(nearest[lane].best);
+            }
+        }
+    }
+}
