@@ -44,9 +44,10 @@ def triangle_tests():
     embree = embree_available()
     t = Table("triangle_tests", "1. Triangle tests: speed on primary and random rays, cracks on watertight rays",
               ["measured", "model", "rays", "watertight (default)", "watertight, baseline SIMD path",
-               "Glassner (seed's)", "Embree 4 fast",
-               "Embree 4 robust", "watertight / Embree fast", "agreement with Embree fast", "command (watertight; "
-               "`--test glassner` for Glassner; `$K trace ... [--robust]` for Embree)"])
+               "watertight, packets of 8", "Glassner (seed's)", "Embree 4 fast",
+               "Embree 4 robust", "watertight / Embree fast", "packets / Embree fast", "agreement with Embree fast",
+               "command (watertight; `--packets` for packets; `--test glassner` for Glassner; `$K trace ... "
+               "[--robust]` for Embree)"])
     t.intro = ["One thread each, robust traversal, default octree (threshold 8, depth 10). Rays from `raykit.py "
                "make-rays`: primary 1024 x 1024 from a camera on +z, random 10^6 (origins in the bounds grown by 20% "
                "of the diagonal, uniform directions), watertight 10^6 from inside the closed mesh aimed exactly at "
@@ -54,7 +55,8 @@ def triangle_tests():
                " Agreement is `raykit.py compare` of the default against Embree's fast mode. The default runs the "
                "octree's 8-wide box test on the best SIMD path of this CPU (the `simd` field of trace-rays' report); "
                "the baseline column forces the compiler's baseline (`TILEFARM_SIMD=baseline`), whose hits must be "
-               "the same bits (\"same hits\" in the notes)."]
+               "the same bits (\"same hits\" in the notes). The packets column traces 8 consecutive rays of the file "
+               "together (`--packets`), whose hits must be the same bytes as well."]
     if not embree:
         t.notes.append("Embree columns skipped: the peer's venv is missing (`python3 -m venv .peers && "
                        ".peers/bin/pip install embreex numpy matplotlib`).")
@@ -64,13 +66,17 @@ def triangle_tests():
             rays, _ = ray_file(name, kind)
             wt, wt_hits, cmd = farm_trace(name, rays, "watertight")
             base, base_hits, _ = farm_trace(name, rays, "watertight-baseline", simd="baseline")
+            packets, packets_hits, _ = farm_trace(name, rays, "watertight-packets", "--packets")
             gl, _, _ = farm_trace(name, rays, "glassner", "--test", "glassner")
-            with open(wt_hits, "rb") as a, open(base_hits, "rb") as b:
-                same = a.read() == b.read()
+            with open(wt_hits, "rb") as a, open(base_hits, "rb") as b, open(packets_hits, "rb") as c:
+                ours = a.read()
+                same = ours == b.read()
+                same_packets = ours == c.read()
             row = {"model": name, "kind": kind, "rays": wt["rays"], "watertight": wt["mrays_per_s"],
                    "simd": wt["simd"], "baseline": base["mrays_per_s"], "same_hits_on_baseline": same,
+                   "packets": packets["mrays_per_s"], "same_hits_in_packets": same_packets,
                    "glassner": gl["mrays_per_s"]}
-            cells = ["-", "-", "-", "-"]
+            cells = ["-", "-", "-", "-", "-"]
             if embree:
                 fast, fast_hits, _ = embree_trace(name, rays, False)
                 robust, _, _ = embree_trace(name, rays, True)
@@ -78,11 +84,12 @@ def triangle_tests():
                 row.update(embree_fast=fast["mrays_per_s"], embree_robust=robust["mrays_per_s"],
                            agreement=agree["agree_frac"])
                 cells = [f"{fast['mrays_per_s']:.2f}", f"{robust['mrays_per_s']:.2f}",
-                         f"{wt['mrays_per_s'] / fast['mrays_per_s']:.2f}x", f"{agree['agree_frac']:.6f}"]
+                         f"{wt['mrays_per_s'] / fast['mrays_per_s']:.2f}x",
+                         f"{packets['mrays_per_s'] / fast['mrays_per_s']:.2f}x", f"{agree['agree_frac']:.6f}"]
             data.append(row)
             t.row("Mrays/s", name, f"{kind} {wt['rays']}", f"{wt['mrays_per_s']:.2f} ({wt['simd']})",
-                  f"{base['mrays_per_s']:.2f}", f"{gl['mrays_per_s']:.2f}", cells[0], cells[1], cells[2], cells[3],
-                  code(cmd))
+                  f"{base['mrays_per_s']:.2f}", f"{packets['mrays_per_s']:.2f}", f"{gl['mrays_per_s']:.2f}", cells[0],
+                  cells[1], cells[2], cells[3], cells[4], code(cmd))
     for name in ["nefertiti", "fandisk", "spot", "cow"]:
         rays, _ = ray_file(name, "watertight")
         _, wt_hits, cmd = farm_trace(name, rays, "watertight")
@@ -98,8 +105,8 @@ def triangle_tests():
             row.update(embree_robust_cracks=theirs["cracks_a"], embree_fast_cracks=theirs["cracks_b"])
             cells = [str(theirs["cracks_b"]), str(theirs["cracks_a"])]
         data.append(row)
-        t.row("misses per 10^6", name, f"watertight {ours['rays']}", ours["cracks_a"], "", ours["cracks_b"],
-              cells[0], cells[1], "", "", code(cmd))
+        t.row("misses per 10^6", name, f"watertight {ours['rays']}", ours["cracks_a"], "", "", ours["cracks_b"],
+              cells[0], cells[1], "", "", "", code(cmd))
     speed = [r for r in data if "glassner" in r]
     ratios = [r["watertight"] / r["glassner"] for r in speed]
     cracks = [r for r in data if "watertight_cracks" in r]
@@ -109,6 +116,9 @@ def triangle_tests():
                    "speed; the hits were " + ("the same bytes on every set." if all(r["same_hits_on_baseline"]
                                                                                      for r in speed)
                                               else "**not the same bytes on every set**."))
+    t.notes.append("Traced in packets of 8 consecutive rays, the hits were " +
+                   ("the same bytes as one ray at a time on every set." if all(r["same_hits_in_packets"] for r in speed)
+                    else "**not the same bytes as one ray at a time on every set**."))
     t.notes.append(f"The watertight test ran at {min(ratios):.2f}x to {max(ratios):.2f}x the Glassner test's speed "
                    f"on these sets in this run, and had {sum(r['watertight_cracks'] for r in cracks)} cracks in all "
                    f"where Glassner had {sum(r['glassner_cracks'] for r in cracks):,}. Under a load average near "
@@ -119,6 +129,11 @@ def triangle_tests():
         t.notes.append(f"Against Embree's fast mode, one thread: {min(fast):.2f}x to {max(fast):.2f}x. "
                        + ("The issue's target of 1.0x is reached on every set." if reached else
                           "**The issue's target of 1.0x is not reached on every set.**"))
+        primary = [r["packets"] / r["embree_fast"] for r in speed if r["kind"] == "primary"]
+        t.notes.append(f"In packets of 8, primary rays: {min(primary):.2f}x to {max(primary):.2f}x Embree's fast mode "
+                       f"(single rays, as raykit traces them); random rays, which share no path, gain nothing from "
+                       f"packets. " + ("The issue's target of 2.0x with packets is reached." if min(primary) >= 2.0
+                                       else "**The issue's target of 2.0x with packets is not reached.**"))
     t.data["median_watertight_over_glassner"] = median
     t.data.update(rows=data, embree=embree)
     return t.done()

@@ -130,16 +130,10 @@ impl Octree {
             t_enter,
         });
         let mut boxes = ChildBoxes::default();
-        let mut child_enter = [[0.0f32; PACKET_RAYS]; 8];
-        let mut entered = [0.0f32; 8];
+        // Per ray, where it enters each child of the node being visited.
+        let mut entries = [[0.0f32; 8]; PACKET_RAYS];
         while let Some(pending) = next.take().or_else(|| stack.pop()) {
-            let mut active = 0u32;
-            let mut remaining = pending.lanes;
-            while remaining != 0 {
-                let lane = remaining.trailing_zeros() as usize;
-                remaining &= remaining - 1;
-                active |= u32::from(pending.t_enter[lane] <= beyond[lane]) << lane;
-            }
+            let mut active = still_before(&pending.t_enter, &beyond, AVX2) & pending.lanes;
             if active == 0 {
                 continue;
             }
@@ -163,25 +157,22 @@ impl Octree {
             } else {
                 boxes.decode(node, pending.lo, pending.hi);
             }
-            let mut child_lanes = [0u32; 8];
+            // Byte `lane` holds the children ray `lane` meets.
+            let mut met_by_lane = 0u64;
             let mut met = 0u32;
             while active != 0 {
                 let lane = active.trailing_zeros() as usize;
                 active &= active - 1;
                 let hit = if AVX2 {
-                    boxes.entered_avx2(&slabs[lane], beyond[lane], node.occupied(), &mut entered)
+                    boxes.entered_avx2(&slabs[lane], beyond[lane], node.occupied(), &mut entries[lane])
                 } else {
-                    boxes.entered::<false>(&slabs[lane], beyond[lane], node.occupied(), &mut entered)
+                    boxes.entered::<false>(&slabs[lane], beyond[lane], node.occupied(), &mut entries[lane])
                 };
+                met_by_lane |= u64::from(hit) << (8 * lane);
                 met |= hit;
-                let mut children = hit;
-                while children != 0 {
-                    let c = children.trailing_zeros() as usize;
-                    children &= children - 1;
-                    child_lanes[c] |= 1 << lane;
-                    child_enter[c][lane] = entered[c];
-                }
             }
+            // Byte `child` holds the rays that meet that child.
+            let lanes_by_child = transpose_bits(met_by_lane);
             let order = permute_by_octant(met, octant);
             if order == 0 {
                 continue;
@@ -190,7 +181,9 @@ impl Octree {
                 let child = rank ^ octant;
                 let c = child as usize;
                 let (lo, hi) = boxes.child(c);
-                PacketPending { lo, hi, node: node.child(child), lanes: child_lanes[c], t_enter: child_enter[c] }
+                let lanes = (lanes_by_child >> (8 * c)) as u32 & 0xff;
+                let t_enter = std::array::from_fn(|lane| entries[lane][c]);
+                PacketPending { lo, hi, node: node.child(child), lanes, t_enter }
             };
             let first = order.trailing_zeros();
             let mut later = order ^ (1 << first);
@@ -204,6 +197,59 @@ impl Octree {
         for lane in 0..count {
             if lanes & (1 << lane) != 0 && nearest[lane].found {
                 hits[lane] = Some(nearest[lane].best);
+            }
+        }
+    }
+}
+
+/// A bit per ray whose entry into a box is no later than its `beyond` (the same comparison on every path).
+#[inline(always)]
+fn still_before(t_enter: &[f32; PACKET_RAYS], beyond: &[f32; PACKET_RAYS], avx2: bool) -> u32 {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // Safety: `avx2` is only set on the packet's AVX2 path, which runs where the CPU has it; both loads are
+        // of arrays of 8 floats.
+        unsafe {
+            use std::arch::x86_64::*;
+            let (t, b) = (_mm256_loadu_ps(t_enter.as_ptr()), _mm256_loadu_ps(beyond.as_ptr()));
+            return _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(t, b)) as u32;
+        }
+    }
+    let _ = avx2;
+    let mut before = 0u32;
+    for lane in 0..PACKET_RAYS {
+        before |= u32::from(t_enter[lane] <= beyond[lane]) << lane;
+    }
+    before
+}
+
+/// An 8 x 8 bit matrix, row `r` in byte `r`, transposed: bit `c` of byte `r` goes to bit `r` of byte `c`
+/// (three rounds of swapping the off-diagonal blocks of 1, 2 and 4 bits).
+#[inline(always)]
+fn transpose_bits(mut m: u64) -> u64 {
+    let t = (m ^ (m >> 7)) & 0x00aa_00aa_00aa_00aa;
+    m ^= t ^ (t << 7);
+    let t = (m ^ (m >> 14)) & 0x0000_cccc_0000_cccc;
+    m ^= t ^ (t << 14);
+    let t = (m ^ (m >> 28)) & 0x0000_0000_f0f0_f0f0;
+    m ^ t ^ (t << 28)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::transpose_bits;
+
+    #[test]
+    fn the_bit_matrix_transpose_moves_each_bit_across_the_diagonal() {
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        for _ in 0..1000 {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            let m = state;
+            let t = transpose_bits(m);
+            for r in 0..8 {
+                for c in 0..8 {
+                    assert_eq!((m >> (8 * r + c)) & 1, (t >> (8 * c + r)) & 1, "{m:016x}: row {r}, column {c}");
+                }
             }
         }
     }
