@@ -36,9 +36,10 @@ def shown(cmd):
     return text
 
 
-def run(cmd, env=None, timeout=600):
+def run(cmd, env=None, timeout=600, cwd=None):
     """Runs a command, failing loudly with its stderr; returns its stdout."""
-    result = subprocess.run([str(part) for part in cmd], capture_output=True, text=True, env=env, timeout=timeout)
+    result = subprocess.run([str(part) for part in cmd], capture_output=True, text=True, env=env, timeout=timeout,
+                            cwd=cwd)
     if result.returncode != 0:
         raise RuntimeError(f"{shown(cmd)} failed ({result.returncode}):\n{result.stderr[-3000:]}")
     return result.stdout

@@ -29,6 +29,7 @@ import tables_farm  # noqa: E402
 import tables_rays  # noqa: E402
 import tables_render  # noqa: E402
 import tables_sampling  # noqa: E402
+import tables_speedup  # noqa: E402
 from common import OUT, PY, ROOT, VENV  # noqa: E402
 
 PLOTS = os.path.join(ROOT, "bench", "plots")
@@ -50,10 +51,11 @@ TABLES = [
     ("hard_cases", tables_far.hard_cases),
     ("far_renders", tables_far.far_renders),
     ("sampling", tables_sampling.sampling),
+    ("speedup", tables_speedup.speedup),
 ]
 ORDER = ["triangle_tests", "traversals", "octree_parameters", "anti_aliasing", "caustic_errors", "caustic_passes",
          "precision", "farm", "scaling", "render_throughput", "far_rays", "hard_cases", "far_renders",
-         "sampling"]
+         "sampling", "speedup"]
 
 
 def log(message):

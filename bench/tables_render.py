@@ -11,11 +11,11 @@ NEFERTITI_GLASS = os.path.join(ROOT, "bench", "caustics", "nefertiti-glass.toml"
 NEFERTITI = os.path.join(ROOT, "bench", "scenes", "nefertiti.toml")
 
 
-def farm_render(name, *flags, scene=None):
-    """`farm render` with `--stats-json`; returns its report and the command."""
+def farm_render(name, *flags, scene=None, binary=FARM):
+    """`farm render` (of `binary`) with `--stats-json`; returns its report and the command."""
     os.makedirs(IMAGES, exist_ok=True)
     stats = os.path.join(IMAGES, name + ".json")
-    cmd = [FARM, "render", *([scene] if scene else []), *flags, "--stats-json", stats]
+    cmd = [binary, "render", *([scene] if scene else []), *flags, "--stats-json", stats]
     run(cmd)
     with open(stats) as file:
         return json.load(file), cmd

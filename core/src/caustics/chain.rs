@@ -101,9 +101,16 @@ pub(crate) struct Onward {
     pub weight: Vec3,
 }
 
-/// Traces one probe and says what it met.
-pub(crate) fn land(scenery: &Scenery, probe: &Ray, scratch: &mut RayScratch) -> Landing {
-    let Some(hit) = scenery.octree.nearest_robust(probe, f32::INFINITY, scratch) else {
+/// Traces a beam's three probes, as one packet (each gets its own nearest hit, as alone), and says what each met.
+pub(crate) fn land(scenery: &Scenery, probes: [Ray; 3], scratch: &mut RayScratch) -> [Landing; 3] {
+    let mut hits = [None; 3];
+    scenery.octree.nearest_packet(&probes, f32::INFINITY, scratch, &mut hits);
+    [0, 1, 2].map(|k| landing(scenery, &probes[k], hits[k]))
+}
+
+/// What a probe met, from its nearest hit.
+fn landing(scenery: &Scenery, probe: &Ray, hit: Option<Hit>) -> Landing {
+    let Some(hit) = hit else {
         return Landing::Missed;
     };
     match scenery.surfaces.role(hit.triangle) {

@@ -279,7 +279,7 @@ impl Tracer<'_> {
         if !work.spend_beam() {
             return;
         }
-        let landings = rays.map(|ray| land(&self.scenery, &ray.probe, work.scratch));
+        let landings = land(&self.scenery, rays.each_ref().map(|ray| ray.probe), work.scratch);
         let arriving =
             Arriving { light: beam.job.light_index, rays, flux: carried.flux, source_area: beam.source_area };
         match agree(self.scenery.scene, &landings) {

@@ -7,6 +7,9 @@
 //! - [`robust`]: the default query, down through the children whose tight boxes the ray meets (8 boxes tested
 //!   at once), nearest octant first; it is exact: it returns the same triangle at the same `t` as testing every
 //!   triangle.
+//! - `child_boxes`: that 8-wide test, decoding a node's child boxes apart from testing a ray against them.
+//! - [`packet`]: up to 8 coherent rays down the tree together, a node's boxes decoded once for all of them, each
+//!   ray getting exactly the hit the robust traversal gives it alone.
 //! - [`simd`]: which instruction set that 8-wide test runs on (AVX2 where the CPU has it, the baseline
 //!   otherwise, or what `TILEFARM_SIMD` forces); every path gives the same bits.
 //! - [`seed`]: the seed's stepping traversal (descend from the root to the voxel holding a point, test it,

@@ -49,12 +49,13 @@ pub struct InnerNode {
     leaves: u8,
 }
 
-/// A leaf: its run of triangle references.
+/// A leaf: its run of triangles in the leaf data, packets of four for the watertight test, single references for
+/// the seed's.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Leaf {
-    /// The first reference, an index into the leaf triangles.
+    /// The first packet (or reference) of the leaf.
     pub(super) first: u32,
-    /// How many references follow.
+    /// How many follow.
     pub(super) count: u32,
 }
 
