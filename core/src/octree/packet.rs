@@ -46,30 +46,79 @@ pub(super) struct PacketPending {
     t_enter: [f32; PACKET_RAYS],
 }
 
+/// What a packet query asks of each ray.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Query {
+    /// Its nearest hit.
+    Nearest,
+    /// Whether anything lies on it (a shadow ray): a ray stops at its first hit.
+    Any,
+}
+
 impl Octree {
     /// The nearest hit with `0 < t < t_max` of each ray in `rays` (at most [`PACKET_RAYS`]; more are traced a
     /// packet at a time), into `hits`: for each ray exactly what [`Octree::nearest_robust`] returns.
     pub fn nearest_packet(&self, rays: &[Ray], t_max: f32, scratch: &mut RayScratch, hits: &mut [Option<Hit>]) {
         for (rays, hits) in rays.chunks(PACKET_RAYS).zip(hits.chunks_mut(PACKET_RAYS)) {
-            if self.test != TriangleTest::Watertight {
-                for (ray, hit) in rays.iter().zip(hits.iter_mut()) {
-                    *hit = self.nearest_robust(ray, t_max, scratch);
-                }
-                continue;
+            self.packet(rays, &[t_max; PACKET_RAYS], Query::Nearest, scratch, hits);
+        }
+    }
+
+    /// Whether anything lies on each ray of `rays` with `0 < t < t_max[i]` (shadow rays; at most
+    /// [`PACKET_RAYS`]), into `occluded`: for each ray exactly what [`Octree::occluded`] returns.
+    pub fn occluded_packet(&self, rays: &[Ray], t_max: &[f32], scratch: &mut RayScratch, occluded: &mut [bool]) {
+        let mut hits = [None; PACKET_RAYS];
+        let count = rays.len().min(t_max.len()).min(occluded.len()).min(PACKET_RAYS);
+        let mut limits = [0.0f32; PACKET_RAYS];
+        limits[..count].copy_from_slice(&t_max[..count]);
+        self.packet(&rays[..count], &limits, Query::Any, scratch, &mut hits[..count]);
+        for (blocked, hit) in occluded.iter_mut().zip(&hits[..count]) {
+            *blocked = hit.is_some();
+        }
+    }
+
+    /// One packet of at most [`PACKET_RAYS`] rays on the scratch's SIMD path (the seed's test: one ray at a time).
+    fn packet(
+        &self,
+        rays: &[Ray],
+        t_max: &[f32; PACKET_RAYS],
+        query: Query,
+        scratch: &mut RayScratch,
+        hits: &mut [Option<Hit>],
+    ) {
+        if self.test != TriangleTest::Watertight {
+            for ((ray, hit), &t_max) in rays.iter().zip(hits.iter_mut()).zip(t_max) {
+                *hit = self.single(ray, t_max, query, scratch);
             }
-            match scratch.simd {
-                #[cfg(target_arch = "x86_64")]
-                // Safety: a scratch is only given the AVX2 path where the CPU has it (`SimdPath::is_available`).
-                SimdPath::Avx2 => unsafe { self.packet_avx2(rays, t_max, scratch, hits) },
-                _ => self.packet_on_path::<false>(rays, t_max, scratch, hits),
-            }
+            return;
+        }
+        match scratch.simd {
+            #[cfg(target_arch = "x86_64")]
+            // Safety: a scratch is only given the AVX2 path where the CPU has it (`SimdPath::is_available`).
+            SimdPath::Avx2 => unsafe { self.packet_avx2(rays, t_max, query, scratch, hits) },
+            _ => self.packet_on_path::<false>(rays, t_max, query, scratch, hits),
+        }
+    }
+
+    /// One ray alone, as the packet's query asks (an any-hit answers with the hit it stopped at).
+    fn single(&self, ray: &Ray, t_max: f32, query: Query, scratch: &mut RayScratch) -> Option<Hit> {
+        match query {
+            Query::Nearest => self.nearest_robust(ray, t_max, scratch),
+            Query::Any => self.any_hit(ray, t_max, scratch),
         }
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn packet_avx2(&self, rays: &[Ray], t_max: f32, scratch: &mut RayScratch, hits: &mut [Option<Hit>]) {
-        self.packet_on_path::<true>(rays, t_max, scratch, hits)
+    fn packet_avx2(
+        &self,
+        rays: &[Ray],
+        t_max: &[f32; PACKET_RAYS],
+        query: Query,
+        scratch: &mut RayScratch,
+        hits: &mut [Option<Hit>],
+    ) {
+        self.packet_on_path::<true>(rays, t_max, query, scratch, hits)
     }
 
     /// One packet of at most [`PACKET_RAYS`] rays; `AVX2` says the caller runs with AVX2 enabled.
@@ -77,10 +126,12 @@ impl Octree {
     fn packet_on_path<const AVX2: bool>(
         &self,
         rays: &[Ray],
-        t_max: f32,
+        t_max: &[f32; PACKET_RAYS],
+        query: Query,
         scratch: &mut RayScratch,
         hits: &mut [Option<Hit>],
     ) {
+        let any_hit = query == Query::Any;
         let count = rays.len().min(PACKET_RAYS).min(hits.len());
         let octant = rays.first().map_or(0, |ray| ray.direction.cmplt(Vec3::ZERO).bitmask());
         let mut lanes = 0u32;
@@ -94,11 +145,11 @@ impl Octree {
             let inv_dir = Vec3A::from(ray.direction.recip());
             let alone = !ray.is_traceable() || negative.bitmask() != octant || !inv_dir.is_finite();
             if alone {
-                hits[lane] = self.nearest_robust(ray, t_max, scratch);
+                hits[lane] = self.single(ray, t_max[lane], query, scratch);
                 continue;
             }
             let Some((enter, _)) =
-                clip_widened(ray, inv_dir, self.root_box.min.into(), self.root_box.max.into(), t_max)
+                clip_widened(ray, inv_dir, self.root_box.min.into(), self.root_box.max.into(), t_max[lane])
             else {
                 continue;
             };
@@ -107,7 +158,7 @@ impl Octree {
                 origin: ray.origin.to_array(),
                 inv_dir: inv_dir.to_array(),
                 negative: negative.into(),
-                t_max,
+                t_max: t_max[lane],
             };
             tests[lane] = WatertightRay::new(ray);
             lanes |= 1 << lane;
@@ -116,7 +167,7 @@ impl Octree {
             return;
         }
 
-        let mut nearest: [Nearest; PACKET_RAYS] = std::array::from_fn(|_| Nearest::new(t_max));
+        let mut nearest: [Nearest; PACKET_RAYS] = std::array::from_fn(|lane| Nearest::new(t_max[lane]));
         // Per ray: a box entered beyond this cannot hold a hit before its best one (the watertight test's `t`
         // needs no slack beyond the relative bound).
         let mut beyond = [f32::INFINITY; PACKET_RAYS];
@@ -143,8 +194,10 @@ impl Octree {
                 while active != 0 {
                     let lane = active.trailing_zeros() as usize;
                     active &= active - 1;
-                    tests[lane].test_leaf::<AVX2>(self, leaf, &mut nearest[lane], false, &mut scratch.stats);
-                    if nearest[lane].found {
+                    if tests[lane].test_leaf::<AVX2>(self, leaf, &mut nearest[lane], any_hit, &mut scratch.stats) {
+                        // A shadow ray is answered: it takes no further part.
+                        beyond[lane] = f32::NEG_INFINITY;
+                    } else if nearest[lane].found {
                         let t = nearest[lane].best.t;
                         beyond[lane] = t + t * HIT_RELATIVE;
                     }

@@ -222,14 +222,19 @@ impl Octree {
 
     /// Whether anything lies on the ray with `0 < t < t_max` (a shadow ray).
     pub fn occluded(&self, ray: &Ray, t_max: f32, scratch: &mut RayScratch) -> bool {
+        self.any_hit(ray, t_max, scratch).is_some()
+    }
+
+    /// The first hit with `0 < t < t_max` the traversal meets, not necessarily the nearest: what a shadow ray
+    /// needs.
+    pub(super) fn any_hit(&self, ray: &Ray, t_max: f32, scratch: &mut RayScratch) -> Option<Hit> {
         if !ray.is_traceable() {
-            return false;
+            return None;
         }
-        let hit = match self.test {
+        match self.test {
             TriangleTest::Watertight => self.traverse(ray, t_max, scratch, &WatertightRay::new(ray), true),
             TriangleTest::Glassner => self.traverse(ray, t_max, scratch, &GlassnerRay::new(ray), true),
-        };
-        hit.is_some()
+        }
     }
 
     /// The traversal on the scratch's SIMD path: the same operations on every path, compiled for each.

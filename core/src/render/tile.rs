@@ -151,8 +151,8 @@ pub fn render_tile_with(
 }
 
 /// Consecutive primary rays (in sample order, across pixels) waiting to be traced as one packet, and the pixel
-/// each belongs to. A packet's hits are the single rays' hits to the bit, and each pixel still sums its own
-/// samples in their order, so the image is the same bytes as when every ray is traced alone.
+/// each belongs to. A packet's hits and shadow rays are the single rays' to the bit, and each pixel still sums
+/// its own samples in their order, so the image is the same bytes as when every ray is traced alone.
 #[derive(Default)]
 struct PrimaryBatch {
     /// The rays, `len` of them.
@@ -172,7 +172,8 @@ impl PrimaryBatch {
         self.len == PACKET_RAYS
     }
 
-    /// Traces the waiting rays as one packet, shades each from its hit and adds its colour to its pixel's sum.
+    /// Traces the waiting rays as one packet, shades them (their shadow rays as packets too) and adds each colour
+    /// to its pixel's sum.
     fn shade(
         &mut self,
         prepared: &PreparedScene,
@@ -184,8 +185,9 @@ impl PrimaryBatch {
         let mut hits = [None; PACKET_RAYS];
         let waiting = &self.rays[..self.len];
         prepared.octree().nearest_packet(waiting, f32::INFINITY, scratch, &mut hits[..self.len]);
-        for ((ray, &hit), &pixel) in waiting.iter().zip(&hits).zip(&self.pixels) {
-            let (colour, _) = shader.radiance_at(ray, hit, 0, scratch, rays);
+        let mut colours = [Vec3::ZERO; PACKET_RAYS];
+        shader.radiance_of_packet(waiting, &hits[..self.len], scratch, rays, &mut colours);
+        for (&colour, &pixel) in colours[..self.len].iter().zip(&self.pixels) {
             if let Some(sum) = sums.get_mut(pixel) {
                 *sum = (Vec3::from_array(*sum) + colour).to_array();
             }

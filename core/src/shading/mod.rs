@@ -16,6 +16,7 @@ pub mod counts;
 pub mod directions;
 pub mod fresnel;
 pub mod normal;
+mod packet;
 pub mod whitted;
 
 pub use counts::RayCounts;

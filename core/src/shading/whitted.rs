@@ -36,7 +36,8 @@ use super::normal::SurfaceNormals;
 use crate::caustics::CausticMap;
 use crate::geometry::{Hit, Ray, SurfacePoint};
 use crate::octree::{Octree, RayScratch};
-use crate::scene::{CausticsMode, Falloff, Material, RenderSettings, Scene};
+use crate::scene::light::PointLight;
+use crate::scene::{CausticsMode, Falloff, Material, RenderSettings, Scene, Triangle};
 
 /// The shader: a scene, its octree and the settings that shading depends on, borrowed for a tile.
 #[derive(Debug, Clone, Copy)]
@@ -66,7 +67,7 @@ pub enum FirstHit {
 }
 
 /// Where a ray hit, as the lighting and the secondary rays need it.
-struct Surface {
+pub(super) struct Surface {
     /// The hit point and its error bound, where the rays that leave it start from.
     at: SurfacePoint,
     /// The normals there, turned to the viewer.
@@ -114,9 +115,24 @@ impl<'a> Whitted<'a> {
         self.radiance_at(ray, hit, depth, scratch, rays)
     }
 
+    /// The scene being shaded.
+    pub(super) fn scene(&self) -> &Scene {
+        self.scene
+    }
+
+    /// The octree its rays are traced through.
+    pub(super) fn octree(&self) -> &Octree {
+        self.octree
+    }
+
+    /// The colour of a ray that hits nothing.
+    pub(super) fn background(&self) -> Vec3 {
+        self.settings.background
+    }
+
     /// [`Whitted::radiance_and_first_hit`] for a ray whose nearest hit is already known (`hit`, as
-    /// [`Octree::nearest_robust`] gives it), as when primary rays are traced in packets.
-    pub fn radiance_at(
+    /// [`Octree::nearest_robust`] gives it).
+    fn radiance_at(
         &self,
         ray: &Ray,
         hit: Option<Hit>,
@@ -124,27 +140,46 @@ impl<'a> Whitted<'a> {
         scratch: &mut RayScratch,
         rays: &mut RayCounts,
     ) -> (Vec3, FirstHit) {
-        let background = (self.settings.background, FirstHit::Background);
-        let Some(hit) = hit else {
-            return background;
+        let Some(shaded) = self.shaded(ray, hit) else {
+            return (self.settings.background, FirstHit::Background);
         };
+        let direct = self.direct(&shaded.surface, -ray.direction, shaded.material, scratch, rays);
+        (self.finish(ray, &shaded, direct, depth, scratch, rays), shaded.first_hit)
+    }
+
+    /// What the shader needs of a ray's hit; `None` for a miss.
+    pub(super) fn shaded(&self, ray: &Ray, hit: Option<Hit>) -> Option<Shaded<'a>> {
+        let hit = hit?;
         // A prepared scene arrives over the network; indices that do not fit it are shown as a miss rather
         // than trusted.
-        let Some(triangle) = self.scene.triangles.get(hit.triangle as usize) else {
-            return background;
-        };
-        let Some(material) = self.scene.materials.get(triangle.material as usize) else {
-            return background;
-        };
-        let first_hit = FirstHit::Surface { object: triangle.object, material: triangle.material };
-        let surface = Surface {
-            at: SurfacePoint::at_hit(ray.origin, ray.direction, &triangle.positions, hit.u, hit.v),
-            normals: SurfaceNormals::at(triangle, hit.u, hit.v, ray.direction),
-        };
-        let view = -ray.direction;
+        let triangle = self.scene.triangles.get(hit.triangle as usize)?;
+        let material = self.scene.materials.get(triangle.material as usize)?;
+        Some(Shaded {
+            hit,
+            triangle,
+            material,
+            first_hit: FirstHit::Surface { object: triangle.object, material: triangle.material },
+            surface: Surface {
+                at: SurfacePoint::at_hit(ray.origin, ray.direction, &triangle.positions, hit.u, hit.v),
+                normals: SurfaceNormals::at(triangle, hit.u, hit.v, ray.direction),
+            },
+        })
+    }
 
+    /// The colour of a hit given its lights' sum `direct` ([`Self::direct`]): ambient, direct, caustics, then the
+    /// reflected and refracted rays, added in that order.
+    pub(super) fn finish(
+        &self,
+        ray: &Ray,
+        shaded: &Shaded,
+        direct: Vec3,
+        depth: u32,
+        scratch: &mut RayScratch,
+        rays: &mut RayCounts,
+    ) -> Vec3 {
+        let Shaded { hit, triangle, material, ref surface, .. } = *shaded;
         let mut colour = material.ka * self.settings.ambient;
-        colour += self.direct(&surface, view, material, scratch, rays);
+        colour += direct;
         if let Some(caustics) = self.caustics {
             if material.kd != Vec3::ZERO {
                 let (u, v) = surface.at.barycentrics(&triangle.positions);
@@ -152,18 +187,18 @@ impl<'a> Whitted<'a> {
             }
         }
         if depth >= self.settings.max_depth {
-            return (colour, first_hit);
+            return colour;
         }
         let (reflected, refracted) = branches(ray.direction, &surface.normals, material);
         if let Some(branch) = reflected {
             rays.reflected += 1;
-            colour += self.follow(&surface, &branch, depth, scratch, rays);
+            colour += self.follow(surface, &branch, depth, scratch, rays);
         }
         if let Some(branch) = refracted {
             rays.refracted += 1;
-            colour += self.follow(&surface, &branch, depth, scratch, rays);
+            colour += self.follow(surface, &branch, depth, scratch, rays);
         }
-        (colour, first_hit)
+        colour
     }
 
     /// The weighted colour of a secondary ray, started just off the surface on the side it goes to.
@@ -180,7 +215,8 @@ impl<'a> Whitted<'a> {
         branch.weight * self.radiance(&ray, depth + 1, scratch, rays)
     }
 
-    /// The lights' diffuse and specular terms at the surface point, each only if its shadow ray reaches the light.
+    /// The lights' diffuse and specular terms at the surface point, each only if its shadow ray reaches the light,
+    /// summed in the lights' order.
     fn direct(
         &self,
         surface: &Surface,
@@ -190,50 +226,92 @@ impl<'a> Whitted<'a> {
         rays: &mut RayCounts,
     ) -> Vec3 {
         let mut colour = Vec3::ZERO;
-        let (point, normals) = (surface.at.point, &surface.normals);
-        let n = normals.shading;
         for light in &self.scene.lights {
-            let to_light = light.position - point;
-            let distance = to_light.length();
-            // A light exactly on the surface has no direction.
-            if !(distance > 0.0 && distance.is_finite()) {
-                continue;
-            }
-            let l = to_light / distance;
-            // Behind the surface as the viewer sees it: no light can arrive, whatever the shading normal says.
-            if normals.geometric.dot(l) <= 0.0 {
-                continue;
-            }
-            let n_dot_l = n.dot(l);
-            let specular = if material.ks == Vec3::ZERO {
-                0.0
-            } else {
-                let r = n * (2.0 * n_dot_l) - l;
-                // Clamped above too: rounding can put R.V a hair over 1, which a huge ns would blow up.
-                libm::powf(r.dot(view).clamp(0.0, 1.0), material.ns)
-            };
-            let unshadowed = material.kd * n_dot_l.max(0.0) + material.ks * specular;
-            let mut arriving = light.color * light.intensity;
-            if self.settings.falloff == Falloff::InverseSquare {
-                arriving /= distance * distance;
-            }
-            let contribution = unshadowed * arriving;
-            // Nothing to add, or an overflow (only a light within about 1e-19 of the surface under
-            // inverse-square falloff), which is dropped rather than made an infinite or NaN pixel.
-            if contribution == Vec3::ZERO || !contribution.is_finite() {
-                continue;
-            }
-            let origin = surface.at.spawn_origin(normals.geometric, l);
-            let towards = light.position - origin;
-            let shadow_distance = towards.length();
-            let shadow = Ray::new(origin, towards / shadow_distance);
-            rays.shadow += 1;
-            if !self.octree.occluded(&shadow, shadow_distance, scratch) {
-                colour += contribution;
+            if let Some(sample) = self.light_sample(surface, view, material, light) {
+                rays.shadow += 1;
+                if !self.octree.occluded(&sample.shadow, sample.distance, scratch) {
+                    colour += sample.contribution;
+                }
             }
         }
         colour
     }
+
+    /// What `light` adds at the surface point if nothing blocks it, and the shadow ray that decides whether
+    /// something does; `None` when it could add nothing (behind the surface, on it, or a zero or overflowing
+    /// term).
+    pub(super) fn light_sample(
+        &self,
+        surface: &Surface,
+        view: Vec3,
+        material: &Material,
+        light: &PointLight,
+    ) -> Option<LightSample> {
+        let (point, normals) = (surface.at.point, &surface.normals);
+        let n = normals.shading;
+        let to_light = light.position - point;
+        let distance = to_light.length();
+        // A light exactly on the surface has no direction.
+        if !(distance > 0.0 && distance.is_finite()) {
+            return None;
+        }
+        let l = to_light / distance;
+        // Behind the surface as the viewer sees it: no light can arrive, whatever the shading normal says.
+        if normals.geometric.dot(l) <= 0.0 {
+            return None;
+        }
+        let n_dot_l = n.dot(l);
+        let specular = if material.ks == Vec3::ZERO {
+            0.0
+        } else {
+            let r = n * (2.0 * n_dot_l) - l;
+            // Clamped above too: rounding can put R.V a hair over 1, which a huge ns would blow up.
+            libm::powf(r.dot(view).clamp(0.0, 1.0), material.ns)
+        };
+        let unshadowed = material.kd * n_dot_l.max(0.0) + material.ks * specular;
+        let mut arriving = light.color * light.intensity;
+        if self.settings.falloff == Falloff::InverseSquare {
+            arriving /= distance * distance;
+        }
+        let contribution = unshadowed * arriving;
+        // Nothing to add, or an overflow (only a light within about 1e-19 of the surface under inverse-square
+        // falloff), which is dropped rather than made an infinite or NaN pixel.
+        if contribution == Vec3::ZERO || !contribution.is_finite() {
+            return None;
+        }
+        let origin = surface.at.spawn_origin(normals.geometric, l);
+        let towards = light.position - origin;
+        let shadow_distance = towards.length();
+        Some(LightSample {
+            contribution,
+            shadow: Ray::new(origin, towards / shadow_distance),
+            distance: shadow_distance,
+        })
+    }
+}
+
+/// A ray's hit as the shader reads it.
+pub(super) struct Shaded<'a> {
+    /// The hit.
+    pub(super) hit: Hit,
+    /// The triangle hit.
+    pub(super) triangle: &'a Triangle,
+    /// Its material.
+    pub(super) material: &'a Material,
+    /// Which object and material, for adaptive sampling.
+    pub(super) first_hit: FirstHit,
+    /// The hit point and its normals.
+    pub(super) surface: Surface,
+}
+
+/// One light's term at a surface point before its shadow ray is traced.
+pub(super) struct LightSample {
+    /// What the light adds if the shadow ray reaches it.
+    pub(super) contribution: Vec3,
+    /// The shadow ray, from just off the surface towards the light.
+    pub(super) shadow: Ray,
+    /// How far along it the light is.
+    pub(super) distance: f32,
 }
 
 /// The reflected and refracted rays a hit spawns, with their weights; `None` for one that is not traced. The

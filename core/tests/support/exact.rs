@@ -1,10 +1,10 @@
 //! The octree's exactness check, which every octree test makes: each ray traced by the robust traversal returns
 //! what testing every triangle returns, the same triangle at the same `t` bits, on every SIMD path this machine
 //! has, its shadow query agrees, and the same rays traced as packets of 8 consecutive rays get the single
-//! rays' hits to the bit (`t`, `u` and `v`).
+//! rays' hits to the bit (`t`, `u` and `v`) and the same answers as shadow rays.
 
 use farm_core::geometry::{Hit, Ray, TriangleTest};
-use farm_core::octree::{BruteForce, Octree, OctreeParams, RayScratch, SimdPath, Traversal};
+use farm_core::octree::{BruteForce, Octree, OctreeParams, RayScratch, SimdPath, Traversal, PACKET_RAYS};
 use glam::Vec3;
 
 /// The default octree with triangle test `test`.
@@ -45,6 +45,14 @@ pub fn assert_exact(what: &str, triangles: &[[Vec3; 3]], rays: &[Ray], params: O
         );
         tests_per_ray = scratch.stats.triangle_tests as f64 / rays.len().max(1) as f64;
         let mut packet_scratch = RayScratch::with_simd(path).unwrap_or_else(|error| panic!("{error}"));
+        // Shadow rays in packets: each stops at any hit, and must say what the single ray says.
+        for (chunk, expected) in rays.chunks(PACKET_RAYS).zip(expected.chunks(PACKET_RAYS)) {
+            let mut occluded = [false; PACKET_RAYS];
+            octree.occluded_packet(chunk, &[f32::INFINITY; PACKET_RAYS], &mut packet_scratch, &mut occluded);
+            for (k, (ray, expected)) in chunk.iter().zip(expected).enumerate() {
+                assert_eq!(occluded[k], expected.is_some(), "{what} on {}: packet shadow ray {ray:?}", path.name());
+            }
+        }
         let mut packet_hits = vec![None; rays.len()];
         octree.nearest_packet(rays, f32::INFINITY, &mut packet_scratch, &mut packet_hits);
         let bits = |hit: Option<Hit>| hit.map(|h| (h.triangle, h.t.to_bits(), h.u.to_bits(), h.v.to_bits()));
