@@ -206,6 +206,17 @@ mod tests {
         }
     }
 
+    /// The packet's edge tests on the plain path and, where the CPU has AVX, on the AVX path.
+    fn edges_on_every_path(test: &WatertightRay, packet: &TrianglePacket) -> Vec<PacketEdges> {
+        let mut paths = vec![test.packet_edges(packet)];
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx") {
+            // Safety: AVX was just detected.
+            paths.push(unsafe { test.packet_edges_avx(packet) });
+        }
+        paths
+    }
+
     /// Every lane's edge tests and hit, on every path this CPU has, against the scalar test: random triangles,
     /// rays through their corners and edges (where the f64 fallback runs), near and far from the origin.
     #[test]
@@ -229,13 +240,7 @@ mod tests {
             };
             let ray = Ray::new(origin, target - origin);
             let test = WatertightRay::new(&ray);
-            let mut paths = vec![test.packet_edges(&packet)];
-            #[cfg(target_arch = "x86_64")]
-            if std::arch::is_x86_feature_detected!("avx") {
-                // Safety: AVX was just detected.
-                paths.push(unsafe { test.packet_edges_avx(&packet) });
-            }
-            for edges in paths {
+            for edges in edges_on_every_path(&test, &packet) {
                 for lane in 0..LANES {
                     let Some(&(corners, reference)) = triangles.get(lane) else {
                         assert_eq!(edges.passed & (1 << lane), 0, "a padding lane passed");
@@ -275,13 +280,7 @@ mod tests {
             for target in [Vec3::new(i as f32 / 8.0, 0.5, 0.0), Vec3::new(1.0, i as f32 / 16.0, 0.0)] {
                 let ray = Ray::new(target + Vec3::Z, -Vec3::Z);
                 let test = WatertightRay::new(&ray);
-                let mut paths = vec![test.packet_edges(&packet)];
-                #[cfg(target_arch = "x86_64")]
-                if std::arch::is_x86_feature_detected!("avx") {
-                    // Safety: AVX was just detected.
-                    paths.push(unsafe { test.packet_edges_avx(&packet) });
-                }
-                for edges in paths {
+                for edges in edges_on_every_path(&test, &packet) {
                     let mut hit = false;
                     for (lane, (corners, _)) in triangles.iter().enumerate() {
                         let scalar = test.intersect(corners, f32::INFINITY);
