@@ -29,9 +29,7 @@
 //! beyond that hit by more than the hit's own rounding. A triangle stored in several leaves may be tested once
 //! in each: the test gives the same `t` for the same triangle each time, so the nearest hit does not change,
 //! and testing a leaf's triangles four at a time ([`crate::geometry::triangle_packet`]) costs less than a
-//! per-ray mailbox's look-up for each. A triangle stored in several leaves may be tested once in each: the test gives the same `t` and
-//! triangle each time, so the nearest hit does not change, and testing a leaf's triangles four at a time
-//! ([`crate::geometry::triangle_packet`]) costs less than looking each one up in a per-ray mailbox.
+//! per-ray mailbox's look-up for each.
 
 pub mod brute;
 pub mod build;
