@@ -125,12 +125,19 @@ impl ChildBoxes {
         hits & u32::from(occupied)
     }
 
-    /// [`Self::entered`] for rays without an infinite `1 / d`, in AVX2 instructions. Only called where AVX2 is
-    /// enabled; off x86-64 it is the portable code.
+    /// [`Self::entered`] in AVX2 instructions, lane for lane the same operations (a NaN crossing of a `PARALLEL`
+    /// ray widened to the whole line by a blend). Only called where AVX2 is enabled; off x86-64 it is the portable
+    /// code.
     #[inline(always)]
-    pub(super) fn entered_avx2(&self, ray: &SlabRay, beyond: f32, occupied: u8, t_enter: &mut [f32; 8]) -> u32 {
+    pub(super) fn entered_avx2<const PARALLEL: bool>(
+        &self,
+        ray: &SlabRay,
+        beyond: f32,
+        occupied: u8,
+        t_enter: &mut [f32; 8],
+    ) -> u32 {
         #[cfg(not(target_arch = "x86_64"))]
-        return self.entered::<false>(ray, beyond, occupied, t_enter);
+        return self.entered::<PARALLEL>(ray, beyond, occupied, t_enter);
         #[cfg(target_arch = "x86_64")]
         // Safety: only reached from the traversals' AVX2 paths, which run where the CPU has AVX2; every load and
         // store is of an array of 8 floats.
@@ -145,7 +152,19 @@ impl ChildBoxes {
                 let high = _mm256_loadu_ps(self.hi[axis].as_ptr());
                 let t0 = _mm256_mul_ps(_mm256_sub_ps(low, origin), inv);
                 let t1 = _mm256_mul_ps(_mm256_sub_ps(high, origin), inv);
-                let (near, far) = if ray.negative[axis] { (t1, t0) } else { (t0, t1) };
+                let (near, far) = if PARALLEL {
+                    // `min_ps(a, b)` is `if a < b { a } else { b }` and `max_ps` likewise, as in the portable code.
+                    let (nan0, nan1) = (_mm256_cmp_ps::<_CMP_UNORD_Q>(t0, t0), _mm256_cmp_ps::<_CMP_UNORD_Q>(t1, t1));
+                    let (whole_lo, whole_hi) = (_mm256_set1_ps(f32::NEG_INFINITY), _mm256_set1_ps(f32::INFINITY));
+                    let near =
+                        _mm256_min_ps(_mm256_blendv_ps(t0, whole_lo, nan0), _mm256_blendv_ps(t1, whole_lo, nan1));
+                    let far = _mm256_max_ps(_mm256_blendv_ps(t0, whole_hi, nan0), _mm256_blendv_ps(t1, whole_hi, nan1));
+                    (near, far)
+                } else if ray.negative[axis] {
+                    (t1, t0)
+                } else {
+                    (t0, t1)
+                };
                 enter = _mm256_max_ps(near, enter);
                 exit = _mm256_min_ps(far, exit);
             }
@@ -184,4 +203,84 @@ pub(super) fn permute_by_octant(mut mask: u32, octant: u32) -> u32 {
         mask = ((mask & 0x0f) << 4) | (mask >> 4);
     }
     mask
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{ChildBoxes, SlabRay};
+
+    /// A small xorshift generator: the test's boxes and rays, the same on every run.
+    struct Numbers(u64);
+
+    impl Numbers {
+        fn next(&mut self) -> f32 {
+            self.0 ^= self.0 << 13;
+            self.0 ^= self.0 >> 7;
+            self.0 ^= self.0 << 17;
+            (self.0 >> 40) as f32 / (1u64 << 24) as f32 * 4.0 - 2.0
+        }
+    }
+
+    /// Boxes of which some planes pass exactly through the ray's origin, and rays with zero, subnormal and
+    /// ordinary direction components: where `PARALLEL` meets `0 * inf`.
+    fn case(numbers: &mut Numbers) -> (ChildBoxes, SlabRay) {
+        let origin = [0; 3].map(|_| (numbers.next() * 4.0).round() / 4.0);
+        let mut boxes = ChildBoxes::default();
+        for axis in 0..3 {
+            for c in 0..8 {
+                let (a, b) = ((numbers.next() * 4.0).round() / 4.0, (numbers.next() * 4.0).round() / 4.0);
+                boxes.lo[axis][c] = a.min(b);
+                boxes.hi[axis][c] = a.max(b);
+            }
+        }
+        let direction = [0; 3].map(|_| match (numbers.next() * 2.0) as i32 {
+            -4..=-2 => 0.0,
+            -1 => -1e-40,
+            0 => numbers.next(),
+            _ => -0.0,
+        });
+        let inv_dir = direction.map(|d: f32| d.recip());
+        let ray = SlabRay { origin, inv_dir, negative: direction.map(|d| d < 0.0), t_max: 3.0 };
+        (boxes, ray)
+    }
+
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn the_avx2_entry_test_gives_the_portable_bits_on_parallel_and_ordinary_rays() {
+        if !std::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let mut numbers = Numbers(0x2545_f491_4f6c_dd1d);
+        let mut parallel = 0;
+        for _ in 0..20_000 {
+            let (boxes, ray) = case(&mut numbers);
+            let beyond = numbers.next().abs() * 2.0;
+            let (mut portable, mut avx2) = ([0.0f32; 8], [0.0f32; 8]);
+            let (expected, got) = if ray.inv_dir.iter().all(|x| x.is_finite()) {
+                (
+                    boxes.entered::<false>(&ray, beyond, 0xff, &mut portable),
+                    boxes.entered_avx2::<false>(&ray, beyond, 0xff, &mut avx2),
+                )
+            } else {
+                parallel += 1;
+                (
+                    boxes.entered::<true>(&ray, beyond, 0xff, &mut portable),
+                    boxes.entered_avx2::<true>(&ray, beyond, 0xff, &mut avx2),
+                )
+            };
+            assert_eq!(expected, got, "children met: {:?} {:?}", ray.origin, ray.inv_dir);
+            for c in 0..8 {
+                if expected & (1 << c) != 0 {
+                    assert_eq!(
+                        portable[c].to_bits(),
+                        avx2[c].to_bits(),
+                        "child {c}: {:?} {:?}",
+                        ray.origin,
+                        ray.inv_dir
+                    );
+                }
+            }
+        }
+        assert!(parallel > 5_000, "only {parallel} parallel rays");
+    }
 }

@@ -217,7 +217,7 @@ impl Octree {
                 let lane = active.trailing_zeros() as usize;
                 active &= active - 1;
                 let hit = if AVX2 {
-                    boxes.entered_avx2(&slabs[lane], beyond[lane], node.occupied(), &mut entries[lane])
+                    boxes.entered_avx2::<false>(&slabs[lane], beyond[lane], node.occupied(), &mut entries[lane])
                 } else {
                     boxes.entered::<false>(&slabs[lane], beyond[lane], node.occupied(), &mut entries[lane])
                 };
