@@ -161,10 +161,27 @@ impl WatertightRay {
         }
         let [ax, bx, cx] = xs;
         let [ay, by, cy] = ys;
-        let u = _mm_sub_ps(_mm_mul_ps(cx, by), _mm_mul_ps(cy, bx));
-        let v = _mm_sub_ps(_mm_mul_ps(ax, cy), _mm_mul_ps(ay, cx));
-        let w = _mm_sub_ps(_mm_mul_ps(bx, ay), _mm_mul_ps(by, ax));
+        let mut u = _mm_sub_ps(_mm_mul_ps(cx, by), _mm_mul_ps(cy, bx));
+        let mut v = _mm_sub_ps(_mm_mul_ps(ax, cy), _mm_mul_ps(ay, cx));
+        let mut w = _mm_sub_ps(_mm_mul_ps(bx, ay), _mm_mul_ps(by, ax));
         let zero = _mm_setzero_ps();
+        let zeros = _mm_or_ps(_mm_or_ps(_mm_cmpeq_ps(u, zero), _mm_cmpeq_ps(v, zero)), _mm_cmpeq_ps(w, zero));
+        if _mm_movemask_ps(zeros) != 0 {
+            // A ray exactly through an edge or a corner in f32, or in a triangle's plane (where every lane is
+            // zero): those lanes take `exact_edge_functions`, the products in f64, in one 256-bit register each.
+            // `p q - r s` with f64 products (a macro, so it is compiled with this function's AVX).
+            macro_rules! exact {
+                ($p:expr, $q:expr, $r:expr, $s:expr) => {
+                    _mm256_cvtpd_ps(_mm256_sub_pd(
+                        _mm256_mul_pd(_mm256_cvtps_pd($p), _mm256_cvtps_pd($q)),
+                        _mm256_mul_pd(_mm256_cvtps_pd($r), _mm256_cvtps_pd($s)),
+                    ))
+                };
+            }
+            u = _mm_blendv_ps(u, exact!(cx, by, cy, bx), zeros);
+            v = _mm_blendv_ps(v, exact!(ax, cy, ay, cx), zeros);
+            w = _mm_blendv_ps(w, exact!(bx, ay, by, ax), zeros);
+        }
         // Safety: the references are an array of 4 u32; their top bits are the padding flags.
         let padding = unsafe { _mm_movemask_ps(_mm_loadu_ps(packet.references.as_ptr().cast())) } as u32;
         let mut edges = PacketEdges { u: [0.0; LANES], v: [0.0; LANES], w: [0.0; LANES], passed: 0 };
@@ -173,12 +190,6 @@ impl WatertightRay {
             _mm_storeu_ps(edges.u.as_mut_ptr(), u);
             _mm_storeu_ps(edges.v.as_mut_ptr(), v);
             _mm_storeu_ps(edges.w.as_mut_ptr(), w);
-        }
-        let zeros =
-            _mm_movemask_ps(_mm_or_ps(_mm_or_ps(_mm_cmpeq_ps(u, zero), _mm_cmpeq_ps(v, zero)), _mm_cmpeq_ps(w, zero)));
-        if zeros != 0 {
-            // Rare: a ray exactly through an edge or a corner in f32. Those lanes go the scalar code's way.
-            return self.packet_edges(packet);
         }
         let negative = _mm_or_ps(_mm_or_ps(_mm_cmplt_ps(u, zero), _mm_cmplt_ps(v, zero)), _mm_cmplt_ps(w, zero));
         let positive = _mm_or_ps(_mm_or_ps(_mm_cmpgt_ps(u, zero), _mm_cmpgt_ps(v, zero)), _mm_cmpgt_ps(w, zero));
