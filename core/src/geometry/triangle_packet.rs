@@ -5,7 +5,8 @@
 //! Each lane runs exactly the operations of [`WatertightRay::intersect`] on its triangle, in the same order and
 //! precision: the corner's permutation and translation and the shear in f64 ([`WatertightRay::sheared`]), rounded
 //! to f32 once, then the three edge functions in f32; a lane with an exactly zero edge function is recomputed
-//! by the scalar code's own f64 fallback. IEEE arithmetic gives the same result for the same operation whether
+//! as the scalar code's f64 fallback does it, its products in f64 (in AVX for the lanes that need it, so a ray
+//! in the plane of a whole leaf of triangles pays a few instructions, not a plain-code pass). IEEE arithmetic gives the same result for the same operation whether
 //! it runs in a vector lane or a scalar register (no fused multiply-add, no reciprocal approximation), so a
 //! lane passes the edge tests exactly when the scalar test would, with the same `u`, `v` and `w`. What follows
 //! (the plane crossing in f64, its range, the barycentric weights) runs for the few lanes that pass, through
