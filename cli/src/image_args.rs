@@ -69,6 +69,8 @@ impl ImageArgs {
                 max_level: self.max_level,
                 object_edges: None,
             },
+            // `farm render --caustic-quality` sets it; a farm job keeps its scene file's.
+            caustic_quality: None,
         }
     }
 

@@ -467,6 +467,7 @@ mod tests {
             background: Vec3::ZERO,
             falloff: Falloff::None,
             caustics: CausticsMode::Off,
+            caustic_quality: Default::default(),
             exposure: 0.0,
             tone_map: ToneMap::None,
         }

@@ -228,7 +228,11 @@ fn prepare(bundle: &SceneBundle, limits: &Limits) -> Result<PreparedEntry, FarmE
     let base_settings = scene.render;
     let warnings = scene.warnings.clone();
     let triangles = scene.triangles.len();
-    let params = CausticParams { budget: limits.caustic_budget(deadline), ..CausticParams::default() };
+    let params = CausticParams {
+        quality: scene.render.caustic_quality,
+        budget: limits.caustic_budget(deadline),
+        ..CausticParams::default()
+    };
     let prepared = PreparedScene::prepare_with(scene, &params);
     if let PassOutcome::OverBudget(limit) = prepared.caustics().stats().outcome {
         return Err(limits.caustics_error(file, limit));

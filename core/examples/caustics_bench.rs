@@ -21,7 +21,7 @@
 use std::path::Path;
 use std::time::Instant;
 
-use farm_core::caustics::{CausticParams, CausticStats, IrradianceMode};
+use farm_core::caustics::{CausticParams, CausticQuality, CausticStats, IrradianceMode};
 use farm_core::geometry::Ray;
 use farm_core::octree::RayScratch;
 use farm_core::render::{default_scene, render_image, write_image, ImageFormat, LocalOptions, PreparedScene};
@@ -73,9 +73,9 @@ fn load(path: Option<&str>) -> Result<Scene, String> {
 fn row(name: &str, params: &CausticParams, stats: &CausticStats, render_s: f64) -> String {
     format!(
         "| {name} | {} | {:?} | {} | {:.3} | {:.3} | {:.2} | {} | {} | {} | {:.3}% |",
-        params.subdivision_limit,
-        params.irradiance,
-        params.min_weight,
+        params.quality.subdivision_limit,
+        params.quality.irradiance,
+        params.quality.min_weight,
         stats.pass_seconds,
         render_s,
         stats.pass_seconds / render_s.max(1e-9),
@@ -91,9 +91,9 @@ fn row_json(name: &str, params: &CausticParams, stats: &CausticStats, render_s: 
     format!(
         "{{\"scene\": {name:?}, \"limit\": {}, \"irradiance\": \"{:?}\", \"min_weight\": {}, \"pass_s\": {:.4}, \
          \"render_s\": {:.4}, \"beams\": {}, \"subdivisions\": {}, \"caustic_triangles\": {}, \"lost_fraction\": {:.6}}}",
-        params.subdivision_limit,
-        params.irradiance,
-        params.min_weight,
+        params.quality.subdivision_limit,
+        params.quality.irradiance,
+        params.quality.min_weight,
         stats.pass_seconds,
         render_s,
         stats.beams,
@@ -129,12 +129,13 @@ fn passes(args: &[String], json: bool) -> Result<(), String> {
     }
     for path in scenes {
         let name = path.unwrap_or("default scene");
+        let with = |quality| CausticParams { quality, ..CausticParams::default() };
         let variants = [
             CausticParams::default(),
-            CausticParams { subdivision_limit: 6, ..CausticParams::default() },
-            CausticParams { subdivision_limit: 2, ..CausticParams::default() },
-            CausticParams { irradiance: IrradianceMode::Constant, ..CausticParams::default() },
-            CausticParams { min_weight: 1.0 / 256.0, ..CausticParams::default() },
+            with(CausticQuality { subdivision_limit: 6, ..CausticQuality::default() }),
+            with(CausticQuality { subdivision_limit: 2, ..CausticQuality::default() }),
+            with(CausticQuality { irradiance: IrradianceMode::Constant, ..CausticQuality::default() }),
+            with(CausticQuality { min_weight: 1.0 / 256.0, ..CausticQuality::default() }),
         ];
         for params in variants {
             let params = CausticParams { threads, ..params };
@@ -169,14 +170,14 @@ fn render(args: &[String]) -> Result<(), String> {
     while let Some(option) = options.next() {
         let mut value = || options.next().ok_or_else(|| format!("{option} needs a value"));
         match option.as_str() {
-            "--limit" => params.subdivision_limit = value()?.parse().map_err(|_| "--limit: not a number")?,
+            "--limit" => params.quality.subdivision_limit = value()?.parse().map_err(|_| "--limit: not a number")?,
             "--solid-angle" => {
-                params.max_beam_solid_angle = value()?.parse().map_err(|_| "--solid-angle: not a number")?
+                params.quality.max_beam_solid_angle = value()?.parse().map_err(|_| "--solid-angle: not a number")?
             }
-            "--min-weight" => params.min_weight = value()?.parse().map_err(|_| "--min-weight: not a number")?,
+            "--min-weight" => params.quality.min_weight = value()?.parse().map_err(|_| "--min-weight: not a number")?,
             "--threads" => params.threads = value()?.parse().map_err(|_| "--threads: not a number")?,
             "--mode" => {
-                params.irradiance = match value()?.as_str() {
+                params.quality.irradiance = match value()?.as_str() {
                     "constant" => IrradianceMode::Constant,
                     "interpolated" => IrradianceMode::Interpolated,
                     other => return Err(format!("--mode: {other} is not constant or interpolated")),
@@ -245,6 +246,7 @@ fn check_scene(light: Vec3, materials: Vec<Material>, triangles: Vec<Triangle>) 
             background: Vec3::ZERO,
             falloff: Falloff::InverseSquare,
             caustics: CausticsMode::Auto,
+            caustic_quality: Default::default(),
             exposure: 0.0,
             tone_map: ToneMap::None,
         },
@@ -314,13 +316,13 @@ fn errors(json: bool) {
                 limit: u32,
                 mode: IrradianceMode,
                 check: &dyn Fn(&PreparedScene) -> Vec<f64>| {
-        let params = CausticParams {
+        let quality = CausticQuality {
             subdivision_limit: limit,
             irradiance: mode,
             max_beam_solid_angle: f64::INFINITY,
-            threads,
-            ..CausticParams::default()
+            ..CausticQuality::default()
         };
+        let params = CausticParams { quality, threads, ..CausticParams::default() };
         let prepared = PreparedScene::prepare_with(scene, &params);
         let stats = prepared.caustics().stats();
         let errors = check(&prepared);

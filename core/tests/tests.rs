@@ -10,6 +10,7 @@ mod caustics_determinism;
 mod caustics_flux;
 mod caustics_mirror;
 mod caustics_modes;
+mod caustics_quality;
 mod caustics_shadow;
 mod caustics_slab;
 mod octree_exact;

@@ -187,6 +187,8 @@ fn order(spec: &JobSpec) -> Result<JobOrder, FarmError> {
             // The knobs as the client gave them: the renderer checks them against the scene's sampling, so a
             // knob of the other sampling, a negative threshold or a depth past its own is its message.
             sampling: SamplingKnobs { kind, threshold: spec.threshold, max_level: spec.max_level, object_edges: None },
+            // A job has no caustic quality of its own (yet): the farm prepares with the scene file's keys.
+            caustic_quality: None,
         },
         tile_size: (spec.tile_size != 0).then_some(spec.tile_size),
         format,

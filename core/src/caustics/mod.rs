@@ -36,8 +36,8 @@
 //! plane, from one side; or all missing the scene. Otherwise (different surfaces, one corner shadowed from the
 //! light, one under total internal reflection, one missing) the beam is split 1 into 4 at its edge midpoints
 //! ([`subdivision`]), the four solid angles summing to the parent's, and the children are traced again from the
-//! light along the same path. Past [`CausticParams::subdivision_limit`] levels, or below
-//! [`CausticParams::min_beam_solid_angle`], a beam is not split: across facets that are nearly one smooth
+//! light along the same path. Past [`CausticQuality::subdivision_limit`] levels, or below
+//! [`CausticQuality::min_beam_solid_angle`], a beam is not split: across facets that are nearly one smooth
 //! surface it goes on (each corner by its own facet), otherwise it is dropped and its flux counted as lost; a
 //! beam that narrow is also lit or shadowed as a whole, as its centre is. A beam landing across several
 //! triangles of one plane is not split for that: its caustic
@@ -69,7 +69,7 @@
 //! # What is traced
 //! Only what the scene needs ([`pass`]): nothing with `caustics = "off"`; with `"auto"`, only pairs of a light and
 //! a specular triangle the light can reach (a mirror from its front, glass from either side), and nothing at all
-//! when there is none. A beam weaker than [`CausticParams::min_weight`] of its light's flux, or past `max_depth`
+//! when there is none. A beam weaker than [`CausticQuality::min_weight`] of its light's flux, or past `max_depth`
 //! specular events (the scene file's, as for the shader), is not followed further. Every ray goes through the
 //! octree; no triangle is tested against all others.
 //!
@@ -78,7 +78,8 @@
 //! merged in source order, so the map is the same bytes for any thread count. Everything is IEEE arithmetic and
 //! `libm` (the solid angle's `atan2`).
 //!
-//! - [`params`]: [`CausticParams`], [`IrradianceMode`], [`CausticBudget`]; [`budget`]: keeping a pass to its budget.
+//! - [`params`]: [`CausticParams`] (a [`CausticQuality`], the scene's knobs, with threads and a
+//!   [`CausticBudget`]); [`budget`]: keeping a pass to its budget.
 //! - [`surfaces`]: which triangles are specular and which receive, and the receivers' planes.
 //! - [`flux`]: a beam's flux as it leaves the light.
 //! - [`beam`]: beams, their sub-triangles and corner rays.
@@ -107,7 +108,8 @@ pub mod stats;
 mod subdivision;
 mod surfaces;
 
-pub use params::{CausticBudget, CausticParams, IrradianceMode};
+pub use crate::scene::caustic_quality::{CausticQuality, IrradianceMode, QualityPreset};
+pub use params::{CausticBudget, CausticParams};
 pub use pass::trace_caustics;
 pub use receiver_index::{CausticMap, CausticTriangle};
 pub use stats::{BudgetLimit, CausticStats, PassOutcome};

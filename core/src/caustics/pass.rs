@@ -20,12 +20,13 @@ use super::clip::signed_area;
 use super::corner_irradiance::CornerSums;
 use super::flux::solid_angle;
 use super::landing::{Deposits, LandedBeam, Piece};
-use super::params::{CausticParams, IrradianceMode};
+use super::params::CausticParams;
 use super::receiver_index::{CausticMap, ReceivedCaustic};
 use super::stats::{CausticStats, PassOutcome};
 use super::subdivision::{Source, Tracer, Work};
 use super::surfaces::{Role, Surfaces};
 use crate::octree::{Octree, RayScratch};
+use crate::scene::caustic_quality::{CausticQuality, IrradianceMode};
 use crate::scene::{CausticsMode, Scene};
 
 /// The stack of a pass thread: a beam's steps recurse, once per specular event and split level.
@@ -54,9 +55,9 @@ pub fn trace_caustics(scene: &Scene, octree: &Octree, params: &CausticParams) ->
         scenery: Scenery { scene, octree, surfaces: &surfaces },
         falloff: scene.render.falloff,
         max_depth: scene.render.max_depth,
-        subdivision_limit: params.effective_subdivision_limit(),
-        min_weight: params.min_weight,
-        min_beam_solid_angle: params.min_beam_solid_angle,
+        subdivision_limit: params.quality.effective_subdivision_limit(),
+        min_weight: params.quality.min_weight,
+        min_beam_solid_angle: params.quality.min_beam_solid_angle,
     };
     let threads = match params.threads {
         0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
@@ -77,7 +78,7 @@ pub fn trace_caustics(scene: &Scene, octree: &Octree, params: &CausticParams) ->
         pieces.extend(deposits.pieces.into_iter().map(|piece| Piece { beam: piece.beam + offset, ..piece }));
         stats += source_stats;
     }
-    let corner_values = corner_values(&beams, params.irradiance);
+    let corner_values = corner_values(&beams, params.quality.irradiance);
     let triangles: Vec<(u32, ReceivedCaustic)> = pieces
         .iter()
         .filter_map(|piece| {
@@ -112,9 +113,9 @@ fn sources(scene: &Scene, surfaces: &Surfaces, params: &CausticParams) -> Vec<So
             }
             let omega = solid_angle(eye, corners);
             let mut start_level = 0;
-            if params.max_beam_solid_angle > 0.0 && params.max_beam_solid_angle.is_finite() {
-                while start_level < CausticParams::MAX_START_LEVEL
-                    && omega > params.max_beam_solid_angle * 4_f64.powi(start_level as i32)
+            if params.quality.max_beam_solid_angle > 0.0 && params.quality.max_beam_solid_angle.is_finite() {
+                while start_level < CausticQuality::MAX_START_LEVEL
+                    && omega > params.quality.max_beam_solid_angle * 4_f64.powi(start_level as i32)
                 {
                     start_level += 1;
                 }

@@ -3,8 +3,9 @@
 //! It is what a render farm ships to its workers (serialized, e.g. with bincode), so it holds only what
 //! depends on the scene itself: per-job settings (image size, samples, bounce limit) are passed to
 //! [`render_tile`](super::render_tile) instead, and one prepared scene serves every job over it. The caustic
-//! pass is part of preparing, with the scene file's `caustics`, `falloff` and `max_depth`: a job that asks for
-//! another bounce limit still gets the scene's caustics, and one with `caustics = "off"` does not show them.
+//! pass is part of preparing, with the scene file's `caustics`, `falloff`, `max_depth` and caustic quality: a job
+//! that asks for another bounce limit still gets the scene's caustics, and one with `caustics = "off"` does not
+//! show them; one that asks for another caustic quality needs the scene prepared again.
 //!
 //! Every coordinate in it is relative to the scene's anchor ([`PreparedScene::anchor`], f64 world coordinates,
 //! by default the scene file's eye), and so is the camera a job renders with
@@ -31,14 +32,17 @@ pub struct PreparedScene {
 
 impl PreparedScene {
     /// Builds the octree over the scene's triangles with the default parameters, then runs the caustic pass
-    /// with the default [`CausticParams`] on all cores.
+    /// to the scene's own caustic quality (its `caustic_*` keys) on all cores.
     pub fn prepare(scene: Scene) -> PreparedScene {
-        PreparedScene::prepare_with(scene, &CausticParams::default())
+        let params = CausticParams { quality: scene.render.caustic_quality, ..CausticParams::default() };
+        PreparedScene::prepare_with(scene, &params)
     }
 
     /// Like [`PreparedScene::prepare`], with the caustic pass's parameters given (its thread count among them,
-    /// which never changes the result).
-    pub fn prepare_with(scene: Scene, caustics: &CausticParams) -> PreparedScene {
+    /// which never changes the result). The scene's settings then name the quality its caustics were made with,
+    /// so a job's settings that start from them ask for these caustics.
+    pub fn prepare_with(mut scene: Scene, caustics: &CausticParams) -> PreparedScene {
+        scene.render.caustic_quality = caustics.quality;
         let octree = Octree::build(&scene.triangle_positions(), OctreeParams::default());
         let caustics = trace_caustics(&scene, &octree, caustics);
         PreparedScene { scene, octree, caustics }

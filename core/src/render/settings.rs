@@ -1,9 +1,9 @@
-//! The per-job render settings: the scene file's `[render]` table with the image size, samples and bounce limit
-//! optionally overridden (by `farm render --width ...`, or by a job), and checked again, since a job need not
-//! come from a validated scene file.
+//! The per-job render settings: the scene file's `[render]` table with the image size, samples, bounce limit and
+//! caustic quality optionally overridden (by `farm render --width ...`, or by a job), and checked again, since a
+//! job need not come from a validated scene file.
 
 use crate::scene::render::{exposure_problem, SPP_WITH_ADAPTIVE};
-use crate::scene::{RenderSettings, Sampling, SamplingKnobs};
+use crate::scene::{CausticQuality, RenderSettings, Sampling, SamplingKnobs};
 
 use super::error::RenderError;
 
@@ -21,6 +21,9 @@ pub struct RenderOverrides {
     /// Grid or adaptive sampling and adaptive sampling's knobs; switching to adaptive without knobs takes
     /// their defaults.
     pub sampling: SamplingKnobs,
+    /// The caustic pass's knobs, all of them (a preset, `--caustic-quality`), replacing the file's preset and
+    /// single `caustic_*` keys alike.
+    pub caustic_quality: Option<CausticQuality>,
 }
 
 impl RenderOverrides {
@@ -43,6 +46,7 @@ impl RenderOverrides {
             spp,
             sampling,
             max_depth: self.max_depth.unwrap_or(base.max_depth),
+            caustic_quality: self.caustic_quality.unwrap_or(base.caustic_quality),
             ..*base
         };
         check_settings(&settings)?;
@@ -84,6 +88,9 @@ pub fn check_settings(settings: &RenderSettings) -> Result<(), RenderError> {
     }
     if let Some(problem) = exposure_problem(settings.exposure) {
         return Err(RenderError::invalid("exposure", problem));
+    }
+    if let Some((setting, message)) = settings.caustic_quality.problem() {
+        return Err(RenderError::invalid(setting, message));
     }
     Ok(())
 }

@@ -50,6 +50,7 @@ use glam::{DVec3, Vec3};
 use serde::de::{self, Deserializer, IgnoredAny, SeqAccess, Visitor};
 use serde::Deserialize;
 
+use super::caustic_quality::{IrradianceMode, QualityPreset};
 use super::error::SceneError;
 use super::normals::VertexNormals;
 use super::render::{CausticsMode, Falloff, ToneMap};
@@ -126,6 +127,18 @@ pub struct RenderSection {
     pub falloff: Option<Falloff>,
     /// Whether caustics are traced; default `"auto"`.
     pub caustics: Option<CausticsMode>,
+    /// The caustic pass's preset: `"low"`, `"medium"` (default), `"high"` or a level 1 ..= 6.
+    pub caustic_quality: Option<QualityPreset>,
+    /// Replaces the preset's subdivision limit.
+    pub caustic_subdivision_limit: Option<u32>,
+    /// Replaces the preset's largest starting beam, in steradians (0: whole triangles).
+    pub caustic_max_beam_solid_angle: Option<f64>,
+    /// Replaces the preset's smallest beam, in steradians.
+    pub caustic_min_beam_solid_angle: Option<f64>,
+    /// Replaces the preset's weight below which a beam is dropped.
+    pub caustic_min_weight: Option<f32>,
+    /// Replaces the preset's irradiance over a caustic triangle: `"interpolated"` or `"constant"`.
+    pub caustic_irradiance: Option<IrradianceMode>,
     /// A PNG's brightness change in stops (each doubles the linear values); default 0.
     pub exposure: Option<f32>,
     /// The curve a PNG's values go through after the exposure; default `"none"`.

@@ -22,10 +22,10 @@
 //! see coordinates of the scene's own scale.
 //!
 //! # The scene file
-//! TOML with the tables `[camera]` ([`camera`]), `[render]` ([`render`]), `[[light]]` ([`light`]),
-//! `[[mesh]]` ([`transform`] for its placement, [`normals`] for its shading normals), `[[plane]]`, `[[box]]`,
-//! `[[sphere]]` ([`shapes`]) and `[material.NAME]` ([`material`]); [`file`](mod@file) has an
-//! example. Unknown keys are errors. Every error is one line naming the file, and the line or the key.
+//! TOML with the tables `[camera]` ([`camera`]), `[render]` ([`render`]; its `caustic_*` keys in
+//! [`caustic_quality`]), `[[light]]` ([`light`]), `[[mesh]]` ([`transform`] for its placement, [`normals`] for
+//! its shading normals), `[[plane]]`, `[[box]]`, `[[sphere]]` ([`shapes`]) and `[material.NAME]`
+//! ([`material`]); [`file`](mod@file) has an example. Unknown keys are errors. Every error is one line naming the file, and the line or the key.
 //!
 //! # Meshes and triangles
 //! Each `[[mesh]]` names an OBJ file ([`obj`] says exactly what is read and why it is not `tobj`; [`normals`]
@@ -41,6 +41,7 @@
 mod builder;
 pub mod bundle;
 pub mod camera;
+pub mod caustic_quality;
 pub mod error;
 pub mod file;
 pub mod light;
@@ -61,6 +62,7 @@ use serde::{Deserialize, Serialize};
 
 pub use bundle::SceneBundle;
 pub use camera::{Camera, WorldCamera};
+pub use caustic_quality::{CausticQuality, IrradianceMode, QualityPreset};
 pub use error::SceneError;
 pub use file::SceneFile;
 pub use light::PointLight;

@@ -1,5 +1,6 @@
 //! [`RenderSettings`]: the `[render]` table, i.e. how the image is made rather than what is in it, and the
-//! camera it is seen from: everything a job may change without preparing the scene again.
+//! camera it is seen from. A job may change any of them; the caustic quality is the one that makes the scene be
+//! prepared again (it decides what the caustic pass makes).
 //!
 //! | key | default | accepted |
 //! |---|---|---|
@@ -11,6 +12,11 @@
 //! | `background` | black | `[r, g, b]` or one number for gray, each >= 0 |
 //! | `falloff` | `"none"` | `"none"`, `"inverse_square"` |
 //! | `caustics` | `"auto"` | `"auto"`, `"off"` |
+//! | `caustic_quality` | `"medium"` | `"low"`, `"medium"`, `"high"`, or a level 1 ..= 6 ([`crate::scene::caustic_quality`]) |
+//! | `caustic_subdivision_limit` | the preset's (4) | 0 ..= 16 |
+//! | `caustic_max_beam_solid_angle`, `caustic_min_beam_solid_angle` | the preset's (2e-3, 1e-5) | steradians, 0 ..= 4 pi |
+//! | `caustic_min_weight` | the preset's (1/32) | 0 ..= 1 |
+//! | `caustic_irradiance` | the preset's (`"interpolated"`) | `"interpolated"`, `"constant"` |
 //! | `exposure` | 0 | stops, -64 ..= 64: a PNG's linear values are multiplied by 2^exposure |
 //! | `tone_map` | `"none"` | `"none"`, `"aces"` (a PNG's values go through the ACES curve after the exposure) |
 //!
@@ -21,6 +27,7 @@ use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 use super::camera::Camera;
+use super::caustic_quality::CausticQuality;
 use super::error::SceneError;
 use super::file::{colour, RenderSection};
 use super::sampling::{Adaptive, Sampling, SamplingKnobs};
@@ -50,6 +57,8 @@ pub struct RenderSettings {
     pub falloff: Falloff,
     /// Whether caustics are traced.
     pub caustics: CausticsMode,
+    /// How finely the caustic pass traces: what preparing the scene makes of its caustics.
+    pub caustic_quality: CausticQuality,
     /// A PNG's exposure in stops: its linear values are multiplied by 2^exposure before encoding, so a dim
     /// scene can be brightened without changing its lights.
     pub exposure: f32,
@@ -171,6 +180,7 @@ impl RenderSettings {
             background: colour(file, "[render] background", background)?,
             falloff: section.falloff.unwrap_or(Falloff::None),
             caustics: section.caustics.unwrap_or(CausticsMode::Auto),
+            caustic_quality: caustic_quality(file, section)?,
             exposure,
             tone_map: section.tone_map.unwrap_or(ToneMap::None),
         })
@@ -213,6 +223,28 @@ impl RenderSettings {
 pub(crate) fn exposure_problem(exposure: f32) -> Option<String> {
     let limit = RenderSettings::MAX_EXPOSURE;
     (!(-limit..=limit).contains(&exposure)).then(|| format!("{exposure} is not in -{limit}..={limit} stops"))
+}
+
+/// `caustic_quality`'s preset with the single `caustic_*` keys put in, checked.
+fn caustic_quality(file: &str, section: &RenderSection) -> Result<CausticQuality, SceneError> {
+    let level = match &section.caustic_quality {
+        Some(preset) => {
+            preset.level().map_err(|problem| SceneError::invalid(file, "[render] caustic_quality", problem))?
+        }
+        None => CausticQuality::DEFAULT_LEVEL,
+    };
+    let preset = CausticQuality::preset(level);
+    let quality = CausticQuality {
+        subdivision_limit: section.caustic_subdivision_limit.unwrap_or(preset.subdivision_limit),
+        max_beam_solid_angle: section.caustic_max_beam_solid_angle.unwrap_or(preset.max_beam_solid_angle),
+        min_beam_solid_angle: section.caustic_min_beam_solid_angle.unwrap_or(preset.min_beam_solid_angle),
+        irradiance: section.caustic_irradiance.unwrap_or(preset.irradiance),
+        min_weight: section.caustic_min_weight.unwrap_or(preset.min_weight),
+    };
+    match quality.problem() {
+        Some((key, problem)) => Err(SceneError::invalid(file, format!("[render] {key}"), problem)),
+        None => Ok(quality),
+    }
 }
 
 /// Whether `n` is `k * k` for some integer `k`.

@@ -1,7 +1,7 @@
 //! What the caustics tests share: the closed-form scenes of issue 4 built in code (I = 10, inverse-square
 //! falloff, a diffuse floor z = 0), and the caustic irradiance at a point, looked up as the shader does.
 
-use farm_core::caustics::{CausticParams, CausticTriangle, IrradianceMode};
+use farm_core::caustics::{CausticParams, CausticQuality, CausticTriangle, IrradianceMode};
 use farm_core::geometry::Ray;
 use farm_core::octree::RayScratch;
 use farm_core::render::PreparedScene;
@@ -34,6 +34,7 @@ pub fn settings() -> RenderSettings {
         background: Vec3::ZERO,
         falloff: Falloff::InverseSquare,
         caustics: CausticsMode::Auto,
+        caustic_quality: Default::default(),
         exposure: 0.0,
         tone_map: ToneMap::None,
     }
@@ -112,7 +113,13 @@ pub fn scene(light: Vec3, materials: Vec<Material>, triangles: Vec<Triangle>) ->
 
 /// Caustic parameters for a convergence study: no splitting of wide beams, so the mesh alone sets the size.
 pub fn params(irradiance: IrradianceMode, subdivision_limit: u32) -> CausticParams {
-    CausticParams { subdivision_limit, max_beam_solid_angle: f64::INFINITY, irradiance, ..CausticParams::default() }
+    let quality = CausticQuality {
+        subdivision_limit,
+        max_beam_solid_angle: f64::INFINITY,
+        irradiance,
+        ..CausticQuality::default()
+    };
+    CausticParams { quality, ..CausticParams::default() }
 }
 
 /// Where a ray from just above `point` straight down (along `-up`) hits, as the shader would see it: the

@@ -21,6 +21,7 @@ pub fn settings(width: u32, height: u32) -> RenderSettings {
         background: Vec3::ZERO,
         falloff: Falloff::None,
         caustics: CausticsMode::Off,
+        caustic_quality: Default::default(),
         exposure: 0.0,
         tone_map: ToneMap::None,
     }
