@@ -326,3 +326,68 @@ fn a_sampling_map_of_a_grid_and_a_stray_knob_are_one_clear_error_each() {
     let output = farm(&["render", "-o", &image, "--sampling", "random"]);
     assert!(!output.status.success() && text(&output.stderr).contains("use grid or adaptive"));
 }
+
+/// A glass ball over a floor, its caustic in the ball's shadow; `render` is put in its `[render]` table.
+fn glass_ball(dir: &Path, name: &str, render: &str) -> String {
+    let scene = dir.join(name);
+    let text = format!(
+        "[camera]\neye = [0, 2, 4]\nlook_at = [0, 0, 0]\nfov_y = 40\n\n[render]\nwidth = 48\nheight = 36\n{render}\n\n\
+         [[light]]\nposition = [0, 3, 0]\nintensity = 1\n\n[[sphere]]\nmaterial = \"glass\"\nscale = 0.5\n\
+         translate = [0, 0.8, 0]\nsubdivisions = 2\n\n[[plane]]\nscale = 4\n\n\
+         [material.glass]\nkd = 0\nkt = 0.9\nior = 1.5\n"
+    );
+    if let Err(error) = std::fs::write(&scene, text) {
+        panic!("writing the scene: {error}");
+    }
+    scene.display().to_string()
+}
+
+/// The image's bytes and the caustic triangles the pass made, rendering `scene` with `args`.
+fn render_with(dir: &Path, scene: &str, args: &[&str]) -> (Vec<u8>, u64) {
+    let (image, stats) = (dir.join("caustics.png"), dir.join("caustics.json"));
+    let (image_arg, stats_arg) = (image.display().to_string(), stats.display().to_string());
+    let mut all = vec!["render", scene, "-o", &image_arg, "--stats-json", &stats_arg];
+    all.extend_from_slice(args);
+    let output = farm(&all);
+    assert!(output.status.success(), "{all:?}: {}", text(&output.stderr));
+    let json: serde_json::Value = match std::fs::read_to_string(&stats).map(|json| serde_json::from_str(&json)) {
+        Ok(Ok(value)) => value,
+        other => panic!("the stats JSON: {other:?}"),
+    };
+    let triangles = json["caustic_triangles"].as_u64().unwrap_or_default();
+    (std::fs::read(&image).unwrap_or_default(), triangles)
+}
+
+#[test]
+fn caustic_quality_comes_from_the_scene_file_or_the_flag_alike() {
+    let dir = TempDir::new("caustic-quality");
+    let plain = glass_ball(&dir.0, "plain.toml", "");
+    let high = glass_ball(&dir.0, "high.toml", "caustic_quality = \"high\"");
+    let (medium_image, medium_triangles) = render_with(&dir.0, &plain, &[]);
+    let (high_image, high_triangles) = render_with(&dir.0, &high, &[]);
+    let (flag_image, flag_triangles) = render_with(&dir.0, &plain, &["--caustic-quality", "high"]);
+    assert!(medium_triangles > 0, "the ball makes a caustic");
+    assert!(high_triangles > medium_triangles, "{high_triangles} against {medium_triangles} caustic triangles");
+    assert!(high_image != medium_image, "a finer caustic changes the image");
+    assert_eq!(flag_triangles, high_triangles);
+    assert!(flag_image == high_image, "--caustic-quality high renders what caustic_quality = \"high\" does");
+    // The flag replaces the file's preset and keys; "3" is the same level as "high".
+    let (level_image, _) = render_with(&dir.0, &high, &["--caustic-quality", "3", "--threads", "1", "--tile", "5"]);
+    assert!(level_image == high_image, "the same quality gives the same bytes with other threads and tiles");
+    let (back_image, _) = render_with(&dir.0, &high, &["--caustic-quality", "medium"]);
+    assert!(back_image == medium_image, "--caustic-quality medium overrides the file's high");
+}
+
+#[test]
+fn a_wrong_caustic_quality_is_a_clear_error() {
+    let dir = TempDir::new("caustic-quality-wrong");
+    let scene = glass_ball(&dir.0, "wrong.toml", "caustic_quality = 9");
+    let out = dir.0.join("out.png").display().to_string();
+    assert_one_clear_error(&farm(&["render", &scene, "-o", &out]), "caustic_quality");
+    let plain = glass_ball(&dir.0, "plain.toml", "");
+    let output = farm(&["render", &plain, "-o", &out, "--caustic-quality", "ultra"]);
+    assert!(!output.status.success());
+    let stderr = text(&output.stderr);
+    assert!(stderr.contains("--caustic-quality") && stderr.contains("\"low\", \"medium\", \"high\""), "{stderr:?}");
+    assert!(!Path::new(&out).exists());
+}
