@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::bail;
 use farm_core::render::default_scene::DEFAULT_SCENE_NAME;
 use farm_core::render::{ImageFormat, RenderOverrides};
-use farm_core::scene::{SamplingKind, SamplingKnobs};
+use farm_core::scene::{CausticQuality, QualityPreset, SamplingKind, SamplingKnobs};
 
 /// The scene, the image file, and the settings replacing the scene file's.
 #[derive(Debug, Clone, clap::Args)]
@@ -40,6 +40,11 @@ pub struct ImageArgs {
     /// (default: the scene file's, else 4).
     #[arg(long)]
     pub max_level: Option<u32>,
+    /// The caustic pass's preset: low, medium, high or a level 1-6, replacing the scene file's caustic_quality
+    /// and caustic_* keys (higher: finer beams, a longer pass, a smaller caustic error; on the farm, a quality
+    /// its coordinator has not prepared the scene with prepares it again).
+    #[arg(long, value_parser = parse_caustic_quality)]
+    pub caustic_quality: Option<u32>,
     /// Write a 16-bit PNG instead of an 8-bit one.
     #[arg(long)]
     pub png16: bool,
@@ -69,8 +74,7 @@ impl ImageArgs {
                 max_level: self.max_level,
                 object_edges: None,
             },
-            // `farm render --caustic-quality` sets it; a farm job keeps its scene file's.
-            caustic_quality: None,
+            caustic_quality: self.caustic_quality.map(CausticQuality::preset),
         }
     }
 
@@ -90,4 +94,9 @@ fn parse_sampling(value: &str) -> Result<SamplingKind, String> {
         "adaptive" => Ok(SamplingKind::Adaptive),
         other => Err(format!("{other:?} is not a sampling: use grid or adaptive")),
     }
+}
+
+/// `--caustic-quality`: a preset's name or level, as the scene file's `caustic_quality` takes it; the level.
+fn parse_caustic_quality(value: &str) -> Result<u32, String> {
+    QualityPreset::Name(value.to_owned()).level()
 }

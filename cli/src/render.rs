@@ -8,10 +8,10 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{bail, Context};
-use farm_core::caustics::{CausticParams, CausticQuality, CausticStats, QualityPreset};
+use farm_core::caustics::{CausticParams, CausticStats};
 use farm_core::render::{
-    default_scene, render_image, write_image, LevelHistogram, LocalOptions, PreparedScene, RayCounts, RenderOverrides,
-    Tile, ViewTransform,
+    default_scene, render_image, write_image, LevelHistogram, LocalOptions, PreparedScene, RayCounts, Tile,
+    ViewTransform,
 };
 use farm_core::scene::{Sampling, Scene};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -32,10 +32,6 @@ pub struct RenderArgs {
     #[arg(long = "tile", default_value_t = LocalOptions::DEFAULT_TILE_SIZE)]
     #[arg(value_parser = clap::value_parser!(u32).range(1..))]
     pub tile_size: u32,
-    /// The caustic pass's preset: low, medium, high or a level 1-6, replacing the scene file's caustic_quality
-    /// and caustic_* keys (higher: finer beams, a longer pass, a smaller caustic error).
-    #[arg(long, value_parser = parse_caustic_quality)]
-    pub caustic_quality: Option<CausticQuality>,
     /// Also write the summary as JSON to this file.
     #[arg(long)]
     pub stats_json: Option<PathBuf>,
@@ -159,8 +155,7 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<RenderReport> {
     for warning in &scene.warnings {
         eprintln!("farm: warning: {warning}");
     }
-    let overrides = RenderOverrides { caustic_quality: args.caustic_quality, ..args.image.overrides() };
-    let settings = overrides.apply(&scene.render)?;
+    let settings = args.image.overrides().apply(&scene.render)?;
     if args.sampling_map.is_some() && settings.sampling == Sampling::Grid {
         bail!("--sampling-map draws the levels of adaptive sampling, and this render samples a grid (add --sampling adaptive)");
     }
@@ -221,9 +216,4 @@ pub fn run(args: &RenderArgs) -> anyhow::Result<RenderReport> {
         std::fs::write(path, json + "\n").with_context(|| format!("writing the statistics to {}", path.display()))?;
     }
     Ok(report)
-}
-
-/// `--caustic-quality`: a preset's name or level, as the scene file's `caustic_quality` takes it.
-fn parse_caustic_quality(value: &str) -> Result<CausticQuality, String> {
-    QualityPreset::Name(value.to_owned()).level().map(CausticQuality::preset)
 }

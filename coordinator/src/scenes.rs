@@ -1,8 +1,10 @@
-//! [`Scenes`]: every bundle prepared once. A submission (or a job resumed after a restart) asks
-//! [`Scenes::get_or_prepare`] for the scene of its bundle: a scene made from the same files before is taken from
-//! the cache, one being prepared for another submission is waited for, and a new one is loaded, validated,
-//! prepared ([`PreparedScene::prepare_with`]: the octree and the caustic pass) and serialized on a blocking
-//! thread. Workers cache by the blob's hash, so a second job on the same files also downloads nothing.
+//! [`Scenes`]: every bundle prepared once for each caustic quality asked of it. A submission (or a job resumed
+//! after a restart) asks [`Scenes::get_or_prepare`] for the scene of its bundle: a scene made from the same files
+//! (and the same caustic quality, when the job asks for one of its own) before is taken from the cache, one
+//! being prepared for another submission is waited for, and a new one is loaded, validated, prepared
+//! ([`PreparedScene::prepare_with`]: the octree and the caustic pass) and serialized on a blocking thread.
+//! Workers cache by the blob's hash, so a second job on the same files also downloads nothing; nor does a job
+//! that asks for its file's own caustic quality by name, which is prepared again into the same bytes.
 //!
 //! Preparing is the one step whose cost the scene file sets, so it is bounded on every side: the lights, the
 //! caustic pass's beams and caustic triangles, the time and the blob's size ([`Limits`], each refusal naming
@@ -19,7 +21,7 @@ use std::time::Instant;
 
 use farm_core::caustics::{CausticParams, PassOutcome};
 use farm_core::render::PreparedScene;
-use farm_core::scene::{RenderSettings, Scene, SceneBundle};
+use farm_core::scene::{CausticQuality, RenderSettings, Scene, SceneBundle};
 use farm_proto::blob::{short_hex, SceneBlob, SceneHash};
 use tokio::sync::{watch, OwnedSemaphorePermit, Semaphore};
 
@@ -56,13 +58,13 @@ pub enum Slot {
 #[derive(Debug)]
 pub struct Scenes {
     /// Recently prepared scenes, most recently used last.
-    cache: Mutex<VecDeque<(BundleHash, Arc<PreparedEntry>)>>,
+    cache: Mutex<VecDeque<(SceneKey, Arc<PreparedEntry>)>>,
     /// The most scenes kept.
     capacity: usize,
     /// The bundles being prepared, each with where its outcome will be published: a second submission of the
     /// same new bundle waits for the first's preparation instead of preparing it again (which would take the
     /// cores twice and give the workers a second blob to download).
-    preparing: Mutex<HashMap<BundleHash, watch::Receiver<Option<Outcome>>>>,
+    preparing: Mutex<HashMap<SceneKey, watch::Receiver<Option<Outcome>>>>,
     /// One permit per preparation that may run at once (`--max-preparations`).
     slots: Arc<Semaphore>,
     /// What a scene may cost.
@@ -81,14 +83,17 @@ impl Scenes {
         }
     }
 
-    /// The prepared scene of `bundle`, whose hash is `key`: the cached one made from the same files, the one
-    /// being prepared from them, or a new one; and whether this call prepared nothing.
+    /// The prepared scene of `bundle`, whose hash is `hash`, with its caustics made to `quality` (`None`:
+    /// the scene file's own): the cached one made from the same files and quality, the one being prepared from
+    /// them, or a new one; and whether this call prepared nothing.
     pub async fn get_or_prepare(
         self: &Arc<Self>,
-        key: BundleHash,
+        hash: BundleHash,
         bundle: Arc<SceneBundle>,
+        quality: Option<CausticQuality>,
         slot: Slot,
     ) -> Result<(Arc<PreparedEntry>, bool), FarmError> {
+        let key = scene_key(&hash, quality.as_ref());
         if let Some(scene) = self.get(&key) {
             return Ok((scene, true));
         }
@@ -122,7 +127,7 @@ impl Scenes {
                     };
                     let (sender, outcome) = watch::channel(None);
                     preparing.insert(key, outcome.clone());
-                    self.spawn_preparation(key, bundle, permit, sender);
+                    self.spawn_preparation(key, bundle, quality, permit, sender);
                     (outcome, true)
                 }
             }
@@ -142,15 +147,16 @@ impl Scenes {
     /// even when the client that asked for it goes away.
     fn spawn_preparation(
         self: &Arc<Self>,
-        key: BundleHash,
+        key: SceneKey,
         bundle: Arc<SceneBundle>,
+        quality: Option<CausticQuality>,
         permit: OwnedSemaphorePermit,
         sender: watch::Sender<Option<Outcome>>,
     ) {
         let scenes = Arc::clone(self);
         tokio::spawn(async move {
             let limits = scenes.limits;
-            let outcome = match tokio::task::spawn_blocking(move || prepare(&bundle, &limits)).await {
+            let outcome = match tokio::task::spawn_blocking(move || prepare(&bundle, quality, &limits)).await {
                 Ok(Ok(scene)) => Ok(Arc::new(scene)),
                 Ok(Err(error)) => Err(Arc::new(error)),
                 Err(error) => Err(Arc::new(FarmError::Internal(format!("preparing the scene: {error}")))),
@@ -171,10 +177,10 @@ impl Scenes {
         cache.iter().map(|(_, scene)| &scene.blob).find(|blob| blob.hash() == hash).cloned()
     }
 
-    /// The scene prepared from this bundle, marked as just used.
-    fn get(&self, bundle: &BundleHash) -> Option<Arc<PreparedEntry>> {
+    /// The scene prepared under this key, marked as just used.
+    fn get(&self, key: &SceneKey) -> Option<Arc<PreparedEntry>> {
         let mut cache = self.cache.lock().unwrap_or_else(PoisonError::into_inner);
-        let position = cache.iter().position(|(hash, _)| hash == bundle)?;
+        let position = cache.iter().position(|(cached, _)| cached == key)?;
         let entry = cache.remove(position)?;
         let scene = Arc::clone(&entry.1);
         cache.push_back(entry);
@@ -182,14 +188,32 @@ impl Scenes {
     }
 
     /// Adds a scene, evicting the least recently used beyond the capacity.
-    fn insert(&self, bundle: BundleHash, scene: Arc<PreparedEntry>) {
+    fn insert(&self, key: SceneKey, scene: Arc<PreparedEntry>) {
         let mut cache = self.cache.lock().unwrap_or_else(PoisonError::into_inner);
-        cache.retain(|(hash, _)| *hash != bundle);
-        cache.push_back((bundle, scene));
+        cache.retain(|(cached, _)| *cached != key);
+        cache.push_back((key, scene));
         while cache.len() > self.capacity {
             cache.pop_front();
         }
     }
+}
+
+/// What a prepared scene is cached under: its bundle's hash alone for the scene file's own caustic quality, or
+/// that hash and the quality a job asked for hashed together (another quality is another preparation).
+type SceneKey = [u8; 32];
+
+/// The key of `bundle_hash`'s files prepared with `quality`.
+fn scene_key(bundle_hash: &BundleHash, quality: Option<&CausticQuality>) -> SceneKey {
+    let Some(quality) = quality else { return *bundle_hash };
+    let mut hasher = blake3::Hasher::new();
+    hasher.update(b"caustic quality");
+    hasher.update(bundle_hash);
+    hasher.update(&quality.subdivision_limit.to_le_bytes());
+    hasher.update(&quality.max_beam_solid_angle.to_bits().to_le_bytes());
+    hasher.update(&quality.min_beam_solid_angle.to_bits().to_le_bytes());
+    hasher.update(&[quality.irradiance as u8]);
+    hasher.update(&quality.min_weight.to_bits().to_le_bytes());
+    *hasher.finalize().as_bytes()
 }
 
 /// The bundle's hash, on a blocking thread (a bundle may be hundreds of megabytes).
@@ -216,13 +240,17 @@ fn bundle_hash(bundle: &SceneBundle) -> BundleHash {
     *hasher.finalize().as_bytes()
 }
 
-/// Loads, prepares and serializes the scene within the limits: parsing stops at `--max-triangles`, the caustic
-/// pass at its budget, and each of the others is checked as soon as what it limits is known.
-fn prepare(bundle: &SceneBundle, limits: &Limits) -> Result<PreparedEntry, FarmError> {
+/// Loads, prepares and serializes the scene within the limits, its caustics made to `quality` (`None`: the scene
+/// file's): parsing stops at `--max-triangles`, the caustic pass at its budget, and each of the others is checked
+/// as soon as what it limits is known.
+fn prepare(bundle: &SceneBundle, quality: Option<CausticQuality>, limits: &Limits) -> Result<PreparedEntry, FarmError> {
     let started = Instant::now();
     let deadline = started + limits.max_prepare;
     let file = bundle.scene_name.as_str();
-    let scene = Scene::load_limited(bundle, limits.max_triangles).map_err(|error| limits.scene_error(error))?;
+    let mut scene = Scene::load_limited(bundle, limits.max_triangles).map_err(|error| limits.scene_error(error))?;
+    if let Some(quality) = quality {
+        scene.render.caustic_quality = quality;
+    }
     limits.check_lights(file, scene.lights.len())?;
     let loaded = started.elapsed();
     let base_settings = scene.render;

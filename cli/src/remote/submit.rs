@@ -116,6 +116,7 @@ pub async fn run(args: &SubmitArgs) -> anyhow::Result<SubmitOutcome> {
         sampling: args.image.sampling.map(farm_proto::sampling::to_wire),
         threshold: args.image.threshold,
         max_level: args.image.max_level,
+        caustic_quality: args.image.caustic_quality.map(|level| level.to_string()),
         tile_size: args.tile_size.unwrap_or(0),
         format: farm_proto::format::to_wire(format),
         priority: args.priority,

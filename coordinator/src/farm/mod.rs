@@ -37,7 +37,7 @@ use std::time::Duration;
 
 use bytes::Bytes;
 use farm_core::render::ImageFormat;
-use farm_core::scene::SceneBundle;
+use farm_core::scene::{CausticQuality, SceneBundle};
 use farm_proto::blob::{SceneBlob, SceneHash};
 use tokio::sync::Notify;
 
@@ -238,15 +238,17 @@ impl Farm {
         let _ = tokio::time::timeout(timeout, self.changed.notified()).await;
     }
 
-    /// The prepared scene of `bundle` (whose hash is `key`), counted as prepared or as a cache hit; and whether
-    /// it was cached (or prepared for another submission).
+    /// The prepared scene of `bundle` (whose hash is `key`) with its caustics made to `quality` (`None`: the
+    /// scene file's), counted as prepared or as a cache hit; and whether it was cached (or prepared for another
+    /// submission).
     async fn prepared_scene(
         &self,
         key: BundleHash,
         bundle: Arc<SceneBundle>,
+        quality: Option<CausticQuality>,
         slot: Slot,
     ) -> Result<(Arc<PreparedEntry>, bool), FarmError> {
-        let (scene, cached) = self.scenes.get_or_prepare(key, bundle, slot).await?;
+        let (scene, cached) = self.scenes.get_or_prepare(key, bundle, quality, slot).await?;
         FarmCounters::bump(if cached { &self.counters.scene_cache_hits } else { &self.counters.scenes_prepared });
         Ok((scene, cached))
     }

@@ -13,6 +13,7 @@
 use std::path::Path;
 use std::sync::Arc;
 
+use farm_core::scene::CausticQuality;
 use farm_proto::settings::decode_settings;
 use farm_proto::version::RENDERER_VERSION;
 
@@ -119,13 +120,17 @@ impl Farm {
     /// their scene prepared again, in the background, and then tiles are handed out.
     pub fn resume(self: &Arc<Self>) {
         let mut encode = Vec::new();
-        let mut prepare: Vec<(JobId, BundleHash)> = Vec::new();
+        let mut prepare: Vec<(JobId, BundleHash, Option<CausticQuality>)> = Vec::new();
         {
             let mut state = self.lock();
             for id in state.jobs.ids() {
                 match state.jobs.update(id, Job::restart) {
                     Some(Restart::Encode(samples)) => encode.push((id, samples)),
-                    Some(Restart::Prepare(bundle)) => prepare.push((id, bundle)),
+                    Some(Restart::Prepare(bundle)) => {
+                        // Prepared to the quality the job was submitted with, its file's or its own.
+                        let quality = state.jobs.update(id, |job| job.request().settings.map(|s| s.caustic_quality));
+                        prepare.push((id, bundle, quality.flatten()));
+                    }
                     Some(Restart::Nothing) | None => {}
                 }
             }
@@ -138,8 +143,8 @@ impl Farm {
         }
         let farm = Arc::clone(self);
         tokio::spawn(async move {
-            for (id, bundle) in prepare {
-                if let Err(error) = farm.resume_job(id, bundle).await {
+            for (id, bundle, quality) in prepare {
+                if let Err(error) = farm.resume_job(id, bundle, quality).await {
                     tracing::error!(job = id, %error, "a stored job cannot be resumed; it is marked failed");
                     let reason = format!("resuming after a restart: {error}");
                     let mut state = farm.lock();
@@ -152,8 +157,9 @@ impl Farm {
         });
     }
 
-    /// Prepares a resumed job's scene from its stored bundle and makes the job runnable.
-    async fn resume_job(&self, id: JobId, bundle: BundleHash) -> Result<(), String> {
+    /// Prepares a resumed job's scene from its stored bundle, to the caustic quality of its stored settings, and
+    /// makes the job runnable.
+    async fn resume_job(&self, id: JobId, bundle: BundleHash, quality: Option<CausticQuality>) -> Result<(), String> {
         let store = Arc::clone(&self.store);
         let loaded = tokio::task::spawn_blocking(move || store.bundle(&bundle))
             .await
@@ -168,7 +174,7 @@ impl Farm {
             return Err("its stored scene bundle no longer matches its hash (the store was changed)".into());
         }
         let (scene, _) =
-            self.prepared_scene(bundle, files, Slot::WaitForOne).await.map_err(|error| error.to_string())?;
+            self.prepared_scene(bundle, files, quality, Slot::WaitForOne).await.map_err(|error| error.to_string())?;
         let mut state = self.lock();
         if state.jobs.update(id, |job| job.attach_scene(scene)) != Some(true) {
             return Ok(());

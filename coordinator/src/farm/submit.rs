@@ -23,7 +23,8 @@ pub struct JobOrder {
     pub label: String,
     /// Higher runs first.
     pub priority: i32,
-    /// Size, samples and depth replacing the scene file's.
+    /// Size, samples, depth and caustic quality replacing the scene file's (a caustic quality of its own
+    /// prepares the scene for it).
     pub overrides: RenderOverrides,
     /// The tile side; `None` for the coordinator's `--tile-size`.
     pub tile_size: Option<u32>,
@@ -102,7 +103,9 @@ impl Farm {
         }
         let bundle = Arc::new(bundle);
         let key = hash_bundle(&bundle).await?;
-        let (scene, scene_cached) = self.prepared_scene(key, Arc::clone(&bundle), Slot::RefuseWhenBusy).await?;
+        let quality = order.overrides.caustic_quality;
+        let (scene, scene_cached) =
+            self.prepared_scene(key, Arc::clone(&bundle), quality, Slot::RefuseWhenBusy).await?;
         let settings = self.config.limits.job_settings(&order.overrides, &scene.base_settings)?;
         let tile_size = order.tile_size.unwrap_or(self.config.default_tile_size);
         self.config.limits.check_tiles(&settings, tile_size)?;

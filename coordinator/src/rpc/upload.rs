@@ -9,8 +9,8 @@
 
 use std::sync::{Arc, Mutex, PoisonError};
 
-use farm_core::render::RenderOverrides;
-use farm_core::scene::{SamplingKnobs, SceneBundle};
+use farm_core::render::{RenderError, RenderOverrides};
+use farm_core::scene::{CausticQuality, QualityPreset, SamplingKnobs, SceneBundle};
 use farm_proto::pb::{submit_request::Part, JobSpec, SubmitRequest};
 use tokio_stream::{Stream, StreamExt};
 use tonic::{Code, Status};
@@ -176,6 +176,15 @@ fn order(spec: &JobSpec) -> Result<JobOrder, FarmError> {
                 .ok_or_else(|| FarmError::Upload(format!("unknown sampling {sampling}")))
         })
         .transpose()?;
+    let caustic_quality = spec
+        .caustic_quality
+        .as_ref()
+        .map(|preset| {
+            QualityPreset::Name(preset.clone()).level().map(CausticQuality::preset).map_err(|message| {
+                FarmError::Settings(RenderError::InvalidSetting { setting: "caustic_quality", message })
+            })
+        })
+        .transpose()?;
     Ok(JobOrder {
         label: spec.label.clone(),
         priority: spec.priority,
@@ -187,8 +196,7 @@ fn order(spec: &JobSpec) -> Result<JobOrder, FarmError> {
             // The knobs as the client gave them: the renderer checks them against the scene's sampling, so a
             // knob of the other sampling, a negative threshold or a depth past its own is its message.
             sampling: SamplingKnobs { kind, threshold: spec.threshold, max_level: spec.max_level, object_edges: None },
-            // A job has no caustic quality of its own (yet): the farm prepares with the scene file's keys.
-            caustic_quality: None,
+            caustic_quality,
         },
         tile_size: (spec.tile_size != 0).then_some(spec.tile_size),
         format,
