@@ -213,6 +213,8 @@ fn malformed_uploads_get_clear_statuses_and_the_coordinator_still_renders() {
     );
     let unknown = refused_early(|job| job.sampling = Some(9));
     assert_status(unknown, Code::InvalidArgument, &["unknown sampling 9"]);
+    let preset = refused_early(|job| job.caustic_quality = Some("ultra".into()));
+    assert_status(preset, Code::InvalidArgument, &["caustic_quality", "\"ultra\" is not a preset", "\"high\""]);
     let quick = quick_files();
     let nan = submit(
         &url,
