@@ -319,7 +319,7 @@ fn errors(json: bool) {
         let quality = CausticQuality {
             subdivision_limit: limit,
             irradiance: mode,
-            max_beam_solid_angle: f64::INFINITY,
+            max_beam_solid_angle: 0.0,
             ..CausticQuality::default()
         };
         let params = CausticParams { quality, threads, ..CausticParams::default() };

@@ -115,7 +115,7 @@ pub fn scene(light: Vec3, materials: Vec<Material>, triangles: Vec<Triangle>) ->
 pub fn params(irradiance: IrradianceMode, subdivision_limit: u32) -> CausticParams {
     let quality = CausticQuality {
         subdivision_limit,
-        max_beam_solid_angle: f64::INFINITY,
+        max_beam_solid_angle: 0.0,
         irradiance,
         ..CausticQuality::default()
     };
