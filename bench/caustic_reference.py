@@ -15,7 +15,8 @@ so `farm render` must agree with Mitsuba's `direct` integrator there to 0.5% (th
 
 Usage: python3 -m venv .mitsuba && .mitsuba/bin/pip install mitsuba numpy
        .mitsuba/bin/python bench/caustic_reference.py [--reference-spp N] [--out DIR]
-It needs `target/release/farm` (cargo build --release --bin farm) and prints one JSON object per measurement.
+It needs `target/release/farm` (cargo build --release --bin farm, or `--farm PATH`) and prints one JSON object
+per measurement. `--check-only` runs the conversion check alone (CI does, with the debug binary).
 """
 
 import argparse
@@ -30,7 +31,6 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-FARM = ROOT / "target" / "release" / "farm"
 
 SIZE = 96
 KD = 0.25
@@ -163,13 +163,13 @@ def render_mitsuba(mi, directory, ball, integrator, spp):
     return np.array(image)[:, :, :3], seconds
 
 
-def render_farm(mi, directory, ball, quality, spp):
-    """tilefarm's image (EXR, linear), the whole process's seconds and its statistics."""
+def render_farm(mi, farm, directory, ball, quality, spp):
+    """tilefarm's image (EXR, linear) from the `farm` binary, the whole process's seconds and its statistics."""
     scene = scene_toml(directory, ball, quality, spp)
     out = directory / f"farm-{scene.stem}.exr"
     stats = directory / f"farm-{scene.stem}.json"
     started = time.perf_counter()
-    subprocess.run([str(FARM), "render", str(scene), "-o", str(out), "--threads", "2", "--stats-json", str(stats)],
+    subprocess.run([str(farm), "render", str(scene), "-o", str(out), "--threads", "2", "--stats-json", str(stats)],
                    check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     seconds = time.perf_counter() - started
     image = np.array(mi.Bitmap(str(out)))[:, :, :3]
@@ -222,6 +222,9 @@ def main():
     parser.add_argument("--out", type=Path, default=ROOT / "bench-out" / "caustic-reference")
     parser.add_argument("--levels", default="1,2,3,4,5,6")
     parser.add_argument("--ptracer-spp", default="64,256,1024,4096")
+    parser.add_argument("--farm", type=Path, default=ROOT / "target" / "release" / "farm", help="the farm binary")
+    parser.add_argument("--check-only", action="store_true",
+                        help="only the conversion check (direct light against Mitsuba's direct integrator): CI runs it")
     args = parser.parse_args()
     import mitsuba as mi
     mi.set_variant("scalar_rgb")
@@ -237,12 +240,14 @@ def main():
 
     # The conversion, on direct light alone (no ball): tilefarm is exact there, Mitsuba's direct integrator
     # converges fast.
-    farm_floor, _, _ = render_farm(mi, args.out, False, '"medium"', 16)
+    farm_floor, _, _ = render_farm(mi, args.farm, args.out, False, '"medium"', 16)
     direct, direct_s = render_mitsuba(mi, args.out, False, {"type": "direct"}, 1024)
     error, blocks = block_error(farm_floor, direct, everything)
     say({"check": "direct light, no ball", "median_block_error": error, "blocks": blocks, "mitsuba_s": direct_s})
     if error > 0.005:
         sys.exit(f"the conversion is off: direct light differs from Mitsuba's by {100 * error:.2f}% (> 0.5%)")
+    if args.check_only:
+        return 0
 
     # Two references: max_depth 5 carries the light the beam method models (a light's specular chains ending on
     # one diffuse surface: a transmission through the ball, one internal reflection, the Fresnel reflection
@@ -268,7 +273,7 @@ def main():
         say({"renderer": "mitsuba ptracer (max_depth 5)", "spp": spp, "seconds": seconds,
              "median_block_error": block_error(image, references[5], mask)[0]})
     for level in [int(s) for s in args.levels.split(",")]:
-        image, seconds, stats = render_farm(mi, args.out, True, level, 16)
+        image, seconds, stats = render_farm(mi, args.farm, args.out, True, level, 16)
         say({"renderer": "tilefarm beams", "level": level, "seconds": seconds,
              "median_block_error": block_error(image, references[5], mask)[0],
              "against depth 7": block_error(image, references[7], mask)[0],
