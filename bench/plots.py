@@ -116,6 +116,32 @@ def sampling(table, path):
     plt.close(fig)
 
 
+def caustic_reference(table, path):
+    fig, ax = plt.subplots(figsize=(7.5, 5.2))
+    ptracer, beams = table["ptracer"], table["beams"]
+    ax.loglog([r["seconds"] for r in ptracer], [100 * r["error"] for r in ptracer], marker="o", color="tab:red",
+              linewidth=2, label="Mitsuba 3 ptracer (labels: spp)")
+    for r in ptracer:
+        ax.annotate(str(r["spp"]), (r["seconds"], 100 * r["error"]), fontsize=9, textcoords="offset points",
+                    xytext=(6, 4), color="tab:red")
+    ax.loglog([r["seconds"] for r in beams], [100 * r["error"] for r in beams], marker="s", color="tab:blue",
+              linewidth=2, label="tilefarm beams (labels: caustic_quality)")
+    ax.loglog([r["seconds"] for r in beams], [100 * r["error_full"] for r in beams], marker="s", color="tab:blue",
+              linestyle="dotted", alpha=0.5, label="tilefarm beams against full transport (max_depth 7)")
+    for r in beams:
+        ax.annotate(str(r["level"]), (r["seconds"], 100 * r["error"]), fontsize=9, textcoords="offset points",
+                    xytext=(6, -10), color="tab:blue")
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+    ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+    ax.set_xlabel("seconds, 2 threads (tilefarm: the whole process; Mitsuba: the render call)")
+    ax.set_ylabel("median 8x8-block error, %")
+    ax.set_title("Caustics of a glass ball: time against error (reference: ptracer, max_depth 5)")
+    ax.legend(fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
 def main():
     results, out = sys.argv[1], sys.argv[2]
     with open(results) as file:
@@ -124,7 +150,8 @@ def main():
     written = []
     for key, draw, name in [("anti_aliasing", anti_aliasing, "anti-aliasing.png"),
                             ("caustic_errors", caustics, "caustics.png"), ("farm", farm, "farm.png"),
-                            ("sampling", sampling, "sampling.png")]:
+                            ("sampling", sampling, "sampling.png"),
+                            ("caustic_reference", caustic_reference, "caustic-reference.png")]:
         if key in tables:
             draw(tables[key], os.path.join(out, name))
             written.append(name)

@@ -6,8 +6,8 @@
 
 It builds the release binaries and examples it drives (`cargo build --release --locked -p farm-core
 -p farm-cli -p farm-coordinator -p farm-worker --bins --examples`), makes the peer's venv `.peers` when it is missing
-(`python3 -m venv .peers && .peers/bin/pip install embreex numpy matplotlib`: Embree 4 for table 1, numpy for
-raykit's rays, matplotlib for the plots), then measures tables 1 to 11 in that order. Ray files, images and the raw
+(`python3 -m venv .peers && .peers/bin/pip install embreex numpy matplotlib mitsuba`: Embree 4 for table 1, numpy
+for raykit's rays, matplotlib for the plots, Mitsuba 3 for table 14), then measures tables 1 to 14 in that order. Ray files, images and the raw
 results go to bench-out/ (ray files are seeded and kept between runs; `--fresh` removes bench-out/ first).
 bench/long-runs.md, the runs too long for this command, is included verbatim under its own heading.
 """
@@ -24,6 +24,7 @@ import time
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import common  # noqa: E402
+import tables_caustic_reference  # noqa: E402
 import tables_far  # noqa: E402
 import tables_farm  # noqa: E402
 import tables_rays  # noqa: E402
@@ -52,10 +53,11 @@ TABLES = [
     ("far_renders", tables_far.far_renders),
     ("sampling", tables_sampling.sampling),
     ("speedup", tables_speedup.speedup),
+    ("caustic_reference", tables_caustic_reference.caustic_reference),
 ]
 ORDER = ["triangle_tests", "traversals", "octree_parameters", "anti_aliasing", "caustic_errors", "caustic_passes",
          "precision", "farm", "scaling", "render_throughput", "far_rays", "hard_cases", "far_renders",
-         "sampling", "speedup"]
+         "sampling", "speedup", "caustic_reference"]
 
 
 def log(message):
@@ -79,6 +81,8 @@ def venv():
         subprocess.run([PY, "-m", "pip", "install", "-q", "numpy", "matplotlib"], check=True)
     if not common.embree_available():
         subprocess.run([PY, "-m", "pip", "install", "-q", "embreex"])
+    if not tables_caustic_reference.mitsuba_available():
+        subprocess.run([PY, "-m", "pip", "install", "-q", "mitsuba"])
 
 
 def machine():
@@ -106,7 +110,7 @@ at the end come verbatim from bench/long-runs.md.
 Every row says what was measured, on which scene, and the command that measures it, with these short names:
 `$F` = `target/release/farm`, `$X` = `target/release/examples`, `$M` = `../shared/scenes/models`,
 `$K` = `.peers/bin/python ../shared/peers/raykit.py`, `$O` = `bench-out` (the run's ray files, images and raw
-results). Set-up, once: `python3 -m venv .peers && .peers/bin/pip install embreex numpy matplotlib` (run.py does it
+results). Set-up, once: `python3 -m venv .peers && .peers/bin/pip install embreex numpy matplotlib mitsuba` (run.py does it
 when `.peers` is missing). Speeds on this shared machine move by 10-20% between runs; compare ratios within a
 table, which were measured minutes apart.
 
