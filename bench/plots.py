@@ -117,26 +117,31 @@ def sampling(table, path):
 
 
 def caustic_reference(table, path):
-    fig, ax = plt.subplots(figsize=(7.5, 5.2))
-    ptracer, beams = table["ptracer"], table["beams"]
-    ax.loglog([r["seconds"] for r in ptracer], [100 * r["error"] for r in ptracer], marker="o", color="tab:red",
-              linewidth=2, label="Mitsuba 3 ptracer (labels: spp)")
-    for r in ptracer:
-        ax.annotate(str(r["spp"]), (r["seconds"], 100 * r["error"]), fontsize=9, textcoords="offset points",
-                    xytext=(6, 4), color="tab:red")
-    ax.loglog([r["seconds"] for r in beams], [100 * r["error"] for r in beams], marker="s", color="tab:blue",
-              linewidth=2, label="tilefarm beams (labels: caustic_quality)")
-    ax.loglog([r["seconds"] for r in beams], [100 * r["error_full"] for r in beams], marker="s", color="tab:blue",
-              linestyle="dotted", alpha=0.5, label="tilefarm beams against full transport (max_depth 7)")
-    for r in beams:
-        ax.annotate(str(r["level"]), (r["seconds"], 100 * r["error"]), fontsize=9, textcoords="offset points",
-                    xytext=(6, -10), color="tab:blue")
-    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-    ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-    ax.set_xlabel("seconds, 2 threads (tilefarm: the whole process; Mitsuba: the render call)")
-    ax.set_ylabel("median 8x8-block error, %")
-    ax.set_title("Caustics of a glass ball: time against error (reference: ptracer, max_depth 5)")
-    ax.legend(fontsize=9)
+    fig, axes = plt.subplots(1, 2, figsize=(13, 5.2))
+    for ax, scene in zip(axes, ["ball", "mirror"]):
+        if scene not in table:
+            continue
+        data = table[scene]
+        ptracer, beams = data["ptracer"], data["beams"]
+        ax.loglog([r["seconds"] for r in ptracer], [100 * r["error"] for r in ptracer], marker="o", color="tab:red",
+                  linewidth=2, label="Mitsuba 3 ptracer (labels: spp)")
+        for r in ptracer:
+            ax.annotate(str(r["spp"]), (r["seconds"], 100 * r["error"]), fontsize=9, textcoords="offset points",
+                        xytext=(6, 4), color="tab:red")
+        ax.loglog([r["seconds"] for r in beams], [100 * r["error"] for r in beams], marker="s", color="tab:blue",
+                  linewidth=2, label="tilefarm beams (labels: caustic_quality)")
+        if data["depth"] != 7:
+            ax.loglog([r["seconds"] for r in beams], [100 * r["error_full"] for r in beams], marker="s",
+                      color="tab:blue", linestyle="dotted", alpha=0.5, label="tilefarm against max_depth 7")
+        for r in beams:
+            ax.annotate(str(r["level"]), (r["seconds"], 100 * r["error"]), fontsize=9, textcoords="offset points",
+                        xytext=(6, -10), color="tab:blue")
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.set_xlabel("seconds, 2 threads (tilefarm: whole process; Mitsuba: render call)")
+        ax.set_ylabel("median 8x8-block error, %")
+        ax.set_title(f"{scene}: time against error (reference: ptracer, max_depth {data['depth']})")
+        ax.legend(fontsize=9)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
