@@ -113,12 +113,8 @@ pub fn scene(light: Vec3, materials: Vec<Material>, triangles: Vec<Triangle>) ->
 
 /// Caustic parameters for a convergence study: no splitting of wide beams, so the mesh alone sets the size.
 pub fn params(irradiance: IrradianceMode, subdivision_limit: u32) -> CausticParams {
-    let quality = CausticQuality {
-        subdivision_limit,
-        max_beam_solid_angle: 0.0,
-        irradiance,
-        ..CausticQuality::default()
-    };
+    let quality =
+        CausticQuality { subdivision_limit, max_beam_solid_angle: 0.0, irradiance, ..CausticQuality::default() };
     CausticParams { quality, ..CausticParams::default() }
 }
 
