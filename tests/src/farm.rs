@@ -139,6 +139,18 @@ impl TestFarm {
         TestFarm::start_with(name, lease_timeout_ms, Security::default(), args)
     }
 
+    /// A coordinator with its job store in `data` (`--data-dir`), on a fixed free port so that
+    /// [`TestFarm::restart_coordinator`] brings it back on the same address, and two one-thread workers: the
+    /// set-up of every crash-safety test.
+    pub fn start_durable(name: &str, data: &Path) -> TestFarm {
+        let listen = format!("127.0.0.1:{}", free_port());
+        let data_dir = data.display().to_string();
+        let mut farm = TestFarm::start_on(name, 10_000, &listen, Security::default(), &["--data-dir", &data_dir]);
+        farm.add_worker(1);
+        farm.add_worker(1);
+        farm
+    }
+
     /// [`TestFarm::start_with`] listening on `listen`: a fixed port for a coordinator that must come back on the
     /// same address after a restart (with `--data-dir` among `args`).
     pub fn start_on(name: &str, lease_timeout_ms: u64, listen: &str, security: Security, args: &[&str]) -> TestFarm {

@@ -7,7 +7,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use farm_proto::pb::{FarmStats, JobState};
-use farm_tests::farm::{assert_success, free_port, Security, TestFarm};
+use farm_tests::farm::{assert_success, TestFarm};
 use farm_tests::rpc::{list, wait_for};
 use farm_tests::scenes::reference_png;
 use farm_tests::temp::TempDir;
@@ -73,12 +73,7 @@ fn a_job_with_its_own_caustic_quality_resumes_with_it_after_a_crash() {
     const JOB: [&str; 10] =
         ["--width", "640", "--height", "480", "--spp", "16", "--tile", "16", "--caustic-quality", "high"];
     let data = TempDir::new("caustic-quality-restart-data");
-    let listen = format!("127.0.0.1:{}", free_port());
-    let data_dir = data.path().display().to_string();
-    let mut farm =
-        TestFarm::start_on("caustic-quality-restart", 10_000, &listen, Security::default(), &["--data-dir", &data_dir]);
-    farm.add_worker(1);
-    farm.add_worker(1);
+    let mut farm = TestFarm::start_durable("caustic-quality-restart", data.path());
     let output = farm.dir.join("resumed.png");
     let mut args = vec!["submit".to_owned(), "-o".to_owned(), output.display().to_string()];
     args.extend(JOB.iter().map(|arg| (*arg).to_owned()));

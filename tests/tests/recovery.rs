@@ -42,11 +42,7 @@ fn progress(listing: &ListJobsResponse) -> (u32, u32) {
 
 fn recovers_after(stop: Stop, name: &str) {
     let data = TempDir::new(&format!("{name}-data"));
-    let listen = format!("127.0.0.1:{}", free_port());
-    let data_dir = data.path().display().to_string();
-    let mut farm = TestFarm::start_on(name, 10_000, &listen, Security::default(), &["--data-dir", &data_dir]);
-    farm.add_worker(1);
-    farm.add_worker(1);
+    let mut farm = TestFarm::start_durable(name, data.path());
     let output = farm.dir.join("resumed.png");
     let mut args = vec!["submit".to_owned(), "-o".to_owned(), output.display().to_string()];
     args.extend(JOB.iter().map(|arg| (*arg).to_owned()));
@@ -114,12 +110,7 @@ fn a_coordinator_stopped_with_sigterm_exits_zero_and_resumes_the_job() {
 #[test]
 fn an_adaptive_jobs_primary_rays_and_levels_survive_restarts_mid_job_and_once_done() {
     let data = TempDir::new("adaptive-data");
-    let listen = format!("127.0.0.1:{}", free_port());
-    let data_dir = data.path().display().to_string();
-    let mut farm =
-        TestFarm::start_on("adaptive-restart", 10_000, &listen, Security::default(), &["--data-dir", &data_dir]);
-    farm.add_worker(1);
-    farm.add_worker(1);
+    let mut farm = TestFarm::start_durable("adaptive-restart", data.path());
     // 1200 tiles split wherever corners differ at all: long enough to kill the coordinator in the middle.
     let job = ["--width", "640", "--height", "480", "--tile", "16", "--sampling", "adaptive", "--threshold", "0"];
     let job = [&job[..], &["--max-level", "2"]].concat();
