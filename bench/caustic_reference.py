@@ -27,13 +27,15 @@ per measurement. `--check-only` runs the conversion check alone (CI does, with t
 import argparse
 import json
 import math
-import os
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from far_scenes import icosphere  # noqa: E402  (the far-from-the-origin tables' glass ball, the same mesh code)
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -62,41 +64,12 @@ CUP_RADIUS = 0.6
 CUP_HEIGHT = 0.4
 
 
-def icosphere(subdivisions):
-    """The unit icosphere split `subdivisions` times: vertices and triangles wound outwards."""
-    t = (1.0 + math.sqrt(5.0)) / 2.0
-    vertices = [(-1, t, 0), (1, t, 0), (-1, -t, 0), (1, -t, 0), (0, -1, t), (0, 1, t), (0, -1, -t), (0, 1, -t),
-                (t, 0, -1), (t, 0, 1), (-t, 0, -1), (-t, 0, 1)]
-    vertices = [tuple(c / math.sqrt(sum(x * x for x in v)) for c in v) for v in vertices]
-    faces = [(0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9), (5, 11, 4), (11, 10, 2),
-             (10, 7, 6), (7, 1, 8), (3, 9, 4), (3, 4, 2), (3, 2, 6), (3, 6, 8), (3, 8, 9), (4, 9, 5), (2, 4, 11),
-             (6, 2, 10), (8, 6, 7), (9, 8, 1)]
-    for _ in range(subdivisions):
-        midpoints = {}
-
-        def middle(a, b):
-            key = (min(a, b), max(a, b))
-            if key not in midpoints:
-                m = [(p + q) / 2.0 for p, q in zip(vertices[a], vertices[b])]
-                n = math.sqrt(sum(x * x for x in m))
-                vertices.append(tuple(x / n for x in m))
-                midpoints[key] = len(vertices) - 1
-            return midpoints[key]
-
-        split = []
-        for a, b, c in faces:
-            ab, bc, ca = middle(a, b), middle(b, c), middle(c, a)
-            split += [(a, ab, ca), (b, bc, ab), (c, ca, bc), (ab, bc, ca)]
-        faces = split
-    return vertices, faces
-
-
 def write_meshes(directory):
     """sphere.obj (the ball), cup.obj (the mirror, normals facing its axis) and floor.obj (an 8 x 8 square at
     y = 0, facing up); the specular meshes' triangle counts."""
-    vertices, faces = icosphere(4)
-    lines = ["v %.9f %.9f %.9f" % tuple(CENTRE[i] + RADIUS * v[i] for i in range(3)) for v in vertices]
-    lines += ["vn %.9f %.9f %.9f" % v for v in vertices]
+    points, normals, faces = icosphere(4, RADIUS, CENTRE)
+    lines = ["v %.9f %.9f %.9f" % p for p in points]
+    lines += ["vn %.9f %.9f %.9f" % n for n in normals]
     lines += ["f %d//%d %d//%d %d//%d" % (a + 1, a + 1, b + 1, b + 1, c + 1, c + 1) for a, b, c in faces]
     (directory / "sphere.obj").write_text("\n".join(lines) + "\n")
     # The half of the cylinder x^2 + z^2 = r^2 behind its axis (z <= 0), 64 columns by 4 rows, wound so that the
