@@ -13,8 +13,8 @@
 //! # Layout
 //! - [`scene`]: the scene file format, the scene bundle (a scene file and every file it names, as bytes), OBJ/MTL
 //!   parsing with line-numbered errors, smooth vertex normals, the built-in shapes, validation, materials,
-//!   lights, camera, the sampling (grid or adaptive), the loading warnings (deduplicated and capped), and the
-//!   anchor the scene is stored relative to.
+//!   lights, camera, the sampling (grid or adaptive), the caustic quality (the `caustic_*` keys), the loading
+//!   warnings (deduplicated and capped), and the anchor the scene is stored relative to.
 //! - [`geometry`]: rays, boxes, the two ray-triangle tests (the seed's Glassner/Badouel projection test and
 //!   the watertight Woop-Benthin-Wald test, also four triangles at a time) with their error margins, the exact triangle-box overlap test the
 //!   octree builds with, and hit points with their error bounds and the offsets of the rays leaving them.
