@@ -322,23 +322,17 @@ impl Octree {
                 continue;
             }
             let Some(node) = self.inner.get(pending.node as usize) else { continue };
+            if AVX2 {
+                boxes.decode_avx2(node, pending.lo, pending.hi);
+            } else {
+                boxes.decode(node, pending.lo, pending.hi);
+            }
+            let occupied = node.occupied();
             let hits = match (AVX2, parallel) {
-                (true, false) => {
-                    boxes.decode_avx2(node, pending.lo, pending.hi);
-                    boxes.entered_avx2::<false>(&slab, beyond, node.occupied(), &mut t_enters)
-                }
-                (true, true) => {
-                    boxes.decode_avx2(node, pending.lo, pending.hi);
-                    boxes.entered_avx2::<true>(&slab, beyond, node.occupied(), &mut t_enters)
-                }
-                (false, false) => {
-                    boxes.decode(node, pending.lo, pending.hi);
-                    boxes.entered::<false>(&slab, beyond, node.occupied(), &mut t_enters)
-                }
-                (false, true) => {
-                    boxes.decode(node, pending.lo, pending.hi);
-                    boxes.entered::<true>(&slab, beyond, node.occupied(), &mut t_enters)
-                }
+                (true, false) => boxes.entered_avx2::<false>(&slab, beyond, occupied, &mut t_enters),
+                (true, true) => boxes.entered_avx2::<true>(&slab, beyond, occupied, &mut t_enters),
+                (false, false) => boxes.entered::<false>(&slab, beyond, occupied, &mut t_enters),
+                (false, true) => boxes.entered::<true>(&slab, beyond, occupied, &mut t_enters),
             };
             // The later children are pushed farthest first, the nearest is visited next.
             let order = permute_by_octant(hits, octant);
