@@ -208,11 +208,9 @@ fn scene_key(bundle_hash: &BundleHash, quality: Option<&CausticQuality>) -> Scen
     let mut hasher = blake3::Hasher::new();
     hasher.update(b"caustic quality");
     hasher.update(bundle_hash);
-    hasher.update(&quality.subdivision_limit.to_le_bytes());
-    hasher.update(&quality.max_beam_solid_angle.to_bits().to_le_bytes());
-    hasher.update(&quality.min_beam_solid_angle.to_bits().to_le_bytes());
-    hasher.update(&[quality.irradiance as u8]);
-    hasher.update(&quality.min_weight.to_bits().to_le_bytes());
+    // Every knob, a field added later included: the cache lives in memory only, so the text need not be stable
+    // across versions, and Rust prints each float so that it reads back as the same bits.
+    hasher.update(format!("{quality:?}").as_bytes());
     *hasher.finalize().as_bytes()
 }
 
